@@ -1,0 +1,162 @@
+"""The cable-driven revolute joint of two BMVSAs with rigid cables (eq. 16–19, DESIGN.md §1).
+
+State  x = [θ, θ̇, va11, va12, va21, va22]   (6)
+Input  u = [q11, q12, q21, q22]             (4)   valve flows, q_jc = d va_jc / dt
+Signal d = [τ_ext]                          (1)   external moment on the link
+
+Kinematics (eq. 17, fixed cable length): x1 = x0 + r (θ − θ0), x2 = x0 − r (θ − θ0).
+Dynamics (Lagrange, piston masses reflected through the pulley):
+    (J_link + 2 m r²) θ̈ = r (F1 − F2) − 2 k_v r² θ̇ + τ_ext + τ_g,   τ_g = −m_l g l_c cos θ.
+Torque (eq. 18) τ = r (F1 − F2); joint stiffness (eq. 19) K_joint = r² (K1 + K2).
+Cable tension (eq. 16) T_j = T_pre + F_j − k_v ẋ_j − m ẍ_j.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.models.actuator import FLOW_SCALE, OIL_VOLUME_SCALE, actuator_state, param
+from bmvsa_ocp.models.base import OdeModel
+from bmvsa_ocp.models.gas import gas_energy, gas_pressure, gas_stiffness_term
+from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits
+
+#: Columns of the reference tables that the model computes (DESIGN.md §2), in order.
+TABLE_OUTPUTS = (
+    "x1", "x2", "xd1", "xd2", "v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22",
+    "F1", "F2", "T1", "T2", "tau", "tau_ext", "K1", "K2", "K_joint",
+)  # fmt: skip
+#: Further outputs, not exported: link acceleration, stored energy, gravity torque.
+EXTRA_OUTPUTS = ("omega_dot", "energy", "tau_gravity")
+
+
+def _joint_expressions(x, u, d, p, law: str) -> tuple[ca.SX, dict]:
+    r, m, k_v = param(p, "pulley_radius"), param(p, "piston_mass"), param(p, "viscous_damping")
+    x0, th0 = param(p, "mid_stroke"), param(p, "theta_mid")
+    C, v0, n = param(p, "gas_constant"), param(p, "hpa_volume"), param(p, "polytropic_exponent")
+    J_eff = param(p, "link_inertia") + 2 * m * r**2
+    theta, omega = x[0], x[1]
+    tau_ext = d[0]
+    pos = (x0 + r * (theta - th0), x0 - r * (theta - th0))  # eq. 17
+    vel = (r * omega, -r * omega)
+    a1 = actuator_state(pos[0], x[2], x[3], p, law)
+    a2 = actuator_state(pos[1], x[4], x[5], p, law)
+    tau_g = -param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
+    tau_g = tau_g * ca.cos(theta)
+    tau = r * (a1["F"] - a2["F"])  # eq. 18
+    omega_dot = (tau - 2 * k_v * r**2 * omega + tau_ext + tau_g) / J_eff
+    acc = (r * omega_dot, -r * omega_dot)
+    T_pre = param(p, "cable_pretension")
+    T1 = T_pre + a1["F"] - k_v * vel[0] - m * acc[0]  # eq. 16
+    T2 = T_pre + a2["F"] - k_v * vel[1] - m * acc[1]
+    vols = (a1["v1"], a1["v2"], a2["v1"], a2["v2"])
+    energy = 0.5 * J_eff * omega**2 + sum(gas_energy(v, C, v0, n, law) for v in vols)
+    out = {
+        "x1": pos[0], "x2": pos[1], "xd1": vel[0], "xd2": vel[1],
+        "v11": a1["v1"], "v12": a1["v2"], "v21": a2["v1"], "v22": a2["v2"],
+        "P11": a1["P1"], "P12": a1["P2"], "P21": a2["P1"], "P22": a2["P2"],
+        "F1": a1["F"], "F2": a2["F"], "T1": T1, "T2": T2, "tau": tau, "tau_ext": tau_ext,
+        "K1": a1["K"], "K2": a2["K"], "K_joint": r**2 * (a1["K"] + a2["K"]),  # eq. 19
+        "omega_dot": omega_dot, "energy": energy, "tau_gravity": tau_g,
+    }  # fmt: skip
+    xdot = ca.vertcat(omega, omega_dot, u[0], u[1], u[2], u[3])
+    return xdot, out
+
+
+class JointModel(OdeModel):
+    """Rigid-cable joint of two identical BMVSAs (the paper's model), symbolic in all parameters."""
+
+    def __init__(self, gas_law: str = "isothermal") -> None:
+        x = ca.SX.sym("x", 6)
+        u = ca.SX.sym("u", 4)
+        d = ca.SX.sym("d", 1)
+        p = ca.SX.sym("p", len(PARAMETER_NAMES))
+        xdot, out = _joint_expressions(x, u, d, p, gas_law)
+        names = TABLE_OUTPUTS + EXTRA_OUTPUTS
+        args, arg_names = [x, u, d, p], ["x", "u", "d", "p"]
+        super().__init__(
+            name=f"joint_rigid_{gas_law}",
+            state_names=("theta", "omega", "va11", "va12", "va21", "va22"),
+            input_names=("q11", "q12", "q21", "q22"),
+            disturbance_names=("tau_ext",),
+            parameter_names=PARAMETER_NAMES,
+            output_names=names,
+            ode=ca.Function("ode", args, [xdot], arg_names, ["xdot"]),
+            outputs=ca.Function("outputs", args, [ca.vertcat(*[out[k] for k in names])]),
+            state_scale=np.array([1.0, 10.0] + [OIL_VOLUME_SCALE] * 4),
+            input_scale=np.array([FLOW_SCALE] * 4),
+        )
+        object.__setattr__(self, "gas_law", gas_law)
+
+
+def _chamber_volumes_isothermal(force: float, stiffness: float, params: JointParameters):
+    """Closed form of eq. 3–4 solved for (v1, v2) given F and K (isothermal gas).
+
+    With a = 1/v1, b = 1/v2: F = S C (b − a), K = C S² (a² + b²).
+    """
+    S, C = params.piston_area, params.gas_constant
+    d = force / (S * C)
+    s2 = stiffness / (C * S**2)
+    disc = 2 * s2 - d**2
+    if disc <= 0:
+        raise ValueError(f"no gas state gives F = {force} N with K = {stiffness} N/m")
+    a = (-d + np.sqrt(disc)) / 2
+    return 1.0 / a, 1.0 / (a + d)
+
+
+def _chamber_volumes(force, stiffness, params: JointParameters, law: str):
+    v1, v2 = _chamber_volumes_isothermal(force, stiffness, params)
+    if law == "isothermal" or params.polytropic_exponent == 1.0:
+        return v1, v2
+    # polytropic: Newton from the isothermal solution
+    vs = ca.SX.sym("vs", 2)
+    S, C, v0, n = params.piston_area, params.gas_constant, params.hpa_volume, params.polytropic_exponent
+    F = S * (gas_pressure(vs[1], C, v0, n, law) - gas_pressure(vs[0], C, v0, n, law))
+    K = S**2 * (gas_stiffness_term(vs[0], C, v0, n, law) + gas_stiffness_term(vs[1], C, v0, n, law))
+    res = ca.vertcat((F - force) / max(abs(stiffness) * 1e-3, 1.0), (K - stiffness) / stiffness)
+    solver = ca.rootfinder("chambers", "newton", ca.Function("res", [vs], [res]))
+    sol = np.array(solver(ca.DM([v1, v2]))).ravel()
+    return float(sol[0]), float(sol[1])
+
+
+def equilibrium_state(
+    params: JointParameters,
+    theta: float,
+    joint_stiffness: float,
+    mean_force: float = 0.0,
+    tau_ext: float = 0.0,
+    gas_law: str = "isothermal",
+) -> np.ndarray:
+    """A static equilibrium [θ, 0, va11, va12, va21, va22] with the given joint stiffness.
+
+    Both actuators get K_j = K_joint / (2 r²) (the RJC's split, eq. 19); their forces balance
+    the external and gravity moments, F1 − F2 = −(τ_ext + τ_g)/r, and share the co-contraction
+    (F1 + F2)/2 = `mean_force` that pre-loads the cables.
+    """
+    r = params.pulley_radius
+    tau_g = -params.link_mass * params.gravity * params.link_com_distance * np.cos(theta)
+    diff = -(tau_ext + tau_g) / r
+    forces = (mean_force + diff / 2, mean_force - diff / 2)
+    k_act = joint_stiffness / (2 * r**2)
+    S, v0, x0 = params.piston_area, params.hpa_volume, params.mid_stroke
+    positions = (x0 + r * (theta - params.theta_mid), x0 - r * (theta - params.theta_mid))
+    va = []
+    for force, pos in zip(forces, positions, strict=True):
+        v1, v2 = _chamber_volumes(force, k_act, params, gas_law)
+        va += [v0 - v1 - S * (pos - x0), v0 - v2 + S * (pos - x0)]
+    return np.array([theta, 0.0, *va])
+
+
+def stiffness_range(params: JointParameters, limits: Limits) -> tuple[float, float]:
+    """Static joint stiffness range [N m/rad] with both actuators, zero net force, all four gas
+    volumes within [v_min, v_max] (Fig. 6): K_joint = 2 r² n S² · 2 P(v) / v at v_max … v_min."""
+    lim = limits.resolved(params)
+    r, S, C, v0, n = (
+        params.pulley_radius, params.piston_area, params.gas_constant, params.hpa_volume,
+        params.polytropic_exponent,
+    )  # fmt: skip
+
+    def k_joint(v):
+        return 2 * r**2 * 2 * n * S**2 * (C / v0) * (v0 / v) ** n / v
+
+    return k_joint(lim.gas_volume_max), k_joint(lim.gas_volume_min)

@@ -1,0 +1,457 @@
+"""Direct collocation, generic over an `OdeModel` — the one transcription every OCP and the NMPC use.
+
+The horizon [0, T] is cut into N intervals of length h = T/N. On interval k the state is a
+Lagrange polynomial through the boundary state X_k and d collocation states at
+t_k + h τ_j (Legendre or Radau points, degree d ∈ 1..5); the input u_k is constant on it.
+Collocation equations enforce ẋ = f(x, u_k, d, p) at the collocation points; continuity links
+the polynomial's end value to X_{k+1}. Path constraints are imposed at every distinct state
+point of the discretisation: the boundaries X_1..X_N and the interior collocation points
+(for Radau the last collocation point *is* the boundary). Running costs use the collocation
+quadrature. Soft path rows get one non-negative slack per point with an exact (L1) penalty.
+
+Everything numeric — initial state, parameters, weights, references, disturbances, bounds, the
+horizon length — is a call-time argument, so a solver is built once per structure and reused
+(batches, sweeps, receding horizon). Variables and constraints are scaled by the model's and
+the problem's typical magnitudes; the NLP sees numbers of order one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+SCHEMES = ("radau", "legendre")
+
+
+@dataclass(frozen=True)
+class CollocationScheme:
+    """Collocation points and the matrices of the interpolating polynomial."""
+
+    points: Literal["radau", "legendre"] = "radau"
+    degree: int = 3
+
+    def __post_init__(self) -> None:
+        if self.points not in SCHEMES:
+            raise ValueError(f"collocation points must be one of {SCHEMES}, got {self.points!r}")
+        if not 1 <= self.degree <= 5:
+            raise ValueError(f"collocation degree must be 1 to 5, got {self.degree}")
+
+    @property
+    def tau(self) -> np.ndarray:
+        """[0, τ_1, …, τ_d] on the unit interval."""
+        return np.append(0.0, ca.collocation_points(self.degree, self.points))
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, D, B): derivative matrix C[r, j] = ℓ_r'(τ_j), end values D[r] = ℓ_r(1),
+        quadrature weights B[r] = ∫_0^1 ℓ_r (the textbook CasADi construction)."""
+        tau = self.tau
+        d = self.degree
+        C = np.zeros((d + 1, d + 1))
+        D = np.zeros(d + 1)
+        B = np.zeros(d + 1)
+        for r in range(d + 1):
+            poly = np.poly1d([1.0])
+            for s in range(d + 1):
+                if s != r:
+                    poly *= np.poly1d([1.0, -tau[s]]) / (tau[r] - tau[s])
+            D[r] = poly(1.0)
+            dpoly = np.polyder(poly)
+            C[r, :] = [dpoly(tau[j]) for j in range(d + 1)]
+            B[r] = np.polyint(poly)(1.0)
+        return C, D, B
+
+    @property
+    def interior(self) -> list[int]:
+        """Collocation points that are not interval boundaries (Radau's τ_d = 1 is one)."""
+        return list(range(1, self.degree)) if self.points == "radau" else list(range(1, self.degree + 1))
+
+
+@dataclass(frozen=True)
+class OcpStructure:
+    """What the solver is built from: the model and the symbolic shape of cost and constraints.
+
+    Functions take (x, u, d, r, p) — state, input, disturbance, references, parameters — and the
+    running cost also w (weights). Bounds and all numbers come at solve time.
+    """
+
+    model: object  # OdeModel
+    reference_names: tuple[str, ...]
+    weight_names: tuple[str, ...]
+    stage_cost: ca.Function  # (x, u, d, r, p, w) -> 1, integrated over time
+    path: ca.Function  # (x, u, d, r, p) -> ng, imposed at every state point
+    path_names: tuple[str, ...]
+    path_scale: np.ndarray
+    soft_rows: tuple[int, ...] = ()
+    terminal: ca.Function | None = None  # (x, u, d, r, p) -> nT at t = T
+    terminal_names: tuple[str, ...] = ()
+    terminal_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    free_time: bool = False
+
+
+@dataclass
+class OcpData:
+    """Numbers for one solve. Signals are sampled on the grid given by `DirectCollocation.times`."""
+
+    x_init: np.ndarray
+    params: np.ndarray
+    weights: np.ndarray
+    duration: float  # T (the initial guess of T when time is free)
+    disturbance: object  # callable t -> (nd, len(t)) array
+    reference: object  # callable t -> (nr, len(t)) array
+    path_lb: np.ndarray
+    path_ub: np.ndarray
+    input_lb: np.ndarray
+    input_ub: np.ndarray
+    terminal_lb: np.ndarray | None = None
+    terminal_ub: np.ndarray | None = None
+    soft_weight: float = 1e3
+    duration_bounds: tuple[float, float] | None = None  # free time only: cost = T + ∫ L
+
+
+@dataclass
+class CollocationSolution:
+    """A solved (or failed) transcription, in physical units."""
+
+    times: np.ndarray  # boundary times t_0..t_N
+    states: np.ndarray  # nx × (N+1) at the boundaries
+    inputs: np.ndarray  # nu × N, piecewise constant
+    colloc_times: np.ndarray  # N × d
+    colloc_states: np.ndarray  # nx × N × d
+    duration: float
+    success: bool
+    status: str
+    iterations: int
+    wall_time: float
+    objective: float
+    max_slack: float
+    primal: np.ndarray  # raw NLP solution, for warm starts
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+
+class DirectCollocation:
+    """A direct-collocation NLP for an `OcpStructure`, built once, solved many times."""
+
+    def __init__(
+        self,
+        structure: OcpStructure,
+        intervals: int,
+        scheme: CollocationScheme | None = None,
+        solver: str = "ipopt",
+        solver_options: dict | None = None,
+    ) -> None:
+        if intervals < 1:
+            raise ValueError(f"intervals must be ≥ 1, got {intervals}")
+        self.structure = structure
+        self.model = structure.model
+        self.N = intervals
+        self.scheme = scheme or CollocationScheme()
+        self._build(solver, solver_options or {})
+
+    # ----------------------------------------------------------------- layout
+    def _layout(self) -> None:
+        m, s, N, d = self.model, self.structure, self.N, self.scheme.degree
+        self.nx, self.nu, self.nd, self.np = m.nx, m.nu, m.nd, m.np
+        self.nr, self.nw = len(s.reference_names), len(s.weight_names)
+        self.ng = s.path.size1_out(0)
+        self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
+        self.n_int = len(self.scheme.interior)
+        self.n_points = N * (1 + self.n_int)  # path-constraint points: boundaries + interior
+        self.n_soft = len(s.soft_rows)
+        sizes = {
+            "X": self.nx * (N + 1),
+            "XC": self.nx * d * N,
+            "U": self.nu * N,
+            "SL": self.n_soft * self.n_points,
+            "T": 1 if s.free_time else 0,
+        }
+        self._offsets = {}
+        start = 0
+        for key, size in sizes.items():
+            self._offsets[key] = (start, start + size)
+            start += size
+        self.n_var = start
+        psizes = {
+            "x_init": self.nx,
+            "p": self.np,
+            "w": self.nw,
+            "soft": 1,
+            "T": 1,
+            "Db": self.nd * (N + 1),
+            "Dc": self.nd * d * N,
+            "Rb": self.nr * (N + 1),
+            "Rc": self.nr * d * N,
+        }
+        self._poffsets = {}
+        start = 0
+        for key, size in psizes.items():
+            self._poffsets[key] = (start, start + size)
+            start += size
+        self.n_par = start
+
+    def _slice(self, vec, key, offsets=None):
+        a, b = (offsets or self._offsets)[key]
+        return vec[a:b]
+
+    # ------------------------------------------------------------------ build
+    def _stage_function(self) -> ca.Function:
+        """Collocation defects, polynomial end value and quadrature of one interval (SX)."""
+        m, s, d = self.model, self.structure, self.scheme.degree
+        C, D, B = self.scheme.coefficients()
+        xs = np.asarray(m.state_scale, dtype=float)
+        x0 = ca.SX.sym("x0", self.nx)
+        Xc = ca.SX.sym("Xc", self.nx, d)
+        u = ca.SX.sym("u", self.nu)
+        h = ca.SX.sym("h")
+        Dc = ca.SX.sym("Dc", self.nd, d)
+        Rc = ca.SX.sym("Rc", self.nr, d)
+        p = ca.SX.sym("p", self.np)
+        w = ca.SX.sym("w", self.nw)
+        pts = [x0] + [Xc[:, j] for j in range(d)]
+        defects, cost = [], 0
+        x_end = D[0] * x0
+        for j in range(1, d + 1):
+            xp = sum(C[r, j] * pts[r] for r in range(d + 1))
+            f = m.ode(pts[j], u, Dc[:, j - 1], p)
+            defects.append((h * f - xp) / xs)
+            cost += B[j] * h * s.stage_cost(pts[j], u, Dc[:, j - 1], Rc[:, j - 1], p, w)
+            x_end += D[j] * pts[j]
+        return ca.Function(
+            "interval",
+            [x0, Xc, u, h, Dc, Rc, p, w],
+            [ca.vertcat(*defects), x_end, cost],
+            ["x0", "Xc", "u", "h", "Dc", "Rc", "p", "w"],
+            ["defect", "x_end", "cost"],
+        )
+
+    def _build(self, solver: str, options: dict) -> None:
+        self._layout()
+        s, N, d = self.structure, self.N, self.scheme.degree
+        nx, nu, nd, nr = self.nx, self.nu, self.nd, self.nr
+        xs = ca.DM(np.asarray(self.model.state_scale, dtype=float))
+        us = ca.DM(np.asarray(self.model.input_scale, dtype=float))
+        V = ca.MX.sym("V", self.n_var)
+        P = ca.MX.sym("P", self.n_par)
+        X = ca.reshape(self._slice(V, "X"), nx, N + 1) * ca.repmat(xs, 1, N + 1)
+        XC = ca.reshape(self._slice(V, "XC"), nx * d, N) * ca.repmat(xs, d, N)
+        U = ca.reshape(self._slice(V, "U"), nu, N) * ca.repmat(us, 1, N)
+        SL = ca.reshape(self._slice(V, "SL"), self.n_soft, self.n_points)
+        pp = lambda k: self._slice(P, k, self._poffsets)  # noqa: E731
+        x_init, p, w = pp("x_init"), pp("p"), pp("w")
+        T = self._slice(V, "T")[0] if s.free_time else pp("T")[0]
+        h = T / N
+        Db = ca.reshape(pp("Db"), nd, N + 1)
+        Dc = ca.reshape(pp("Dc"), nd * d, N)
+        Rb = ca.reshape(pp("Rb"), nr, N + 1)
+        Rc = ca.reshape(pp("Rc"), nr * d, N)
+
+        stage = self._stage_function().map(N)
+        defect, x_end, cost = stage(
+            X[:, :N], ca.reshape(XC, nx, d * N), U, h, ca.reshape(Dc, nd, d * N),
+            ca.reshape(Rc, nr, d * N), p, w,
+        )  # fmt: skip
+        # map() takes Xc of the single call (nx × d) side by side: nx × (d N)
+        continuity = (x_end - X[:, 1:]) / ca.repmat(xs, 1, N)
+
+        # path constraints at boundaries X_1..X_N (input of the interval that ends there) ...
+        gscale = ca.DM(np.asarray(s.path_scale, dtype=float))
+        path_b = s.path.map(N)(X[:, 1:], U, Db[:, 1:], Rb[:, 1:], p) / ca.repmat(gscale, 1, N)
+        blocks = [path_b]
+        # ... and at interior collocation points
+        if self.n_int:
+            idx = self.scheme.interior
+            XCi = ca.horzcat(*[XC[(j - 1) * nx : j * nx, :] for j in idx])  # nx × (n_int N)
+            Dci = ca.horzcat(*[Dc[(j - 1) * nd : j * nd, :] for j in idx])
+            Rci = ca.horzcat(*[Rc[(j - 1) * nr : j * nr, :] for j in idx])
+            Ui = ca.repmat(U, 1, self.n_int)
+            path_i = s.path.map(N * self.n_int)(XCi, Ui, Dci, Rci, p)
+            blocks.append(path_i / ca.repmat(gscale, 1, N * self.n_int))
+        G = ca.horzcat(*blocks)  # ng × n_points
+
+        g = [X[:, 0] / xs - x_init / xs, ca.vec(defect), ca.vec(continuity), ca.vec(G)]
+        obj = ca.sum2(cost)
+        if self.n_soft:
+            rows = list(s.soft_rows)
+            Gs = G[rows, :]
+            g += [ca.vec(Gs + SL), ca.vec(Gs - SL)]  # Gs + s ≥ lb,  Gs − s ≤ ub
+            obj += pp("soft")[0] * h / (1 + self.n_int) * ca.sum1(ca.sum2(SL))
+        if self.nT:
+            tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
+            gT = s.terminal(X[:, N], U[:, N - 1], Db[:, N], Rb[:, N], p) / tscale
+            g.append(gT)
+        if s.free_time:
+            obj += T
+        self._g_sizes = [int(gi.numel()) for gi in g]
+        nlp = {"x": V, "p": P, "f": obj, "g": ca.vertcat(*g)}
+        opts = self._solver_options(solver, options)
+        self.solver_name = solver
+        self.solver = ca.nlpsol("ocp", solver, nlp, opts)
+        self._trajectory = ca.Function("trajectory", [V, P], [X, U, XC, T])
+
+    @staticmethod
+    def _solver_options(solver: str, options: dict) -> dict:
+        opts = {"expand": True, "print_time": False}
+        if solver == "ipopt":
+            ipopt = {
+                "print_level": 0,
+                "sb": "yes",
+                "tol": 1e-8,
+                "acceptable_tol": 1e-6,
+                "max_iter": 1000,
+                "linear_solver": "mumps",
+                "mu_strategy": "adaptive",
+            }
+            ipopt.update(options.pop("ipopt", {}))
+            opts["ipopt"] = ipopt
+        opts.update(options)
+        return opts
+
+    # ------------------------------------------------------------ numbers in
+    def times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Boundary times (N+1) and collocation times (N × d) for a horizon `duration`."""
+        h = duration / self.N
+        tb = np.linspace(0.0, duration, self.N + 1)
+        tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
+        return tb, tc
+
+    def parameters(self, data: OcpData) -> np.ndarray:
+        """The NLP parameter vector for `data`."""
+        tb, tc = self.times(data.duration)
+        d = self.scheme.degree
+
+        def sample(fun, n, t):
+            if n == 0:
+                return np.zeros(0)
+            vals = np.asarray(fun(t.ravel()), dtype=float).reshape(n, -1)
+            return vals
+
+        Db = sample(data.disturbance, self.nd, tb)
+        Rb = sample(data.reference, self.nr, tb)
+        # collocation samples as (n·d × N) matrices, column k = interval k, block j = point j
+        Dc = sample(data.disturbance, self.nd, tc)  # nd × (N d), interval-major
+        Rc = sample(data.reference, self.nr, tc)
+
+        def colloc(vals, n):
+            if n == 0:
+                return np.zeros(0)
+            arr = vals.reshape(n, self.N, d)  # [row, k, j]
+            return arr.transpose(2, 0, 1).reshape(n * d, self.N).ravel(order="F")
+
+        parts = [
+            np.asarray(data.x_init, dtype=float),
+            np.asarray(data.params, dtype=float),
+            np.asarray(data.weights, dtype=float),
+            [data.soft_weight],
+            [data.duration],
+            Db.ravel(order="F") if self.nd else [],
+            colloc(Dc, self.nd),
+            Rb.ravel(order="F") if self.nr else [],
+            colloc(Rc, self.nr),
+        ]
+        return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
+
+    def bounds(self, data: OcpData) -> dict[str, np.ndarray]:
+        """lbx, ubx, lbg, ubg for `data` (scaled)."""
+        s, N = self.structure, self.N
+        lbx = np.full(self.n_var, -np.inf)
+        ubx = np.full(self.n_var, np.inf)
+        us = np.asarray(self.model.input_scale, dtype=float)
+        a, b = self._offsets["U"]
+        lbx[a:b] = np.tile(np.asarray(data.input_lb) / us, N)
+        ubx[a:b] = np.tile(np.asarray(data.input_ub) / us, N)
+        a, b = self._offsets["SL"]
+        lbx[a:b] = 0.0
+        if s.free_time:
+            a, _ = self._offsets["T"]
+            lo, hi = data.duration_bounds or (1e-3 * data.duration, 1e3 * data.duration)
+            lbx[a], ubx[a] = lo, hi
+        gscale = np.asarray(s.path_scale, dtype=float)
+        plb = np.asarray(data.path_lb, dtype=float) / gscale
+        pub = np.asarray(data.path_ub, dtype=float) / gscale
+        hard_lb, hard_ub = plb.copy(), pub.copy()
+        for row in s.soft_rows:
+            hard_lb[row], hard_ub[row] = -np.inf, np.inf
+        n0 = self.nx + self.nx * self.scheme.degree * N + self.nx * N
+        lbg = [np.zeros(n0), np.tile(hard_lb, self.n_points)]
+        ubg = [np.zeros(n0), np.tile(hard_ub, self.n_points)]
+        if self.n_soft:
+            rows = list(s.soft_rows)
+            lbg += [np.tile(plb[rows], self.n_points), np.full(self.n_soft * self.n_points, -np.inf)]
+            ubg += [np.full(self.n_soft * self.n_points, np.inf), np.tile(pub[rows], self.n_points)]
+        if self.nT:
+            ts = np.asarray(s.terminal_scale, dtype=float)
+            lbg.append(np.asarray(data.terminal_lb, dtype=float) / ts)
+            ubg.append(np.asarray(data.terminal_ub, dtype=float) / ts)
+        return {
+            "lbx": lbx,
+            "ubx": ubx,
+            "lbg": np.concatenate(lbg),
+            "ubg": np.concatenate(ubg),
+        }
+
+    def pack_guess(self, states_b, states_c, inputs, duration: float) -> np.ndarray:
+        """A scaled primal vector from physical boundary states (nx × N+1), collocation states
+        (nx × N × d) and inputs (nu × N)."""
+        xs = np.asarray(self.model.state_scale, dtype=float)
+        us = np.asarray(self.model.input_scale, dtype=float)
+        V = np.zeros(self.n_var)
+        a, b = self._offsets["X"]
+        V[a:b] = (np.asarray(states_b) / xs[:, None]).ravel(order="F")
+        a, b = self._offsets["XC"]
+        xc = np.asarray(states_c) / xs[:, None, None]  # nx × N × d
+        V[a:b] = xc.transpose(0, 2, 1).reshape(self.nx * self.scheme.degree, self.N, order="F").ravel(order="F")
+        a, b = self._offsets["U"]
+        V[a:b] = (np.asarray(inputs) / us[:, None]).ravel(order="F")
+        if self.structure.free_time:
+            V[self._offsets["T"][0]] = duration
+        return V
+
+    # ----------------------------------------------------------------- solve
+    def solve(
+        self,
+        data: OcpData,
+        guess: np.ndarray,
+        lam_x: np.ndarray | None = None,
+        lam_g: np.ndarray | None = None,
+    ) -> CollocationSolution:
+        """Solve for `data` from the primal guess `guess` (and optional multipliers)."""
+        args = dict(x0=guess, p=self.parameters(data), **self.bounds(data))
+        if lam_x is not None:
+            args["lam_x0"] = lam_x
+        if lam_g is not None:
+            args["lam_g0"] = lam_g
+        t0 = time.perf_counter()
+        res = self.solver(**args)
+        wall = time.perf_counter() - t0
+        stats = self.solver.stats()
+        return self._unpack(res, args["p"], stats, wall)
+
+    def _unpack(self, res, p, stats, wall) -> CollocationSolution:
+        V = np.array(res["x"]).ravel()
+        X, U, XC, T = (np.array(a) for a in self._trajectory(V, p))
+        T = float(T.ravel()[0])
+        d = self.scheme.degree
+        xc = XC.reshape(self.nx, d, self.N, order="F").transpose(0, 2, 1)  # nx × N × d
+        tb, tc = self.times(T)
+        sl = self._slice(V, "SL")
+        return CollocationSolution(
+            times=tb,
+            states=X,
+            inputs=U,
+            colloc_times=tc,
+            colloc_states=xc,
+            duration=T,
+            success=bool(stats.get("success", False)),
+            status=str(stats.get("return_status", "unknown")),
+            iterations=int(stats.get("iter_count", -1)),
+            wall_time=wall,
+            objective=float(res["f"]),
+            max_slack=float(np.max(sl)) if sl.size else 0.0,
+            primal=V,
+            lam_x=np.array(res["lam_x"]).ravel(),
+            lam_g=np.array(res["lam_g"]).ravel(),
+        )

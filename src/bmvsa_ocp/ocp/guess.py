@@ -1,0 +1,82 @@
+"""Initial guesses from a forward simulation: the model integrated under a simple flow law.
+
+The law steers each line's oil volume to the static equilibrium of the references at the next
+grid point (dead-beat on the pure integrator vȧ = q, clipped to the valve limit); the joint
+follows the moving spring equilibrium. The states it produces satisfy the dynamics (to the RK4
+accuracy), so IPOPT starts from a physically consistent trajectory instead of zeros.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.models.joint import equilibrium_state, stiffness_range
+
+
+def min_jerk(s) -> np.ndarray:
+    """Minimum-jerk profile 10 s³ − 15 s⁴ + 6 s⁵ on s ∈ [0, 1] (held outside)."""
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+@cache
+def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
+    """One classical RK4 step of `ode` with step length `dt` as an input."""
+    nx, nu, nd, npar = (ode.size1_in(i) for i in range(4))
+    x, u, d, p = (ca.SX.sym(n, k) for n, k in zip("xudp", (nx, nu, nd, npar), strict=True))
+    dt = ca.SX.sym("dt")
+    k1 = ode(x, u, d, p)
+    k2 = ode(x + dt / 2 * k1, u, d, p)
+    k3 = ode(x + dt / 2 * k2, u, d, p)
+    k4 = ode(x + dt * k3, u, d, p)
+    return ca.Function(f"rk4_{model_name}", [x, u, d, p, dt], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
+    """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
+    N, d = dc.N, dc.scheme.degree
+    tb, tc = dc.times(data.duration)
+    h = data.duration / N
+    step = _rk4_step(dc.model.name, dc.model.ode)
+    tau = dc.scheme.tau
+    q_max = np.asarray(data.input_ub, dtype=float)
+    refs_b = ocp.reference(tb)
+    dist_b = ocp.disturbance(tb)
+    lo, hi = _reachable(ocp)
+    preload = ocp.preload_force()
+
+    def target(k: int) -> np.ndarray:
+        stiffness = float(np.clip(refs_b[1, k], lo, hi))
+        eq = equilibrium_state(ocp.params, refs_b[0, k], stiffness, preload, dist_b[0, k], ocp.gas_law)
+        return eq[2:]
+
+    xs_b = np.zeros((dc.nx, N + 1))
+    xs_c = np.zeros((dc.nx, N, d))
+    us = np.zeros((dc.nu, N))
+    x = np.asarray(data.x_init, dtype=float).copy()
+    xs_b[:, 0] = x
+    for k in range(N):
+        q = np.clip((target(k + 1) - x[2:]) / h, -q_max, q_max)
+        us[:, k] = q
+        for j in range(1, d + 1):
+            span = (tau[j] - tau[j - 1]) * h
+            n_sub = max(1, int(np.ceil(span / max_substep)))
+            for _ in range(n_sub):
+                x = np.array(step(x, q, dist_b[:, k], data.params, span / n_sub)).ravel()
+            xs_c[:, k, j - 1] = x
+        if tau[-1] < 1.0:  # Legendre: integrate on to the interval end
+            span = (1.0 - tau[-1]) * h
+            n_sub = max(1, int(np.ceil(span / max_substep)))
+            for _ in range(n_sub):
+                x = np.array(step(x, q, dist_b[:, k], data.params, span / n_sub)).ravel()
+        xs_b[:, k + 1] = x
+    return xs_b, xs_c, us
+
+
+def _reachable(ocp) -> tuple[float, float]:
+    lo, hi = stiffness_range(ocp.params, ocp.limits)
+    margin = 1e-3 * (hi - lo)
+    return lo + margin, hi - margin

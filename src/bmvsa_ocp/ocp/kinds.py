@@ -1,0 +1,91 @@
+"""The problem kinds, as validated option objects (no files here: `spec.py` reads those).
+
+tracking        track θ_ref(t) and K_joint_ref(t) over a fixed horizon, weighted least squares
+point_to_point  rest-to-rest move θ_start → θ_end in a fixed time, holding a stiffness target
+minimum_time    rest-to-rest move and/or stiffness change in the least time (free final time),
+                limited by the valve flow
+
+Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)².
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from bmvsa_ocp.signals import Signal
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class Weights(BaseModel):
+    """Weights of the running cost (all ≥ 0, dimensionless: errors are normalised)."""
+
+    model_config = _STRICT
+    theta: float = Field(0.0, ge=0, description="on (θ − θ_ref)² [1/rad²]")
+    stiffness: float = Field(0.0, ge=0, description="on (K_joint / K_joint_ref − 1)²")
+    flow: float = Field(1e-3, ge=0, description="on Σ (q / 1e-5 m³/s)²")
+
+
+class InitialState(BaseModel):
+    """A static equilibrium to start from; `stiffness` defaults to the problem's first target."""
+
+    model_config = _STRICT
+    theta: float | None = Field(None, description="rad; default: the reference at t = 0")
+    stiffness: float | None = Field(None, gt=0, description="N m/rad")
+    preload_force: float | None = Field(
+        None,
+        ge=0,
+        description="co-contraction (F1 + F2)/2 [N]; default: enough for the largest τ_ext",
+    )
+
+
+class _Kind(BaseModel):
+    model_config = _STRICT
+    tau_ext: Signal = Field(0.0, description="external moment on the link [N m]")
+    initial: InitialState = Field(default_factory=InitialState)
+
+
+class Tracking(_Kind):
+    kind: Literal["tracking"]
+    duration: float = Field(gt=0, description="s")
+    theta_ref: Signal
+    stiffness_ref: Signal
+    weights: Weights = Weights(theta=100.0, stiffness=10.0, flow=1e-3)
+    stiffness_tolerance: float | None = Field(
+        None, gt=0, description="optional soft band |K/K_ref − 1| ≤ tol held at every point"
+    )
+
+
+class PointToPoint(_Kind):
+    kind: Literal["point_to_point"]
+    duration: float = Field(gt=0, description="s")
+    theta_start: float = Field(description="rad")
+    theta_end: float = Field(description="rad")
+    stiffness: Signal = Field(description="K_joint target held along the move [N m/rad]")
+    stiffness_tolerance: float = Field(0.01, gt=0, description="relative band around the target")
+    weights: Weights = Weights()
+
+
+class MinimumTime(_Kind):
+    kind: Literal["minimum_time"]
+    theta_start: float = Field(description="rad")
+    theta_end: float = Field(description="rad")
+    stiffness_start: float = Field(gt=0, description="N m/rad")
+    stiffness_end: float = Field(gt=0, description="N m/rad")
+    duration_guess: float = Field(1.0, gt=0, description="s")
+    duration_max: float = Field(20.0, gt=0, description="s")
+    weights: Weights = Weights(flow=1e-6)
+
+    @model_validator(mode="after")
+    def _constant_moment(self):
+        if not self.tau_ext.is_constant:
+            raise ValueError("minimum_time needs a constant tau_ext (the horizon is free)")
+        if self.duration_guess > self.duration_max:
+            raise ValueError("duration_guess must not exceed duration_max")
+        return self
+
+
+ProblemKind = Annotated[Tracking | PointToPoint | MinimumTime, Field(discriminator="kind")]
+KIND_NAMES = ("tracking", "point_to_point", "minimum_time")

@@ -1,0 +1,257 @@
+"""Problem builders for the joint: structure (what the solver is built from) and data (numbers).
+
+The three kinds of `kinds.py` share one structure shape, so that all of them — and the NMPC —
+run through `DirectCollocation` unchanged:
+
+path rows (every state point)        scale     bounds
+  v11, v12, v21, v22  / v0           1         [v_min, v_max] / v0
+  x1, x2                             0.1 m     [x_min, x_max]
+  T1, T2                             10 N      [T_min, ∞)
+  P11 … P22                          1e6 Pa    (−∞, P_max] (∞ when implied by v_min)
+  K_joint / K_ref − 1   (soft, L1)   1         ±tol where the problem holds stiffness
+terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
+references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from bmvsa_ocp.models.actuator import FLOW_SCALE
+from bmvsa_ocp.models.joint import JointModel, equilibrium_state, stiffness_range
+from bmvsa_ocp.ocp.collocation import (
+    CollocationScheme,
+    CollocationSolution,
+    DirectCollocation,
+    OcpData,
+    OcpStructure,
+)
+from bmvsa_ocp.ocp.guess import forward_guess, min_jerk
+from bmvsa_ocp.ocp.kinds import MinimumTime, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.signals import make_signal
+
+PATH_ROWS = (
+    "v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2", "P11", "P12", "P21", "P22",
+    "stiffness_error",
+)  # fmt: skip
+PATH_SCALE = np.array([1.0] * 4 + [0.1] * 2 + [10.0] * 2 + [1e6] * 4 + [1.0])
+STIFFNESS_ROW = PATH_ROWS.index("stiffness_error")
+TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
+TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
+REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
+WEIGHT_NAMES = ("theta", "stiffness", "flow")
+#: Default exact-penalty weight on soft-constraint slacks (per second of violation).
+SOFT_WEIGHT = 1e4
+
+
+class TranscriptionSettings(BaseModel):
+    """How a problem is transcribed and solved."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    points: Literal["radau", "legendre"] = "radau"
+    degree: int = Field(3, ge=1, le=5)
+    intervals: int = Field(100, ge=2, le=20000)
+    solver: Literal["ipopt"] = "ipopt"
+    max_iter: int = Field(1000, ge=1)
+    tol: float = Field(1e-8, gt=0)
+    print_level: int = Field(0, ge=0, le=12)
+
+    @property
+    def scheme(self) -> CollocationScheme:
+        return CollocationScheme(self.points, self.degree)
+
+
+def joint_structure(model: JointModel, free_time: bool, terminal: bool) -> OcpStructure:
+    """The shared structure of all joint OCPs (see the module docstring)."""
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    d = ca.SX.sym("d", model.nd)
+    r = ca.SX.sym("r", len(REFERENCE_NAMES))
+    p = ca.SX.sym("p", model.np)
+    w = ca.SX.sym("w", len(WEIGHT_NAMES))
+    y = model.outputs(x, u, d, p)
+    out = {name: y[i] for i, name in enumerate(model.output_names)}
+    v0 = p[model.parameter_names.index("hpa_volume")]
+    k_err = out["K_joint"] / r[1] - 1
+    path = [out[n] / v0 for n in ("v11", "v12", "v21", "v22")]
+    path += [out[n] for n in PATH_ROWS[4:12]] + [k_err]
+    cost = w[0] * (x[0] - r[0]) ** 2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
+    args = [x, u, d, r, p]
+    term = ca.vertcat(x[0] - r[0], x[1], out["omega_dot"], k_err)
+    return OcpStructure(
+        model=model,
+        reference_names=REFERENCE_NAMES,
+        weight_names=WEIGHT_NAMES,
+        stage_cost=ca.Function("stage_cost", [*args, w], [cost]),
+        path=ca.Function("path", args, [ca.vertcat(*path)]),
+        path_names=PATH_ROWS,
+        path_scale=PATH_SCALE,
+        soft_rows=(STIFFNESS_ROW,),
+        terminal=ca.Function("terminal", args, [term]) if terminal else None,
+        terminal_names=TERMINAL_ROWS if terminal else (),
+        terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
+        free_time=free_time,
+    )
+
+
+@dataclass
+class JointOcp:
+    """One problem of a kind, with its parameters, limits and transcription settings."""
+
+    kind: ProblemKind
+    params: JointParameters = field(default_factory=JointParameters)
+    limits: Limits = field(default_factory=Limits)
+    transcription: TranscriptionSettings = field(default_factory=TranscriptionSettings)
+    gas_law: str = "isothermal"
+
+    def __post_init__(self) -> None:
+        self.limits = self.limits.resolved(self.params)
+
+    # --------------------------------------------------------------- structure
+    @property
+    def free_time(self) -> bool:
+        return isinstance(self.kind, MinimumTime)
+
+    @property
+    def has_terminal(self) -> bool:
+        return not isinstance(self.kind, Tracking)
+
+    def structure_key(self) -> tuple:
+        """Problems with equal keys share one built solver."""
+        t = self.transcription
+        return (self.gas_law, self.free_time, self.has_terminal, t.points, t.degree,
+                t.intervals, t.solver, t.max_iter, t.tol, t.print_level)  # fmt: skip
+
+    def build(self) -> DirectCollocation:
+        t = self.transcription
+        structure = joint_structure(JointModel(self.gas_law), self.free_time, self.has_terminal)
+        opts = {"ipopt": {"max_iter": t.max_iter, "tol": t.tol, "print_level": t.print_level}}
+        return DirectCollocation(structure, t.intervals, t.scheme, t.solver, opts)
+
+    # ---------------------------------------------------------------- signals
+    @property
+    def duration(self) -> float:
+        return self.kind.duration_guess if self.free_time else self.kind.duration
+
+    def theta_reference(self, t: np.ndarray) -> np.ndarray:
+        k = self.kind
+        if isinstance(k, Tracking):
+            return k.theta_ref(t)
+        if isinstance(k, PointToPoint):
+            return k.theta_start + (k.theta_end - k.theta_start) * min_jerk(t / k.duration)
+        return np.full_like(np.asarray(t, dtype=float), k.theta_end)
+
+    def stiffness_reference(self, t: np.ndarray) -> np.ndarray:
+        k = self.kind
+        if isinstance(k, Tracking):
+            return k.stiffness_ref(t)
+        if isinstance(k, PointToPoint):
+            return k.stiffness(t)
+        return np.full_like(np.asarray(t, dtype=float), k.stiffness_end)
+
+    def reference(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return np.vstack([self.theta_reference(t), self.stiffness_reference(t)])
+
+    def disturbance(self, t) -> np.ndarray:
+        return np.atleast_2d(self.kind.tau_ext(np.asarray(t, dtype=float)))
+
+    # ----------------------------------------------------------- initial state
+    def preload_force(self) -> float:
+        """Co-contraction (F1 + F2)/2 that keeps both cables at T_min plus 1 N under the
+        largest external moment of the horizon (DESIGN.md §1: 4.24 N for 0.5 N m)."""
+        if self.kind.initial.preload_force is not None:
+            return self.kind.initial.preload_force
+        t = np.linspace(0, self.duration, 2001)
+        tau_max = float(np.max(np.abs(self.disturbance(t))))
+        if tau_max == 0:
+            return 0.0
+        need = tau_max / (2 * self.params.pulley_radius) - self.params.cable_pretension
+        return max(0.0, need + self.limits.tension_min + 1.0)
+
+    def initial_theta(self) -> float:
+        k = self.kind
+        if k.initial.theta is not None:
+            return k.initial.theta
+        return float(k.theta_ref(0.0)) if isinstance(k, Tracking) else k.theta_start
+
+    def initial_stiffness(self) -> float:
+        """The initial state's stiffness: given, or the first target clamped into the static
+        reachable range (a target outside it is then missed, and reported, not refused)."""
+        k = self.kind
+        if k.initial.stiffness is not None:
+            return k.initial.stiffness
+        target = k.stiffness_start if self.free_time else float(self.stiffness_reference(0.0))
+        lo, hi = stiffness_range(self.params, self.limits)
+        margin = 1e-4 * (hi - lo)
+        return float(np.clip(target, lo + margin, hi - margin))
+
+    def initial_state(self) -> np.ndarray:
+        return equilibrium_state(
+            self.params,
+            self.initial_theta(),
+            self.initial_stiffness(),
+            mean_force=self.preload_force(),
+            tau_ext=float(self.disturbance(0.0)[0, 0]),
+            gas_law=self.gas_law,
+        )
+
+    # ------------------------------------------------------------------- data
+    def stiffness_tolerance(self) -> float | None:
+        k = self.kind
+        return None if isinstance(k, MinimumTime) else k.stiffness_tolerance
+
+    def data(self) -> OcpData:
+        lim, v0 = self.limits, self.params.hpa_volume
+        tol = self.stiffness_tolerance()
+        band = (-tol, tol) if tol is not None else (-np.inf, np.inf)
+        lb = [lim.gas_volume_min / v0] * 4 + [lim.stroke_min] * 2 + [lim.tension_min] * 2
+        ub = [lim.gas_volume_max / v0] * 4 + [lim.stroke_max] * 2 + [np.inf] * 2
+        implied = Limits(gas_volume_min=lim.gas_volume_min).resolved(self.params).pressure_max
+        p_max = np.inf if lim.pressure_max >= implied * (1 - 1e-12) else lim.pressure_max
+        lb += [-np.inf] * 4 + [band[0]]
+        ub += [p_max] * 4 + [band[1]]
+        term_lb = term_ub = None
+        if self.has_terminal:
+            k_free = np.inf if isinstance(self.kind, PointToPoint) else 0.0
+            term_lb = np.array([0.0, 0.0, 0.0, -k_free])
+            term_ub = np.array([0.0, 0.0, 0.0, k_free])
+        w = self.kind.weights
+        q = lim.flow_max
+        return OcpData(
+            x_init=self.initial_state(),
+            params=self.params.vector(),
+            weights=np.array([w.theta, w.stiffness, w.flow]),
+            duration=self.duration,
+            disturbance=self.disturbance,
+            reference=self.reference,
+            path_lb=np.array(lb),
+            path_ub=np.array(ub),
+            input_lb=np.full(4, -q),
+            input_ub=np.full(4, q),
+            terminal_lb=term_lb,
+            terminal_ub=term_ub,
+            soft_weight=SOFT_WEIGHT,
+            duration_bounds=(1e-3, self.kind.duration_max) if self.free_time else None,
+        )
+
+    def guess(self, dc: DirectCollocation, data: OcpData) -> np.ndarray:
+        """A primal guess from a forward simulation of the model under a simple flow law that
+        follows the references' static equilibria (feasible dynamics by construction)."""
+        states_b, states_c, inputs = forward_guess(self, dc, data)
+        return dc.pack_guess(states_b, states_c, inputs, data.duration)
+
+    def solve(self, dc: DirectCollocation, warm: CollocationSolution | None = None):
+        """Solve on the built transcription `dc`, warm-started from `warm` if given."""
+        data = self.data()
+        if warm is not None and warm.primal.size == dc.n_var:
+            sol = dc.solve(data, warm.primal)
+        else:
+            sol = dc.solve(data, self.guess(dc, data))
+        return sol, data
