@@ -167,7 +167,7 @@ class DirectCollocation:
             "XC": self.nx * d * N,
             "U": self.nu * N,
             "SL": self.n_soft * self.n_points,
-            "T": 1 if s.free_time else 0,
+            "T": N if s.free_time else 0,  # one horizon copy per interval, chained: sparse KKT
         }
         self._offsets = {}
         start = 0
@@ -242,8 +242,12 @@ class DirectCollocation:
         SL = ca.reshape(self._slice(V, "SL"), self.n_soft, self.n_points)
         pp = lambda k: self._slice(P, k, self._poffsets)  # noqa: E731
         x_init, p, w = pp("x_init"), pp("p"), pp("w")
-        T = self._slice(V, "T")[0] if s.free_time else pp("T")[0]
-        h = T / N
+        if s.free_time:
+            TT = self._slice(V, "T")
+            T, h = TT[0], TT.T / N  # h: 1 × N, equal by the chain constraints below
+        else:
+            T = pp("T")[0]
+            h = T / N
         Db = ca.reshape(pp("Db"), nd, N + 1)
         Dc = ca.reshape(pp("Dc"), nd * d, N)
         Rb = ca.reshape(pp("Rb"), nr, N + 1)
@@ -278,13 +282,15 @@ class DirectCollocation:
             rows = list(s.soft_rows)
             Gs = G[rows, :]
             g += [ca.vec(Gs + SL), ca.vec(Gs - SL)]  # Gs + s ≥ lb,  Gs − s ≤ ub
-            obj += pp("soft")[0] * h / (1 + self.n_int) * ca.sum1(ca.sum2(SL))
+            hp = ca.repmat(h if s.free_time else ca.repmat(h, 1, N), self.n_soft, 1 + self.n_int)
+            obj += pp("soft")[0] / (1 + self.n_int) * ca.sum1(ca.sum2(SL * hp))
         if self.nT:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
             gT = s.terminal(X[:, N], U[:, N - 1], Db[:, N], Rb[:, N], p) / tscale
             g.append(gT)
         if s.free_time:
             obj += T
+            g.append(TT[:-1] - TT[1:])
         self._g_sizes = [int(gi.numel()) for gi in g]
         nlp = {"x": V, "p": P, "f": obj, "g": ca.vertcat(*g)}
         opts = self._solver_options(solver, options)
@@ -304,6 +310,9 @@ class DirectCollocation:
                 "max_iter": 1000,
                 "linear_solver": "mumps",
                 "mu_strategy": "adaptive",
+                # QAMD ordering: ~2x faster factorisations than MUMPS' default on these KKT
+                # systems (benchmarks/ocp_scaling.py measures both)
+                "mumps_pivot_order": 6,
             }
             ipopt.update(options.pop("ipopt", {}))
             opts["ipopt"] = ipopt
@@ -318,9 +327,18 @@ class DirectCollocation:
         tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
         return tb, tc
 
+    def sample_times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where signals are sampled: boundaries exactly (right limits, for path constraints
+        there), collocation points of interval k strictly inside it — Radau's τ_d = 1 takes the
+        left limit, so that a step at t_{k+1} acts from interval k+1 on, as it does physically."""
+        tb, tc = self.times(duration)
+        h = duration / self.N
+        tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
+        return tb, tb[:-1, None] + h * tau[None, :]
+
     def parameters(self, data: OcpData) -> np.ndarray:
         """The NLP parameter vector for `data`."""
-        tb, tc = self.times(data.duration)
+        tb, tc = self.sample_times(data.duration)
         d = self.scheme.degree
 
         def sample(fun, n, t):
@@ -366,9 +384,9 @@ class DirectCollocation:
         a, b = self._offsets["SL"]
         lbx[a:b] = 0.0
         if s.free_time:
-            a, _ = self._offsets["T"]
+            a, b = self._offsets["T"]
             lo, hi = data.duration_bounds or (1e-3 * data.duration, 1e3 * data.duration)
-            lbx[a], ubx[a] = lo, hi
+            lbx[a:b], ubx[a:b] = lo, hi
         gscale = np.asarray(s.path_scale, dtype=float)
         plb = np.asarray(data.path_lb, dtype=float) / gscale
         pub = np.asarray(data.path_ub, dtype=float) / gscale
@@ -386,6 +404,9 @@ class DirectCollocation:
             ts = np.asarray(s.terminal_scale, dtype=float)
             lbg.append(np.asarray(data.terminal_lb, dtype=float) / ts)
             ubg.append(np.asarray(data.terminal_ub, dtype=float) / ts)
+        if s.free_time:
+            lbg.append(np.zeros(N - 1))
+            ubg.append(np.zeros(N - 1))
         return {
             "lbx": lbx,
             "ubx": ubx,
@@ -407,7 +428,8 @@ class DirectCollocation:
         a, b = self._offsets["U"]
         V[a:b] = (np.asarray(inputs) / us[:, None]).ravel(order="F")
         if self.structure.free_time:
-            V[self._offsets["T"][0]] = duration
+            a, b = self._offsets["T"]
+            V[a:b] = duration
         return V
 
     # ----------------------------------------------------------------- solve

@@ -56,7 +56,10 @@ class TranscriptionSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     points: Literal["radau", "legendre"] = "radau"
     degree: int = Field(3, ge=1, le=5)
-    intervals: int = Field(100, ge=2, le=20000)
+    intervals: int = Field(100, ge=2, le=20000, description="N (ignored when `step` is set)")
+    step: float | None = Field(
+        None, gt=0, description="longest interval [s]: N = ceil(duration / step), fixed time only"
+    )
     solver: Literal["ipopt"] = "ipopt"
     max_iter: int = Field(1000, ge=1)
     tol: float = Field(1e-8, gt=0)
@@ -65,6 +68,12 @@ class TranscriptionSettings(BaseModel):
     @property
     def scheme(self) -> CollocationScheme:
         return CollocationScheme(self.points, self.degree)
+
+    def interval_count(self, duration: float, free_time: bool) -> int:
+        """N: `intervals`, or enough intervals of at most `step` seconds."""
+        if self.step is None or free_time:
+            return self.intervals
+        return max(2, int(np.ceil(duration / self.step - 1e-9)))
 
 
 def joint_structure(model: JointModel, free_time: bool, terminal: bool) -> OcpStructure:
@@ -126,13 +135,17 @@ class JointOcp:
         """Problems with equal keys share one built solver."""
         t = self.transcription
         return (self.gas_law, self.free_time, self.has_terminal, t.points, t.degree,
-                t.intervals, t.solver, t.max_iter, t.tol, t.print_level)  # fmt: skip
+                self.intervals, t.solver, t.max_iter, t.tol, t.print_level)  # fmt: skip
+
+    @property
+    def intervals(self) -> int:
+        return self.transcription.interval_count(self.duration, self.free_time)
 
     def build(self) -> DirectCollocation:
         t = self.transcription
         structure = joint_structure(JointModel(self.gas_law), self.free_time, self.has_terminal)
         opts = {"ipopt": {"max_iter": t.max_iter, "tol": t.tol, "print_level": t.print_level}}
-        return DirectCollocation(structure, t.intervals, t.scheme, t.solver, opts)
+        return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
 
     # ---------------------------------------------------------------- signals
     @property

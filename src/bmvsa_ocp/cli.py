@@ -1,0 +1,111 @@
+"""`bmvsa-ocp`: the command line. It only wires the library together.
+
+    bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
+    bmvsa-ocp validate FILE                                  check a problem file, solve nothing
+
+Exit codes: 0 every case is a valid reference; 1 at least one case failed, violated a limit
+or could not be verified (all cases are still written, marked); 2 bad input (nothing written);
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from bmvsa_ocp import __version__
+
+EXIT_OK, EXIT_FAILED_CASES, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="bmvsa-ocp",
+        description="Optimal control of a cable-driven joint with two biphasic-media VSAs.",
+    )
+    parser.add_argument("--version", action="version", version=f"bmvsa-ocp {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    solve = sub.add_parser("solve", help="solve every case of a problem file, write tables")
+    solve.add_argument("file", type=Path, help="problem file (YAML)")
+    solve.add_argument("--out", type=Path, default=None,
+                       help="output directory (default: results/<problem name>/)")  # fmt: skip
+    solve.add_argument("--no-plots", action="store_true", help="write tables only")
+    solve.add_argument("--cold", action="store_true",
+                       help="no warm starts between neighbouring cases")  # fmt: skip
+    solve.add_argument("--quiet", action="store_true", help="no summary table on the terminal")
+    validate = sub.add_parser("validate", help="check a problem file without solving")
+    validate.add_argument("file", type=Path)
+    return parser
+
+
+def _summary_table(report) -> Table:
+    table = Table(title=f"{len(report.rows)} cases, {report.wall_time:.1f} s")
+    for col in ("case", "status", "K miss [%]", "gas margin/v0", "peak |q|/q_max", "T_min [N]",
+                "active limits", "solve [s]"):  # fmt: skip
+        table.add_column(col)
+    for row in report.rows:
+        style = None if row["valid"] else "red"
+        table.add_row(
+            row["case"], row["status"], f"{100 * row['stiffness_max_rel_error']:.3g}",
+            f"{row['gas_volume_margin_rel']:.3g}",
+            f"{row['flow_peak_ratio']:.2f}", f"{row['tension_min']:.2f}",
+            ",".join(row["active_limits"]) or "-", f"{row['solve_time']:.2f}", style=style,
+        )  # fmt: skip
+    return table
+
+
+def _load(file: Path, err: Console):
+    from bmvsa_ocp.spec import SpecError, load
+
+    try:
+        return load(file)
+    except SpecError as exc:
+        err.print(f"[bold red]error:[/] {exc}", highlight=False, markup=True, soft_wrap=True)
+        return None
+
+
+def _cmd_solve(args, out: Console, err: Console) -> int:
+    from bmvsa_ocp.runner import run_batch
+
+    batch = _load(args.file, err)
+    if batch is None:
+        return EXIT_BAD_INPUT
+    out_dir = args.out or Path("results") / batch.name
+    plots = batch.spec.output.plots and not args.no_plots
+    report = run_batch(batch, out_dir, plots=plots, console=err, warm_start=not args.cold)
+    if not args.quiet:
+        out.print(_summary_table(report))
+    out.print(f"wrote {len(report.rows)} case(s) and summary.csv to {out_dir}")
+    if report.failures:
+        err.print(f"[bold red]{len(report.failures)} case(s) are not valid references:[/] "
+                  + ", ".join(report.failures))  # fmt: skip
+        return EXIT_FAILED_CASES
+    return EXIT_OK
+
+
+def _cmd_validate(args, out: Console, err: Console) -> int:
+    batch = _load(args.file, err)
+    if batch is None:
+        return EXIT_BAD_INPUT
+    out.print(f"{args.file}: valid, {len(batch.cases)} case(s) of kind {batch.spec.problem.kind}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `bmvsa-ocp` console script."""
+    args = _parser().parse_args(argv)
+    out, err = Console(width=None if sys.stdout.isatty() else 150), Console(stderr=True)
+    commands = {"solve": _cmd_solve, "validate": _cmd_validate}
+    try:
+        return commands[args.command](args, out, err)
+    except KeyboardInterrupt:
+        err.print("interrupted; completed cases are written, the summary is not")
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

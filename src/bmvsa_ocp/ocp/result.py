@@ -1,0 +1,164 @@
+"""From a collocation solution to a reference table, its figures of merit and its verdict.
+
+A case's status is one of
+  optimal          solved, every limit holds, the re-simulation agrees, targets met
+  target_missed    solved, valid and verified, but the stiffness target is not held within its
+                   tolerance (the table is the best the joint can do; the miss is reported)
+  solver_failed    the NLP solver did not converge
+  limits_violated  solved, but a row leaves a limit beyond tolerance
+  unverified       solved, but the independent re-simulation disagrees beyond tolerance
+Only the first two are valid references.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bmvsa_ocp.models.joint import TABLE_OUTPUTS
+from bmvsa_ocp.ocp.collocation import CollocationSolution, OcpData
+from bmvsa_ocp.ocp.problems import JointOcp
+from bmvsa_ocp.verify import (
+    GAS_COLUMNS,
+    INPUT_COLUMNS,
+    STATE_COLUMNS,
+    Tolerances,
+    limit_violations,
+    limits_hold,
+    resimulation_errors,
+    resimulation_ok,
+)
+
+VALID_STATUSES = ("optimal", "target_missed")
+
+#: Units of every table column (DESIGN.md §2), written into metadata.json.
+COLUMN_UNITS = {
+    "t": "s", "theta": "rad", "omega": "rad/s",
+    **{c: "m^3" for c in ("va11", "va12", "va21", "va22", *GAS_COLUMNS)},
+    **{c: "m^3/s" for c in INPUT_COLUMNS},
+    "x1": "m", "x2": "m", "xd1": "m/s", "xd2": "m/s",
+    **{c: "Pa" for c in ("P11", "P12", "P21", "P22")},
+    "F1": "N", "F2": "N", "T1": "N", "T2": "N", "tau": "N m", "tau_ext": "N m",
+    "K1": "N/m", "K2": "N/m", "K_joint": "N m/rad", "theta_ref": "rad", "K_joint_ref": "N m/rad",
+}  # fmt: skip
+
+
+def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str, np.ndarray]:
+    """Columns of DESIGN.md §2 at the boundary times; the last row repeats the last input."""
+    t = sol.times
+    U = np.hstack([sol.inputs, sol.inputs[:, -1:]])
+    D = ocp.disturbance(t)
+    y = model.evaluate_outputs(sol.states, U, D, ocp.params.vector())
+    table = {"t": t}
+    table.update({n: sol.states[i] for i, n in enumerate(STATE_COLUMNS)})
+    table.update({n: U[i] for i, n in enumerate(INPUT_COLUMNS)})
+    table.update({n: y[n] for n in TABLE_OUTPUTS})
+    ref = ocp.reference(t)
+    table["theta_ref"], table["K_joint_ref"] = ref[0], ref[1]
+    return table
+
+
+def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> dict[str, float]:
+    """Tracking errors, margins to every limit, effort: one summary row."""
+    lim, v0 = ocp.limits, ocp.params.hpa_volume
+    v = np.vstack([table[c] for c in GAS_COLUMNS])
+    x = np.vstack([table["x1"], table["x2"]])
+    q = np.vstack([table[c] for c in INPUT_COLUMNS])
+    k_err = table["K_joint"] / table["K_joint_ref"] - 1
+    th_err = table["theta"] - table["theta_ref"]
+    h = np.diff(table["t"])
+    return {
+        "duration": float(sol.duration),
+        "theta_final_error": float(abs(th_err[-1])),
+        "theta_rms_error": float(np.sqrt(np.mean(th_err**2))),
+        "theta_max_error": float(np.max(np.abs(th_err))),
+        "stiffness_target_start": float(table["K_joint_ref"][0]),
+        "stiffness_target_end": float(table["K_joint_ref"][-1]),
+        "stiffness_rms_rel_error": float(np.sqrt(np.mean(k_err**2))),
+        "stiffness_max_rel_error": float(np.max(np.abs(k_err))),
+        "stiffness_min": float(table["K_joint"].min()),
+        "stiffness_max": float(table["K_joint"].max()),
+        "gas_volume_margin_min": float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max())),
+        "gas_volume_margin_rel": float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()) / v0),
+        "stroke_margin_min": float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max())),
+        "tension_min": float(min(table["T1"].min(), table["T2"].min())),
+        "pressure_peak": float(max(table[c].max() for c in ("P11", "P12", "P21", "P22"))),
+        "flow_peak_ratio": float(np.abs(q).max() / lim.flow_max),
+        "oil_moved": float(np.sum(np.abs(q[:, :-1]) * h)),
+        "objective": sol.objective,
+        "iterations": sol.iterations,
+        "solve_time": sol.wall_time,
+    }  # fmt: skip
+
+
+def active_limits(ocp: JointOcp, table: dict, rel: float = 1e-4) -> list[str]:
+    """Limits that bind somewhere (margin below `rel` of the limit's scale)."""
+    lim, v0 = ocp.limits, ocp.params.hpa_volume
+    v = np.vstack([table[c] for c in GAS_COLUMNS])
+    x = np.vstack([table["x1"], table["x2"]])
+    q = np.abs(np.vstack([table[c] for c in INPUT_COLUMNS]))
+    T = np.minimum(table["T1"], table["T2"])
+    checks = {
+        "gas_volume_min": v.min() - lim.gas_volume_min < rel * v0,
+        "gas_volume_max": lim.gas_volume_max - v.max() < rel * v0,
+        "stroke": min(x.min() - lim.stroke_min, lim.stroke_max - x.max()) < rel * 0.1,
+        "flow_max": lim.flow_max - q.max() < rel * lim.flow_max,
+        "tension_min": T.min() - lim.tension_min < rel * 10,
+    }
+    return [k for k, hit in checks.items() if hit]
+
+
+@dataclass
+class OcpResult:
+    """A solved case: its table, figures, checks and verdict."""
+
+    name: str
+    ocp: JointOcp
+    solution: CollocationSolution
+    data: OcpData
+    table: dict[str, np.ndarray]
+    metrics: dict[str, float]
+    violations: dict[str, float]
+    resim_errors: dict[str, float]
+    active: list[str]
+    status: str
+    reason: str
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    warm_started: bool = False
+
+    @property
+    def valid(self) -> bool:
+        return self.status in VALID_STATUSES
+
+
+def evaluate(name: str, ocp: JointOcp, model, sol: CollocationSolution, data: OcpData,
+             tol: Tolerances | None = None, warm_started: bool = False) -> OcpResult:  # fmt: skip
+    """Table, metrics, limit check, re-simulation and the case's status."""
+    tol = tol or Tolerances()
+    table = trajectory_table(ocp, model, sol)
+    metrics = figures_of_merit(ocp, table, sol)
+    violations = limit_violations(table, ocp.limits, ocp.params)
+    resim = resimulation_errors(model, table, ocp.params, ocp.kind.tau_ext)
+    status, reason = _verdict(ocp, sol, metrics, violations, resim, tol)
+    return OcpResult(
+        name, ocp, sol, data, table, metrics, violations, resim, active_limits(ocp, table),
+        status, reason, tol, warm_started,
+    )  # fmt: skip
+
+
+def _verdict(ocp, sol, metrics, violations, resim, tol) -> tuple[str, str]:
+    if not sol.success:
+        return "solver_failed", f"solver status {sol.status} after {sol.iterations} iterations"
+    if not limits_hold(violations, ocp.limits, ocp.params, tol):
+        worst = {k: v for k, v in violations.items() if v > 0}
+        return "limits_violated", f"limits exceeded: {worst}"
+    if not resimulation_ok(resim, ocp.params, tol):
+        return "unverified", f"re-simulation disagrees: {resim}"
+    band = ocp.stiffness_tolerance()
+    if band is not None and metrics["stiffness_max_rel_error"] > band * (1 + 1e-3) + 1e-6:
+        miss = metrics["stiffness_max_rel_error"]
+        return "target_missed", (
+            f"stiffness held within {100 * miss:.3g} % of its target, tolerance {100 * band:.3g} %"
+        )
+    return "optimal", ""

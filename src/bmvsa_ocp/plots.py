@@ -1,0 +1,110 @@
+"""Figures of a reference table and of a batch summary (matplotlib, Agg, small PNGs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bmvsa_ocp.params import Limits  # noqa: E402
+
+_LIMIT = {"color": "0.3", "linestyle": "--", "linewidth": 0.9}
+
+
+def _steps(ax, t, values, **kw):
+    ax.step(t, values, where="post", **kw)
+
+
+def plot_case(table: dict, limits: Limits, path: Path, title: str = "") -> None:
+    """Six panels: θ, K_joint (with references), pressures, gas volumes and flows against their
+    limits, cable tensions."""
+    t = table["t"]
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8.5), sharex=True)
+    ax = axes[0, 0]
+    ax.plot(t, table["theta"], label="θ")
+    ax.plot(t, table["theta_ref"], "--", label="θ_ref")
+    ax.set_ylabel("joint angle [rad]")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[0, 1]
+    ax.plot(t, table["K_joint"], label="K_joint")
+    ax.plot(t, table["K_joint_ref"], "--", label="K_joint_ref")
+    ax.set_ylabel("joint stiffness [N m/rad]")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[1, 0]
+    for c in ("P11", "P12", "P21", "P22"):
+        ax.plot(t, table[c] / 1e6, label=c)
+    if limits.pressure_max is not None:
+        ax.axhline(limits.pressure_max / 1e6, **_LIMIT, label="P_max")
+    ax.set_ylabel("gas pressure [MPa]")
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    ax = axes[1, 1]
+    for c in ("v11", "v12", "v21", "v22"):
+        ax.plot(t, table[c] * 1e6, label=c)
+    for v in (limits.gas_volume_min, limits.gas_volume_max):
+        ax.axhline(v * 1e6, **_LIMIT)
+    ax.set_ylabel("gas volume [cm³]")
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    ax = axes[2, 0]
+    for c in ("q11", "q12", "q21", "q22"):
+        _steps(ax, t, table[c] * 6e4, label=c)
+    for q in (-limits.flow_max, limits.flow_max):
+        ax.axhline(q * 6e4, **_LIMIT)
+    ax.set_ylabel("valve flow [L/min]")
+    ax.set_xlabel("t [s]")
+    ax.legend(loc="best", fontsize=8, ncol=2)
+    ax = axes[2, 1]
+    ax.plot(t, table["T1"], label="T1")
+    ax.plot(t, table["T2"], label="T2")
+    ax.axhline(limits.tension_min, **_LIMIT, label="T_min")
+    ax.set_ylabel("cable tension [N]")
+    ax.set_xlabel("t [s]")
+    ax.legend(loc="best", fontsize=8)
+    for a in axes.flat:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def plot_sweep_summary(rows: list[dict], x_key: str, group_key: str | None, path: Path,
+                       title: str = "") -> None:  # fmt: skip
+    """Stiffness miss, gas-volume margin, peak flow and minimum tension over a swept field,
+    one line per value of a second swept field; failed cases are marked with a cross."""
+    panels = [
+        ("stiffness_max_rel_error", "max |K/K_ref − 1|", True),
+        ("gas_volume_margin_rel", "min gas-volume margin / v0", False),
+        ("flow_peak_ratio", "peak |q| / q_max", False),
+        ("tension_min", "min cable tension [N]", False),
+    ]
+    groups = sorted({r.get(group_key) for r in rows}, key=str) if group_key else [None]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for ax, (key, label, log) in zip(axes.flat, panels, strict=True):
+        for g in groups:
+            sel = [r for r in rows if group_key is None or r.get(group_key) == g]
+            sel = sorted(sel, key=lambda r: r[x_key])
+            x = np.array([r[x_key] for r in sel], dtype=float)
+            y = np.array([r.get(key, np.nan) for r in sel], dtype=float)
+            if log:
+                y = np.maximum(y, 1e-7)
+            lab = f"{group_key} = {g}" if group_key else None
+            ax.plot(x, y, "o-", ms=4, label=lab)
+            bad = np.array([not r["valid"] for r in sel])
+            if bad.any():
+                ax.plot(x[bad], y[bad], "kx", ms=9, mew=2)
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel(x_key)
+    if group_key:
+        axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

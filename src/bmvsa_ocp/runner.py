@@ -1,0 +1,199 @@
+"""Solve every case of a loaded problem file and write its reference tables.
+
+Cases with the same structure share one built solver; each is warm-started from the previous
+case of that structure (its neighbour in the batch) and, should the warm start fail, solved
+again from the forward-simulation guess. Every case is written — valid or not, marked so — and
+the summary comes last.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from bmvsa_ocp import __version__
+from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
+from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
+from bmvsa_ocp.spec import Batch, Case
+
+SUMMARY_METRICS = (
+    "duration", "theta_final_error", "theta_rms_error", "stiffness_target_start",
+    "stiffness_target_end", "stiffness_max_rel_error", "stiffness_rms_rel_error",
+    "stiffness_min", "stiffness_max", "gas_volume_margin_min", "gas_volume_margin_rel",
+    "stroke_margin_min", "tension_min", "pressure_peak", "flow_peak_ratio", "oil_moved",
+    "objective", "iterations", "solve_time",
+)  # fmt: skip
+
+
+@dataclass
+class BatchReport:
+    """What a batch run produced."""
+
+    out_dir: Path
+    results: list[OcpResult]
+    rows: list[dict]
+    wall_time: float
+    build_time: float = 0.0
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def all_valid(self) -> bool:
+        return not self.failures
+
+
+class Solver:
+    """Built transcriptions by structure, and the last solution of each (for warm starts)."""
+
+    def __init__(self) -> None:
+        self._built: dict = {}
+        self._last: dict = {}
+        self._models: dict = {}
+        self.build_time = 0.0
+
+    def transcription(self, case: Case):
+        key = case.ocp.structure_key()
+        if key not in self._built:
+            t0 = time.perf_counter()
+            self._built[key] = case.ocp.build()
+            self.build_time += time.perf_counter() - t0
+        return key, self._built[key]
+
+    def model(self, gas_law: str) -> JointModel:
+        if gas_law not in self._models:
+            self._models[gas_law] = JointModel(gas_law)
+        return self._models[gas_law]
+
+    def solve(self, case: Case, warm_start: bool = True) -> OcpResult:
+        key, dc = self.transcription(case)
+        warm = self._last.get(key) if warm_start else None
+        sol, data = case.ocp.solve(dc, warm)
+        used_warm = warm is not None
+        if used_warm and not sol.success:  # a bad neighbour: start again from the guess
+            sol, data = case.ocp.solve(dc, None)
+            used_warm = False
+        if sol.success:
+            self._last[key] = sol
+        model = self.model(case.ocp.gas_law)
+        return evaluate(case.name, case.ocp, model, sol, data, warm_started=used_warm)
+
+
+def summary_row(result: OcpResult, case: Case) -> dict:
+    row = {"case": result.name, "status": result.status, "valid": result.valid}
+    row.update(case.overrides)
+    row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
+    row["active_limits"] = result.active
+    row.update({f"violation_{k}": v for k, v in result.violations.items()})
+    row.update(result.resim_errors)
+    row["warm_started"] = result.warm_started
+    row["reason"] = result.reason
+    return row
+
+
+def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
+    """Everything needed to trust and reproduce one table (DESIGN.md §2)."""
+    sol, ocp = result.solution, result.ocp
+    return {
+        "case": result.name,
+        "problem": batch.name,
+        "source": str(batch.source),
+        "package": {"name": "bmvsa-ocp", "version": __version__},
+        "status": result.status,
+        "valid": result.valid,
+        "feasible": result.status not in ("solver_failed", "limits_violated"),
+        "reason": result.reason,
+        "overrides": case.overrides,
+        "problem_resolved": case.spec.model_dump(mode="json", exclude={"batch"}),
+        "parameters": ocp.params.as_dict(),
+        "gas_law": ocp.gas_law,
+        "limits": ocp.limits.as_dict(),
+        "initial_state": dict(zip(("theta", "omega", "va11", "va12", "va21", "va22"),
+                                  result.data.x_init.tolist(), strict=True)),  # fmt: skip
+        "preload_force": ocp.preload_force(),
+        "transcription": {
+            **ocp.transcription.model_dump(),
+            "controls": "piecewise constant; row k holds the flow on [t_k, t_k+1), last row repeats",
+        },
+        "solver": {
+            "name": ocp.transcription.solver,
+            "status": sol.status,
+            "success": sol.success,
+            "iterations": sol.iterations,
+            "wall_time": sol.wall_time,
+            "objective": sol.objective,
+            "warm_started": result.warm_started,
+        },
+        "metrics": result.metrics,
+        "active_limits": result.active,
+        "limit_violations": result.violations,
+        "resimulation": {"integrator": "scipy DOP853, rtol 1e-10", **result.resim_errors},
+        "tolerances": result.tolerances.__dict__,
+        "units": {k: COLUMN_UNITS[k] for k in result.table},
+    }
+
+
+def write_case(out_dir: Path, result: OcpResult, case: Case, batch: Batch, plots: bool) -> None:
+    with atomic_directory(out_dir / result.name) as tmp:
+        with atomic_file(tmp / "trajectory.csv") as handle:
+            write_table(handle, result.table)
+        with atomic_file(tmp / "metadata.json") as handle:
+            write_json(handle, metadata(result, case, batch))
+        if plots:
+            from bmvsa_ocp.plots import plot_case
+
+            label = "VALID" if result.valid else "NOT A VALID REFERENCE"
+            title = f"{batch.name} / {result.name}: {result.status} ({label}) {result.reason}"
+            plot_case(result.table, result.ocp.limits, tmp / "plots.png", title[:160])
+
+
+def _progress(console: Console) -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
+        transient=False, disable=not console.is_terminal,
+    )  # fmt: skip
+
+
+def run_batch(batch: Batch, out_dir: Path, plots: bool = True, console: Console | None = None,
+              warm_start: bool = True) -> BatchReport:  # fmt: skip
+    """Solve, verify and write every case; then the summary (and a sweep plot)."""
+    console = console or Console(stderr=True)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.csv").unlink(missing_ok=True)  # never leave a stale summary beside new cases
+    solver = Solver()
+    results, rows, failures = [], [], []
+    t0 = time.perf_counter()
+    with _progress(console) as progress:
+        task = progress.add_task(batch.name, total=len(batch.cases))
+        for case in batch.cases:
+            result = solver.solve(case, warm_start)
+            write_case(out_dir, result, case, batch, plots)
+            results.append(result)
+            rows.append(summary_row(result, case))
+            if not result.valid:
+                failures.append(case.name)
+            progress.advance(task)
+    write_summary(out_dir / "summary.csv", rows)
+    if plots and batch.spec.batch is not None and batch.spec.batch.sweep:
+        _sweep_plot(batch, rows, out_dir)
+    return BatchReport(out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures)
+
+
+def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:
+    from bmvsa_ocp.plots import plot_sweep_summary
+
+    keys = list(batch.spec.batch.sweep)
+    numeric = [k for k in keys if all(isinstance(r.get(k), int | float) for r in rows)]
+    if not numeric:
+        return
+    x_key = numeric[0]
+    group = next((k for k in keys if k != x_key), None)
+    path = out_dir / "summary.png"
+    tmp = out_dir / ".summary.png.tmp.png"
+    plot_sweep_summary(rows, x_key, group, tmp, title=f"{batch.name}: {len(rows)} cases")
+    tmp.replace(path)

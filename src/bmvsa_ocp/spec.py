@@ -1,0 +1,343 @@
+"""Problem files: schema (pydantic), safe YAML loading, batch expansion, and clear errors.
+
+A problem file has the sections `model`, `limits`, `transcription`, `problem` and optionally
+`batch` (see README, "Problem files"). Every error — unreadable or malformed YAML, an unknown
+key, a wrong type, a missing field, an impossible value, an initial state outside the limits —
+becomes one `SpecError` naming the file, the key path and what was expected. All cases of a
+batch are validated before anything is solved or written.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from bmvsa_ocp.models.gas import GAS_LAWS
+from bmvsa_ocp.models.joint import stiffness_range
+from bmvsa_ocp.ocp.kinds import ProblemKind
+from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
+from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class SpecError(Exception):
+    """A problem file that cannot be used; `str()` is the message for the user."""
+
+    def __init__(self, file: str | Path, path: str, message: str) -> None:
+        self.file, self.path, self.message = str(file), path, message
+        where = f"{self.file}: {path}" if path else self.file
+        super().__init__(f"{where}: {message}")
+
+
+class ParameterOverrides(BaseModel):
+    """Any field of `JointParameters`, SI units; positivity where physics needs it."""
+
+    model_config = _STRICT
+    pulley_radius: float | None = Field(None, gt=0)
+    piston_mass: float | None = Field(None, gt=0)
+    viscous_damping: float | None = Field(None, ge=0)
+    piston_area: float | None = Field(None, gt=0)
+    gas_constant: float | None = Field(None, gt=0)
+    hpa_volume: float | None = Field(None, gt=0)
+    polytropic_exponent: float | None = Field(None, ge=1.0, le=1.67)
+    cable_pretension: float | None = Field(None, ge=0)
+    link_inertia: float | None = Field(None, ge=0)
+    link_mass: float | None = Field(None, ge=0)
+    link_com_distance: float | None = Field(None, ge=0)
+    gravity: float | None = Field(None, ge=0)
+    mid_stroke: float | None = Field(None, gt=0)
+    theta_mid: float | None = None
+    link_length: float | None = Field(None, gt=0)
+
+
+class ModelSpec(BaseModel):
+    model_config = _STRICT
+    parameters: str = Field("lugo2019", description="a named parameter set")
+    overrides: ParameterOverrides = ParameterOverrides()
+    gas_law: Literal["isothermal", "polytropic"] = "isothermal"
+
+    @field_validator("parameters")
+    @classmethod
+    def _known_set(cls, v: str) -> str:
+        if v not in PARAMETER_SETS:
+            raise ValueError(f"unknown parameter set {v!r}; known: {sorted(PARAMETER_SETS)}")
+        return v
+
+    def joint_parameters(self) -> JointParameters:
+        base = PARAMETER_SETS[self.parameters]
+        return base.with_values(**self.overrides.model_dump(exclude_none=True))
+
+
+class LimitsSpec(BaseModel):
+    model_config = _STRICT
+    gas_volume_min: float | None = Field(None, gt=0, description="m³, default v0/4")
+    gas_volume_max: float | None = Field(None, gt=0, description="m³, default v0")
+    stroke_min: float = 0.0
+    stroke_max: float = Field(0.15, gt=0)
+    flow_max: float = Field(Limits().flow_max, gt=0, description="m³/s")
+    tension_min: float = Field(0.0, ge=0)
+    pressure_max: float | None = Field(None, gt=0, description="Pa, default implied by v_min")
+
+    def limits(self) -> Limits:
+        return Limits(**self.model_dump())
+
+
+class OutputSpec(BaseModel):
+    model_config = _STRICT
+    plots: bool = True
+
+
+class BatchCase(BaseModel):
+    model_config = _STRICT
+    name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$", min_length=1)
+    set: dict[str, Any] = Field(default_factory=dict, description="dotted key path -> value")
+
+
+class BatchSpec(BaseModel):
+    model_config = _STRICT
+    sweep: dict[str, list[Any]] = Field(default_factory=dict)
+    cases: list[BatchCase] = Field(default_factory=list)
+
+    @field_validator("sweep")
+    @classmethod
+    def _non_empty(cls, v):
+        for key, values in v.items():
+            if not values:
+                raise ValueError(f"sweep over {key!r} has no values")
+        return v
+
+
+class ProblemFile(BaseModel):
+    """The whole file (one case; `batch` expands it into several)."""
+
+    model_config = _STRICT
+    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    model: ModelSpec = ModelSpec()
+    limits: LimitsSpec = LimitsSpec()
+    transcription: TranscriptionSettings = TranscriptionSettings()
+    problem: ProblemKind
+    batch: BatchSpec | None = None
+    output: OutputSpec = OutputSpec()
+
+
+@dataclass
+class Case:
+    """One resolved, validated case of a problem file."""
+
+    name: str
+    spec: ProblemFile
+    ocp: JointOcp
+    overrides: dict[str, Any]
+
+
+@dataclass
+class Batch:
+    """A loaded problem file: its name, source and cases in solve order."""
+
+    name: str
+    source: Path
+    spec: ProblemFile
+    raw: dict
+    cases: list[Case]
+
+
+# ---------------------------------------------------------------------------- loading
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError(path, "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(path, "", f"cannot read file ({exc})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise SpecError(path, where, f"malformed YAML: {problem}") from None
+    if not isinstance(data, dict):
+        raise SpecError(path, "", f"expected a mapping of sections at the top, got {_kind(data)}")
+    return data
+
+
+def _kind(value) -> str:
+    return "nothing" if value is None else type(value).__name__
+
+
+def _format_loc(loc) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    """Drop pydantic's union tags (e.g. 'point_to_point', 'constant') from a location."""
+    tags = {"tracking", "point_to_point", "minimum_time", "constant", "step", "ramp", "sine",
+            "square", "table", "function-before[_coerce(), tagged-union[Constant,Step,Ramp,Sine,"
+            "Square,Table]]"}  # fmt: skip
+    return tuple(p for p in loc if not (isinstance(p, str) and (p in tags or "(" in p)))
+
+
+def _validation_error(path: Path, exc: ValidationError, prefix: str = "") -> SpecError:
+    err = exc.errors()[0]
+    loc = prefix + _format_loc(_clean_loc(tuple(err["loc"])))
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "missing":
+        msg = "required field is missing"
+    elif err["type"] == "union_tag_invalid":
+        ctx = err.get("ctx", {})
+        msg = f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag')!r}; expected one of {ctx.get('expected_tags')}"
+    elif err["type"] == "union_tag_not_found":
+        msg = f"missing {err.get('ctx', {}).get('discriminator', 'type')}"
+    if "input" in err and err["type"] not in ("missing", "extra_forbidden"):
+        msg += f" (got {err['input']!r})"[:200]
+    return SpecError(path, loc, msg)
+
+
+def _set_path(data: dict, dotted: str, value, file: Path, where: str) -> None:
+    keys = dotted.split(".")
+    node = data
+    for key in keys[:-1]:
+        child = node.get(key)
+        if child is None:
+            child = node[key] = {}
+        if not isinstance(child, dict):
+            raise SpecError(file, where, f"{key!r} in {dotted!r} is not a section")
+        node = child
+    node[keys[-1]] = value
+
+
+def _case_label(overrides: dict) -> str:
+    parts = []
+    for key, value in overrides.items():
+        leaf = key.split(".")[-1]
+        text = f"{value:g}" if isinstance(value, float) else str(value)
+        parts.append(f"{leaf}={text}")
+    return re.sub(r"[^A-Za-z0-9_.=+-]", "_", "__".join(parts)) or "case"
+
+
+def _expand(raw: dict, batch: BatchSpec | None) -> list[tuple[str, dict]]:
+    if batch is None or (not batch.sweep and not batch.cases):
+        return [("case", {})]
+    variants: list[tuple[str, dict]] = []
+    if batch.sweep:
+        keys = list(batch.sweep)
+        for combo in itertools.product(*(batch.sweep[k] for k in keys)):
+            ov = dict(zip(keys, combo, strict=True))
+            variants.append((_case_label(ov), ov))
+    for case in batch.cases:
+        variants.append((case.name, dict(case.set)))
+    return variants
+
+
+def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) -> None:
+    """Cross-field checks pydantic cannot make on one field: limits and the initial state."""
+    params = ocp.params
+    raw_limits = spec.limits.limits()
+    resolved = raw_limits.resolved(params)
+    for err in resolved.check():
+        key = err.split(" ")[0]
+        raise SpecError(file, f"{prefix}limits.{key}", err)
+    if resolved.gas_volume_max > params.hpa_volume * (1 + 1e-12):
+        raise SpecError(file, f"{prefix}limits.gas_volume_max",
+                        f"must not exceed the HPA volume v0 = {params.hpa_volume} m³")  # fmt: skip
+    try:
+        x0 = ocp.initial_state()
+    except (ValueError, RuntimeError) as exc:
+        raise SpecError(file, f"{prefix}problem.initial", f"no equilibrium state: {exc}") from None
+    if not np.all(np.isfinite(x0)):
+        raise SpecError(file, f"{prefix}problem.initial", "no finite equilibrium state exists")
+    model_out = _initial_outputs(ocp, x0)
+    lo, hi = stiffness_range(params, resolved)
+    tol = 1e-9 * params.hpa_volume
+    for name in ("v11", "v12", "v21", "v22"):
+        v = model_out[name]
+        if not (resolved.gas_volume_min - tol <= v <= resolved.gas_volume_max + tol):
+            raise SpecError(
+                file, f"{prefix}problem.initial",
+                f"initial gas volume {name} = {v:.4g} m³ is outside [{resolved.gas_volume_min:.4g}, "
+                f"{resolved.gas_volume_max:.4g}] (reachable joint stiffness {lo:.4g} to {hi:.4g} N m/rad)",
+            )  # fmt: skip
+    for name in ("x1", "x2"):
+        x = model_out[name]
+        if not (resolved.stroke_min <= x <= resolved.stroke_max):
+            raise SpecError(file, f"{prefix}problem.initial",
+                            f"initial piston position {name} = {x:.4g} m is outside the stroke "
+                            f"[{resolved.stroke_min}, {resolved.stroke_max}] m")  # fmt: skip
+    for name in ("T1", "T2"):
+        if model_out[name] < resolved.tension_min - 1e-9:
+            raise SpecError(file, f"{prefix}problem.initial.preload_force",
+                            f"initial cable tension {name} = {model_out[name]:.4g} N is below "
+                            f"tension_min = {resolved.tension_min} N; add pre-load")  # fmt: skip
+
+
+def _initial_outputs(ocp: JointOcp, x0) -> dict[str, float]:
+    from bmvsa_ocp.models.joint import JointModel
+
+    model = JointModel(ocp.gas_law)
+    d = ocp.disturbance(0.0)[:, 0]
+    y = np.array(model.outputs(x0, np.zeros(4), d, ocp.params.vector())).ravel()
+    return {n: float(y[i]) for i, n in enumerate(model.output_names)}
+
+
+def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -> Case:
+    data = copy.deepcopy(raw)
+    data.pop("batch", None)
+    for key, value in overrides.items():
+        _set_path(data, key, value, file, prefix + key)
+    try:
+        spec = ProblemFile.model_validate(data)
+    except ValidationError as exc:
+        raise _validation_error(file, exc, prefix) from None
+    params = spec.model.joint_parameters()
+    if spec.model.gas_law == "isothermal" and params.polytropic_exponent != 1.0:
+        raise SpecError(file, f"{prefix}model.gas_law",
+                        "polytropic_exponent ≠ 1 needs gas_law: polytropic")  # fmt: skip
+    ocp = JointOcp(spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law)
+    _check_physics(file, prefix, spec, ocp)
+    return Case(name, spec, ocp, overrides)
+
+
+def load(path: str | Path) -> Batch:
+    """Read, validate and expand a problem file. Raises `SpecError` on any problem."""
+    path = Path(path)
+    raw = _read_yaml(path)
+    try:
+        top = ProblemFile.model_validate(raw)
+    except ValidationError as exc:
+        raise _validation_error(path, exc) from None
+    cases = []
+    seen = set()
+    for i, (name, overrides) in enumerate(_expand(raw, top.batch)):
+        if name in seen:
+            raise SpecError(path, f"batch.cases[{i}].name", f"duplicate case name {name!r}")
+        seen.add(name)
+        prefix = f"batch case {name!r}: " if overrides else ""
+        cases.append(_make_case(path, name, raw, overrides, prefix))
+    return Batch(top.name or path.stem, path, top, raw, cases)
+
+
+def finite(value: float) -> float | None:
+    """JSON-safe number (None for ±inf / NaN)."""
+    return value if isinstance(value, int | float) and math.isfinite(value) else None
+
+
+__all__ = ["GAS_LAWS", "Batch", "Case", "ProblemFile", "SpecError", "load"]

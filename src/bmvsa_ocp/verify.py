@@ -1,0 +1,125 @@
+"""Trust checks on any trajectory table: limits at every row, and re-simulation.
+
+`resimulate` integrates the model from the table's first state with the table's piecewise-
+constant flows using scipy's DOP853 (an explicit Runge–Kutta of order 8 with tight tolerances,
+restarted at every control switch) — an integrator independent of the collocation equations.
+The tables' columns follow DESIGN.md §2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from bmvsa_ocp.params import JointParameters, Limits
+
+STATE_COLUMNS = ("theta", "omega", "va11", "va12", "va21", "va22")
+INPUT_COLUMNS = ("q11", "q12", "q21", "q22")
+GAS_COLUMNS = ("v11", "v12", "v21", "v22")
+PRESSURE_COLUMNS = ("P11", "P12", "P21", "P22")
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How far a table may be from a limit or from its re-simulation and still count as valid.
+
+    Limits: gas volume as a fraction of v0, stroke in m, flow as a fraction of q_max, tension in
+    N, pressure as a fraction of P_max. Re-simulation: θ in rad, θ̇ in rad/s, oil volumes as a
+    fraction of v0.
+    """
+
+    gas_volume: float = 1e-6
+    stroke: float = 1e-6
+    flow: float = 1e-6
+    tension: float = 1e-4
+    pressure: float = 1e-6
+    resim_theta: float = 1e-4
+    resim_omega: float = 1e-2
+    resim_oil: float = 1e-6
+
+
+def limit_violations(table: dict, limits: Limits, params: JointParameters) -> dict[str, float]:
+    """Worst excursion beyond each limit over all rows, in the limit's own unit (0 = inside)."""
+    lim = limits.resolved(params)
+    v = np.vstack([table[c] for c in GAS_COLUMNS])
+    x = np.vstack([table["x1"], table["x2"]])
+    q = np.vstack([table[c] for c in INPUT_COLUMNS])
+    T = np.vstack([table["T1"], table["T2"]])
+    P = np.vstack([table[c] for c in PRESSURE_COLUMNS])
+    return {
+        "gas_volume_min": max(0.0, float(lim.gas_volume_min - v.min())),
+        "gas_volume_max": max(0.0, float(v.max() - lim.gas_volume_max)),
+        "stroke_min": max(0.0, float(lim.stroke_min - x.min())),
+        "stroke_max": max(0.0, float(x.max() - lim.stroke_max)),
+        "flow_max": max(0.0, float(np.abs(q).max() - lim.flow_max)),
+        "tension_min": max(0.0, float(lim.tension_min - T.min())),
+        "pressure_max": max(0.0, float(P.max() - lim.pressure_max)),
+    }
+
+
+def limits_hold(violations: dict[str, float], limits: Limits, params, tol: Tolerances) -> bool:
+    """Whether every excursion is within its tolerance."""
+    lim = limits.resolved(params)
+    allowed = {
+        "gas_volume_min": tol.gas_volume * params.hpa_volume,
+        "gas_volume_max": tol.gas_volume * params.hpa_volume,
+        "stroke_min": tol.stroke,
+        "stroke_max": tol.stroke,
+        "flow_max": tol.flow * lim.flow_max,
+        "tension_min": tol.tension,
+        "pressure_max": tol.pressure * lim.pressure_max,
+    }
+    return all(violations[k] <= allowed[k] for k in allowed)
+
+
+def resimulate(model, table: dict, params: JointParameters, disturbance, rtol: float = 1e-10):
+    """States at the table's times from an independent integration (see module docstring).
+
+    `disturbance(t)` gives τ_ext at any time (the problem's signal, not the sampled column).
+    """
+    t = np.asarray(table["t"], dtype=float)
+    X = np.vstack([table[c] for c in STATE_COLUMNS])
+    U = np.vstack([table[c] for c in INPUT_COLUMNS])
+    p = params.vector()
+    ode = model.ode
+    atol = np.asarray(model.state_scale, dtype=float) * rtol * 10
+
+    def rhs(time, x, u, t_end):
+        # the control interval is [t_k, t_k+1): a signal step at t_k+1 belongs to the next one
+        t_in = min(time, t_end - 1e-9 * max(1.0, abs(t_end)))
+        d = np.atleast_1d(disturbance(np.array([t_in]))).ravel()
+        return np.array(ode(x, u, d, p)).ravel()
+
+    out = np.zeros_like(X)
+    out[:, 0] = X[:, 0]
+    x = X[:, 0].copy()
+    for k in range(len(t) - 1):
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), x, method="DOP853", rtol=rtol, atol=atol,
+                        args=(U[:, k], t[k + 1]))  # fmt: skip
+        if not sol.success:  # pragma: no cover - DOP853 on this smooth ODE does not fail
+            raise RuntimeError(f"re-simulation failed at t = {t[k]}: {sol.message}")
+        x = sol.y[:, -1]
+        out[:, k + 1] = x
+    return out
+
+
+def resimulation_errors(model, table, params, disturbance) -> dict[str, float]:
+    """Largest difference between table and re-simulation: θ [rad], θ̇ [rad/s], oil [m³]."""
+    X = np.vstack([table[c] for c in STATE_COLUMNS])
+    R = resimulate(model, table, params, disturbance)
+    err = np.abs(R - X)
+    return {
+        "resim_theta_error": float(err[0].max()),
+        "resim_omega_error": float(err[1].max()),
+        "resim_oil_error": float(err[2:].max()),
+    }
+
+
+def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tolerances) -> bool:
+    return (
+        errors["resim_theta_error"] <= tol.resim_theta
+        and errors["resim_omega_error"] <= tol.resim_omega
+        and errors["resim_oil_error"] <= tol.resim_oil * params.hpa_volume
+    )
