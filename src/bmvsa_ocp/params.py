@@ -104,7 +104,9 @@ class Limits:
         if vmin is not None and vmax is not None and vmin >= vmax:
             errors.append(f"gas_volume_min ({vmin}) must be < gas_volume_max ({vmax})")
         if self.stroke_min >= self.stroke_max:
-            errors.append(f"stroke_min ({self.stroke_min}) must be < stroke_max ({self.stroke_max})")
+            errors.append(
+                f"stroke_min ({self.stroke_min}) must be < stroke_max ({self.stroke_max})"
+            )
         if self.flow_max <= 0:
             errors.append(f"flow_max must be > 0 m³/s, got {self.flow_max}")
         if self.tension_min < 0:

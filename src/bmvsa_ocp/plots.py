@@ -7,10 +7,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from bmvsa_ocp.params import Limits  # noqa: E402
+from bmvsa_ocp.params import Limits
 
 _LIMIT = {"color": "0.3", "linestyle": "--", "linewidth": 0.9}
 

@@ -111,8 +111,13 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
         "parameters": ocp.params.as_dict(),
         "gas_law": ocp.gas_law,
         "limits": ocp.limits.as_dict(),
-        "initial_state": dict(zip(("theta", "omega", "va11", "va12", "va21", "va22"),
-                                  result.data.x_init.tolist(), strict=True)),  # fmt: skip
+        "initial_state": dict(
+            zip(
+                ("theta", "omega", "va11", "va12", "va21", "va22"),
+                result.data.x_init.tolist(),
+                strict=True,
+            )
+        ),  # fmt: skip
         "preload_force": ocp.preload_force(),
         "transcription": {
             **ocp.transcription.model_dump(),
@@ -164,7 +169,9 @@ def run_batch(batch: Batch, out_dir: Path, plots: bool = True, console: Console 
     console = console or Console(stderr=True)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "summary.csv").unlink(missing_ok=True)  # never leave a stale summary beside new cases
+    (out_dir / "summary.csv").unlink(
+        missing_ok=True
+    )  # never leave a stale summary beside new cases
     solver = Solver()
     results, rows, failures = [], [], []
     t0 = time.perf_counter()
@@ -181,7 +188,9 @@ def run_batch(batch: Batch, out_dir: Path, plots: bool = True, console: Console 
     write_summary(out_dir / "summary.csv", rows)
     if plots and batch.spec.batch is not None and batch.spec.batch.sweep:
         _sweep_plot(batch, rows, out_dir)
-    return BatchReport(out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures)
+    return BatchReport(
+        out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
+    )
 
 
 def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:

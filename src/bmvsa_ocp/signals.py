@@ -19,7 +19,15 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    field_validator,
+    model_validator,
+)
 
 
 class _Signal(BaseModel):
@@ -128,9 +136,7 @@ class Table(_Signal):
         return len(set(self.values)) == 1
 
 
-SignalSpec = Annotated[
-    Constant | Step | Ramp | Sine | Square | Table, Field(discriminator="type")
-]
+SignalSpec = Annotated[Constant | Step | Ramp | Sine | Square | Table, Field(discriminator="type")]
 
 
 def _coerce(value):

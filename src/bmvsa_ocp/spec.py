@@ -311,7 +311,9 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
     if spec.model.gas_law == "isothermal" and params.polytropic_exponent != 1.0:
         raise SpecError(file, f"{prefix}model.gas_law",
                         "polytropic_exponent ≠ 1 needs gas_law: polytropic")  # fmt: skip
-    ocp = JointOcp(spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law)
+    ocp = JointOcp(
+        spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law
+    )
     _check_physics(file, prefix, spec, ocp)
     return Case(name, spec, ocp, overrides)
 

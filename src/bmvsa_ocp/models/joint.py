@@ -110,7 +110,12 @@ def _chamber_volumes(force, stiffness, params: JointParameters, law: str):
         return v1, v2
     # polytropic: Newton from the isothermal solution
     vs = ca.SX.sym("vs", 2)
-    S, C, v0, n = params.piston_area, params.gas_constant, params.hpa_volume, params.polytropic_exponent
+    S, C, v0, n = (
+        params.piston_area,
+        params.gas_constant,
+        params.hpa_volume,
+        params.polytropic_exponent,
+    )
     F = S * (gas_pressure(vs[1], C, v0, n, law) - gas_pressure(vs[0], C, v0, n, law))
     K = S**2 * (gas_stiffness_term(vs[0], C, v0, n, law) + gas_stiffness_term(vs[1], C, v0, n, law))
     res = ca.vertcat((F - force) / max(abs(stiffness) * 1e-3, 1.0), (K - stiffness) / stiffness)

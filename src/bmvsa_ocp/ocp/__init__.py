@@ -8,4 +8,10 @@ from bmvsa_ocp.ocp.collocation import (
     OcpStructure,
 )
 
-__all__ = ["CollocationScheme", "CollocationSolution", "DirectCollocation", "OcpData", "OcpStructure"]
+__all__ = [
+    "CollocationScheme",
+    "CollocationSolution",
+    "DirectCollocation",
+    "OcpData",
+    "OcpStructure",
+]

@@ -67,7 +67,11 @@ class CollocationScheme:
     @property
     def interior(self) -> list[int]:
         """Collocation points that are not interval boundaries (Radau's τ_d = 1 is one)."""
-        return list(range(1, self.degree)) if self.points == "radau" else list(range(1, self.degree + 1))
+        return (
+            list(range(1, self.degree))
+            if self.points == "radau"
+            else list(range(1, self.degree + 1))
+        )
 
 
 @dataclass(frozen=True)
@@ -398,7 +402,10 @@ class DirectCollocation:
         ubg = [np.zeros(n0), np.tile(hard_ub, self.n_points)]
         if self.n_soft:
             rows = list(s.soft_rows)
-            lbg += [np.tile(plb[rows], self.n_points), np.full(self.n_soft * self.n_points, -np.inf)]
+            lbg += [
+                np.tile(plb[rows], self.n_points),
+                np.full(self.n_soft * self.n_points, -np.inf),
+            ]
             ubg += [np.full(self.n_soft * self.n_points, np.inf), np.tile(pub[rows], self.n_points)]
         if self.nT:
             ts = np.asarray(s.terminal_scale, dtype=float)
@@ -424,7 +431,11 @@ class DirectCollocation:
         V[a:b] = (np.asarray(states_b) / xs[:, None]).ravel(order="F")
         a, b = self._offsets["XC"]
         xc = np.asarray(states_c) / xs[:, None, None]  # nx × N × d
-        V[a:b] = xc.transpose(0, 2, 1).reshape(self.nx * self.scheme.degree, self.N, order="F").ravel(order="F")
+        V[a:b] = (
+            xc.transpose(0, 2, 1)
+            .reshape(self.nx * self.scheme.degree, self.N, order="F")
+            .ravel(order="F")
+        )
         a, b = self._offsets["U"]
         V[a:b] = (np.asarray(inputs) / us[:, None]).ravel(order="F")
         if self.structure.free_time:

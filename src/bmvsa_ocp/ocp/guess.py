@@ -32,7 +32,9 @@ def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
     k2 = ode(x + dt / 2 * k1, u, d, p)
     k3 = ode(x + dt / 2 * k2, u, d, p)
     k4 = ode(x + dt * k3, u, d, p)
-    return ca.Function(f"rk4_{model_name}", [x, u, d, p, dt], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function(
+        f"rk4_{model_name}", [x, u, d, p, dt], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)]
+    )
 
 
 def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
@@ -50,7 +52,9 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
 
     def target(k: int) -> np.ndarray:
         stiffness = float(np.clip(refs_b[1, k], lo, hi))
-        eq = equilibrium_state(ocp.params, refs_b[0, k], stiffness, preload, dist_b[0, k], ocp.gas_law)
+        eq = equilibrium_state(
+            ocp.params, refs_b[0, k], stiffness, preload, dist_b[0, k], ocp.gas_law
+        )
         return eq[2:]
 
     xs_b = np.zeros((dc.nx, N + 1))

@@ -7,8 +7,9 @@ path rows (every state point)        scale     bounds
   v11, v12, v21, v22  / v0           1         [v_min, v_max] / v0
   x1, x2                             0.1 m     [x_min, x_max]
   T1, T2                             10 N      [T_min, ∞)
-  P11 … P22                          1e6 Pa    (−∞, P_max] (∞ when implied by v_min)
-  K_joint / K_ref − 1   (soft, L1)   1         ±tol where the problem holds stiffness
+  P11 … P22                          1e6 Pa    (−∞, P_max]   only if P_max is tighter than v_min
+  K_joint / K_ref − 1   (soft, L1)   1         ±tol          only where stiffness is held
+Rows that could never bind are left out of the NLP (they would only enlarge the KKT system).
 terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
 references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow]
 """
@@ -34,14 +35,14 @@ from bmvsa_ocp.ocp.collocation import (
 from bmvsa_ocp.ocp.guess import forward_guess, min_jerk
 from bmvsa_ocp.ocp.kinds import MinimumTime, PointToPoint, ProblemKind, Tracking
 from bmvsa_ocp.params import JointParameters, Limits
-from bmvsa_ocp.signals import make_signal
 
-PATH_ROWS = (
-    "v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2", "P11", "P12", "P21", "P22",
-    "stiffness_error",
-)  # fmt: skip
-PATH_SCALE = np.array([1.0] * 4 + [0.1] * 2 + [10.0] * 2 + [1e6] * 4 + [1.0])
-STIFFNESS_ROW = PATH_ROWS.index("stiffness_error")
+BASE_ROWS = ("v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2")
+PRESSURE_ROWS = ("P11", "P12", "P21", "P22")
+STIFFNESS_ROW = "stiffness_error"
+ROW_SCALE = {
+    **dict.fromkeys(("v11", "v12", "v21", "v22", STIFFNESS_ROW), 1.0),
+    "x1": 0.1, "x2": 0.1, "T1": 10.0, "T2": 10.0, **dict.fromkeys(PRESSURE_ROWS, 1e6),
+}  # fmt: skip
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
@@ -76,7 +77,13 @@ class TranscriptionSettings(BaseModel):
         return max(2, int(np.ceil(duration / self.step - 1e-9)))
 
 
-def joint_structure(model: JointModel, free_time: bool, terminal: bool) -> OcpStructure:
+def joint_structure(
+    model: JointModel,
+    free_time: bool,
+    terminal: bool,
+    pressure_rows: bool = False,
+    stiffness_row: bool = True,
+) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring)."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
@@ -88,8 +95,13 @@ def joint_structure(model: JointModel, free_time: bool, terminal: bool) -> OcpSt
     out = {name: y[i] for i, name in enumerate(model.output_names)}
     v0 = p[model.parameter_names.index("hpa_volume")]
     k_err = out["K_joint"] / r[1] - 1
-    path = [out[n] / v0 for n in ("v11", "v12", "v21", "v22")]
-    path += [out[n] for n in PATH_ROWS[4:12]] + [k_err]
+    names = (
+        BASE_ROWS
+        + (PRESSURE_ROWS if pressure_rows else ())
+        + ((STIFFNESS_ROW,) if stiffness_row else ())
+    )
+    rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
+    path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
     cost = w[0] * (x[0] - r[0]) ** 2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
     args = [x, u, d, r, p]
     term = ca.vertcat(x[0] - r[0], x[1], out["omega_dot"], k_err)
@@ -99,9 +111,9 @@ def joint_structure(model: JointModel, free_time: bool, terminal: bool) -> OcpSt
         weight_names=WEIGHT_NAMES,
         stage_cost=ca.Function("stage_cost", [*args, w], [cost]),
         path=ca.Function("path", args, [ca.vertcat(*path)]),
-        path_names=PATH_ROWS,
-        path_scale=PATH_SCALE,
-        soft_rows=(STIFFNESS_ROW,),
+        path_names=names,
+        path_scale=np.array([ROW_SCALE[n] for n in names]),
+        soft_rows=(names.index(STIFFNESS_ROW),) if stiffness_row else (),
         terminal=ca.Function("terminal", args, [term]) if terminal else None,
         terminal_names=TERMINAL_ROWS if terminal else (),
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
@@ -134,8 +146,19 @@ class JointOcp:
     def structure_key(self) -> tuple:
         """Problems with equal keys share one built solver."""
         t = self.transcription
-        return (self.gas_law, self.free_time, self.has_terminal, t.points, t.degree,
-                self.intervals, t.solver, t.max_iter, t.tol, t.print_level)  # fmt: skip
+        return (self.gas_law, self.free_time, self.has_terminal, self.pressure_limited,
+                self.holds_stiffness, t.points, t.degree, self.intervals, t.solver, t.max_iter,
+                t.tol, t.print_level)  # fmt: skip
+
+    @property
+    def pressure_limited(self) -> bool:
+        """Whether P_max is tighter than the pressure that v_min implies (else redundant)."""
+        implied = Limits(gas_volume_min=self.limits.gas_volume_min).resolved(self.params)
+        return self.limits.pressure_max < implied.pressure_max * (1 - 1e-12)
+
+    @property
+    def holds_stiffness(self) -> bool:
+        return self.stiffness_tolerance() is not None
 
     @property
     def intervals(self) -> int:
@@ -143,7 +166,8 @@ class JointOcp:
 
     def build(self) -> DirectCollocation:
         t = self.transcription
-        structure = joint_structure(JointModel(self.gas_law), self.free_time, self.has_terminal)
+        structure = joint_structure(JointModel(self.gas_law), self.free_time, self.has_terminal,
+                                    self.pressure_limited, self.holds_stiffness)  # fmt: skip
         opts = {"ipopt": {"max_iter": t.max_iter, "tol": t.tol, "print_level": t.print_level}}
         return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
 
@@ -220,16 +244,26 @@ class JointOcp:
         k = self.kind
         return None if isinstance(k, MinimumTime) else k.stiffness_tolerance
 
+    def path_rows(self) -> tuple[str, ...]:
+        """Names of the path rows this problem's structure has (see `joint_structure`)."""
+        return (BASE_ROWS + (PRESSURE_ROWS if self.pressure_limited else ())
+                + ((STIFFNESS_ROW,) if self.holds_stiffness else ()))  # fmt: skip
+
     def data(self) -> OcpData:
         lim, v0 = self.limits, self.params.hpa_volume
         tol = self.stiffness_tolerance()
         band = (-tol, tol) if tol is not None else (-np.inf, np.inf)
-        lb = [lim.gas_volume_min / v0] * 4 + [lim.stroke_min] * 2 + [lim.tension_min] * 2
-        ub = [lim.gas_volume_max / v0] * 4 + [lim.stroke_max] * 2 + [np.inf] * 2
-        implied = Limits(gas_volume_min=lim.gas_volume_min).resolved(self.params).pressure_max
-        p_max = np.inf if lim.pressure_max >= implied * (1 - 1e-12) else lim.pressure_max
-        lb += [-np.inf] * 4 + [band[0]]
-        ub += [p_max] * 4 + [band[1]]
+        bounds = {
+            **dict.fromkeys(("v11", "v12", "v21", "v22"),
+                            (lim.gas_volume_min / v0, lim.gas_volume_max / v0)),
+            "x1": (lim.stroke_min, lim.stroke_max), "x2": (lim.stroke_min, lim.stroke_max),
+            "T1": (lim.tension_min, np.inf), "T2": (lim.tension_min, np.inf),
+            **dict.fromkeys(PRESSURE_ROWS, (-np.inf, lim.pressure_max)),
+            STIFFNESS_ROW: band,
+        }  # fmt: skip
+        rows = self.path_rows()
+        lb = [bounds[n][0] for n in rows]
+        ub = [bounds[n][1] for n in rows]
         term_lb = term_ub = None
         if self.has_terminal:
             k_free = np.inf if isinstance(self.kind, PointToPoint) else 0.0

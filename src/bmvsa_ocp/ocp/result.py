@@ -65,7 +65,10 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
     v = np.vstack([table[c] for c in GAS_COLUMNS])
     x = np.vstack([table["x1"], table["x2"]])
     q = np.vstack([table[c] for c in INPUT_COLUMNS])
-    k_err = table["K_joint"] / table["K_joint_ref"] - 1
+    # stiffness is held along the path (tracking, point to point) or only reached (minimum time)
+    k_err = (table["K_joint"] / table["K_joint_ref"] - 1)[-1:] if ocp.free_time else (
+        table["K_joint"] / table["K_joint_ref"] - 1
+    )
     th_err = table["theta"] - table["theta_ref"]
     h = np.diff(table["t"])
     return {
