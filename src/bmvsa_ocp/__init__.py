@@ -1,4 +1,4 @@
-"""bmvsa-ocp: optimal control of a cable-driven joint with biphasic-media variable stiffness actuators."""
+"""bmvsa-ocp: optimal control of a cable-driven joint driven by two biphasic-media VSAs."""
 
 from importlib.metadata import PackageNotFoundError, version
 

@@ -31,11 +31,13 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     solve = sub.add_parser("solve", help="solve every case of a problem file, write tables")
     solve.add_argument("file", type=Path, help="problem file (YAML)")
-    solve.add_argument("--out", type=Path, default=None,
-                       help="output directory (default: results/<problem name>/)")  # fmt: skip
+    solve.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: results/<problem name>/)"
+    )
     solve.add_argument("--no-plots", action="store_true", help="write tables only")
-    solve.add_argument("--cold", action="store_true",
-                       help="no warm starts between neighbouring cases")  # fmt: skip
+    solve.add_argument(
+        "--cold", action="store_true", help="no warm starts between neighbouring cases"
+    )
     solve.add_argument("--quiet", action="store_true", help="no summary table on the terminal")
     validate = sub.add_parser("validate", help="check a problem file without solving")
     validate.add_argument("file", type=Path)
@@ -44,17 +46,30 @@ def _parser() -> argparse.ArgumentParser:
 
 def _summary_table(report) -> Table:
     table = Table(title=f"{len(report.rows)} cases, {report.wall_time:.1f} s")
-    for col in ("case", "status", "K miss [%]", "gas margin/v0", "peak |q|/q_max", "T_min [N]",
-                "active limits", "solve [s]"):  # fmt: skip
+    for col in (
+        "case",
+        "status",
+        "K miss [%]",
+        "gas margin/v0",
+        "peak |q|/q_max",
+        "T_min [N]",
+        "active limits",
+        "solve [s]",
+    ):
         table.add_column(col)
     for row in report.rows:
         style = None if row["valid"] else "red"
         table.add_row(
-            row["case"], row["status"], f"{100 * row['stiffness_max_rel_error']:.3g}",
+            row["case"],
+            row["status"],
+            f"{100 * row['stiffness_max_rel_error']:.3g}",
             f"{row['gas_volume_margin_rel']:.3g}",
-            f"{row['flow_peak_ratio']:.2f}", f"{row['tension_min']:.2f}",
-            ",".join(row["active_limits"]) or "-", f"{row['solve_time']:.2f}", style=style,
-        )  # fmt: skip
+            f"{row['flow_peak_ratio']:.2f}",
+            f"{row['tension_min']:.2f}",
+            ",".join(row["active_limits"]) or "-",
+            f"{row['solve_time']:.2f}",
+            style=style,
+        )
     return table
 
 
@@ -81,8 +96,10 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
         out.print(_summary_table(report))
     out.print(f"wrote {len(report.rows)} case(s) and summary.csv to {out_dir}")
     if report.failures:
-        err.print(f"[bold red]{len(report.failures)} case(s) are not valid references:[/] "
-                  + ", ".join(report.failures))  # fmt: skip
+        err.print(
+            f"[bold red]{len(report.failures)} case(s) are not valid references:[/] "
+            + ", ".join(report.failures)
+        )
         return EXIT_FAILED_CASES
     return EXIT_OK
 

@@ -71,8 +71,9 @@ def plot_case(table: dict, limits: Limits, path: Path, title: str = "") -> None:
     plt.close(fig)
 
 
-def plot_sweep_summary(rows: list[dict], x_key: str, group_key: str | None, path: Path,
-                       title: str = "") -> None:  # fmt: skip
+def plot_sweep_summary(
+    rows: list[dict], x_key: str, group_key: str | None, path: Path, title: str = ""
+) -> None:
     """Stiffness miss, gas-volume margin, peak flow and minimum tension over a swept field,
     one line per value of a second swept field; failed cases are marked with a cross."""
     panels = [

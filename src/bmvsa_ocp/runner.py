@@ -22,12 +22,26 @@ from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
 from bmvsa_ocp.spec import Batch, Case
 
 SUMMARY_METRICS = (
-    "duration", "theta_final_error", "theta_rms_error", "stiffness_target_start",
-    "stiffness_target_end", "stiffness_max_rel_error", "stiffness_rms_rel_error",
-    "stiffness_min", "stiffness_max", "gas_volume_margin_min", "gas_volume_margin_rel",
-    "stroke_margin_min", "tension_min", "pressure_peak", "flow_peak_ratio", "oil_moved",
-    "objective", "iterations", "solve_time",
-)  # fmt: skip
+    "duration",
+    "theta_final_error",
+    "theta_rms_error",
+    "stiffness_target_start",
+    "stiffness_target_end",
+    "stiffness_max_rel_error",
+    "stiffness_rms_rel_error",
+    "stiffness_min",
+    "stiffness_max",
+    "gas_volume_margin_min",
+    "gas_volume_margin_rel",
+    "stroke_margin_min",
+    "tension_min",
+    "pressure_peak",
+    "flow_peak_ratio",
+    "oil_moved",
+    "objective",
+    "iterations",
+    "solve_time",
+)
 
 
 @dataclass
@@ -117,11 +131,11 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
                 result.data.x_init.tolist(),
                 strict=True,
             )
-        ),  # fmt: skip
+        ),
         "preload_force": ocp.preload_force(),
         "transcription": {
             **ocp.transcription.model_dump(),
-            "controls": "piecewise constant; row k holds the flow on [t_k, t_k+1), last row repeats",
+            "controls": "piecewise constant: row k holds q on [t_k, t_k+1); the last row repeats",
         },
         "solver": {
             "name": ocp.transcription.solver,
@@ -157,14 +171,25 @@ def write_case(out_dir: Path, result: OcpResult, case: Case, batch: Batch, plots
 
 def _progress(console: Console) -> Progress:
     return Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-        transient=False, disable=not console.is_terminal,
-    )  # fmt: skip
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+        disable=not console.is_terminal,
+    )
 
 
-def run_batch(batch: Batch, out_dir: Path, plots: bool = True, console: Console | None = None,
-              warm_start: bool = True) -> BatchReport:  # fmt: skip
+def run_batch(
+    batch: Batch,
+    out_dir: Path,
+    plots: bool = True,
+    console: Console | None = None,
+    warm_start: bool = True,
+) -> BatchReport:
     """Solve, verify and write every case; then the summary (and a sweep plot)."""
     console = console or Console(stderr=True)
     out_dir = Path(out_dir)

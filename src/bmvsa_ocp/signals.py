@@ -16,6 +16,7 @@ for a fraction `duty` of the period) — the paper's 0.5 N m square wave on a 0 
 
 from __future__ import annotations
 
+import itertools
 from typing import Annotated, Literal
 
 import numpy as np
@@ -116,7 +117,7 @@ class Table(_Signal):
     @field_validator("times")
     @classmethod
     def _increasing(cls, v):
-        if any(b <= a for a, b in zip(v, v[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(v)):
             raise ValueError("times must be strictly increasing")
         return v
 

@@ -188,9 +188,18 @@ def _format_loc(loc) -> str:
 
 def _clean_loc(loc: tuple) -> tuple:
     """Drop pydantic's union tags (e.g. 'point_to_point', 'constant') from a location."""
-    tags = {"tracking", "point_to_point", "minimum_time", "constant", "step", "ramp", "sine",
-            "square", "table", "function-before[_coerce(), tagged-union[Constant,Step,Ramp,Sine,"
-            "Square,Table]]"}  # fmt: skip
+    tags = {
+        "tracking",
+        "point_to_point",
+        "minimum_time",
+        "constant",
+        "step",
+        "ramp",
+        "sine",
+        "square",
+        "table",
+        "function-before[_coerce(), tagged-union[Constant,Step,Ramp,Sine,Square,Table]]",
+    }
     return tuple(p for p in loc if not (isinstance(p, str) and (p in tags or "(" in p)))
 
 
@@ -204,7 +213,8 @@ def _validation_error(path: Path, exc: ValidationError, prefix: str = "") -> Spe
         msg = "required field is missing"
     elif err["type"] == "union_tag_invalid":
         ctx = err.get("ctx", {})
-        msg = f"unknown {ctx.get('discriminator', 'type')} {ctx.get('tag')!r}; expected one of {ctx.get('expected_tags')}"
+        what, tag = ctx.get("discriminator", "type"), ctx.get("tag")
+        msg = f"unknown {what} {tag!r}; expected one of {ctx.get('expected_tags')}"
     elif err["type"] == "union_tag_not_found":
         msg = f"missing {err.get('ctx', {}).get('discriminator', 'type')}"
     if "input" in err and err["type"] not in ("missing", "extra_forbidden"):
@@ -257,8 +267,11 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
         key = err.split(" ")[0]
         raise SpecError(file, f"{prefix}limits.{key}", err)
     if resolved.gas_volume_max > params.hpa_volume * (1 + 1e-12):
-        raise SpecError(file, f"{prefix}limits.gas_volume_max",
-                        f"must not exceed the HPA volume v0 = {params.hpa_volume} m³")  # fmt: skip
+        raise SpecError(
+            file,
+            f"{prefix}limits.gas_volume_max",
+            f"must not exceed the HPA volume v0 = {params.hpa_volume} m³",
+        )
     try:
         x0 = ocp.initial_state()
     except (ValueError, RuntimeError) as exc:
@@ -272,21 +285,29 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
         v = model_out[name]
         if not (resolved.gas_volume_min - tol <= v <= resolved.gas_volume_max + tol):
             raise SpecError(
-                file, f"{prefix}problem.initial",
-                f"initial gas volume {name} = {v:.4g} m³ is outside [{resolved.gas_volume_min:.4g}, "
-                f"{resolved.gas_volume_max:.4g}] (reachable joint stiffness {lo:.4g} to {hi:.4g} N m/rad)",
-            )  # fmt: skip
+                file,
+                f"{prefix}problem.initial",
+                f"initial gas volume {name} = {v:.4g} m³ is outside "
+                f"[{resolved.gas_volume_min:.4g}, {resolved.gas_volume_max:.4g}] m³ "
+                f"(reachable joint stiffness {lo:.4g} to {hi:.4g} N m/rad)",
+            )
     for name in ("x1", "x2"):
         x = model_out[name]
         if not (resolved.stroke_min <= x <= resolved.stroke_max):
-            raise SpecError(file, f"{prefix}problem.initial",
-                            f"initial piston position {name} = {x:.4g} m is outside the stroke "
-                            f"[{resolved.stroke_min}, {resolved.stroke_max}] m")  # fmt: skip
+            raise SpecError(
+                file,
+                f"{prefix}problem.initial",
+                f"initial piston position {name} = {x:.4g} m is outside the stroke "
+                f"[{resolved.stroke_min}, {resolved.stroke_max}] m",
+            )
     for name in ("T1", "T2"):
         if model_out[name] < resolved.tension_min - 1e-9:
-            raise SpecError(file, f"{prefix}problem.initial.preload_force",
-                            f"initial cable tension {name} = {model_out[name]:.4g} N is below "
-                            f"tension_min = {resolved.tension_min} N; add pre-load")  # fmt: skip
+            raise SpecError(
+                file,
+                f"{prefix}problem.initial.preload_force",
+                f"initial cable tension {name} = {model_out[name]:.4g} N is below "
+                f"tension_min = {resolved.tension_min} N; add pre-load",
+            )
 
 
 def _initial_outputs(ocp: JointOcp, x0) -> dict[str, float]:
@@ -309,8 +330,9 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
         raise _validation_error(file, exc, prefix) from None
     params = spec.model.joint_parameters()
     if spec.model.gas_law == "isothermal" and params.polytropic_exponent != 1.0:
-        raise SpecError(file, f"{prefix}model.gas_law",
-                        "polytropic_exponent ≠ 1 needs gas_law: polytropic")  # fmt: skip
+        raise SpecError(
+            file, f"{prefix}model.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic"
+        )
     ocp = JointOcp(
         spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law
     )

@@ -96,8 +96,15 @@ def resimulate(model, table: dict, params: JointParameters, disturbance, rtol: f
     out[:, 0] = X[:, 0]
     x = X[:, 0].copy()
     for k in range(len(t) - 1):
-        sol = solve_ivp(rhs, (t[k], t[k + 1]), x, method="DOP853", rtol=rtol, atol=atol,
-                        args=(U[:, k], t[k + 1]))  # fmt: skip
+        sol = solve_ivp(
+            rhs,
+            (t[k], t[k + 1]),
+            x,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            args=(U[:, k], t[k + 1]),
+        )
         if not sol.success:  # pragma: no cover - DOP853 on this smooth ODE does not fail
             raise RuntimeError(f"re-simulation failed at t = {t[k]}: {sol.message}")
         x = sol.y[:, -1]

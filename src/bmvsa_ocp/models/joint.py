@@ -23,9 +23,28 @@ from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits
 
 #: Columns of the reference tables that the model computes (DESIGN.md §2), in order.
 TABLE_OUTPUTS = (
-    "x1", "x2", "xd1", "xd2", "v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22",
-    "F1", "F2", "T1", "T2", "tau", "tau_ext", "K1", "K2", "K_joint",
-)  # fmt: skip
+    "x1",
+    "x2",
+    "xd1",
+    "xd2",
+    "v11",
+    "v12",
+    "v21",
+    "v22",
+    "P11",
+    "P12",
+    "P21",
+    "P22",
+    "F1",
+    "F2",
+    "T1",
+    "T2",
+    "tau",
+    "tau_ext",
+    "K1",
+    "K2",
+    "K_joint",
+)
 #: Further outputs, not exported: link acceleration, stored energy, gravity torque.
 EXTRA_OUTPUTS = ("omega_dot", "energy", "tau_gravity")
 
@@ -52,13 +71,31 @@ def _joint_expressions(x, u, d, p, law: str) -> tuple[ca.SX, dict]:
     vols = (a1["v1"], a1["v2"], a2["v1"], a2["v2"])
     energy = 0.5 * J_eff * omega**2 + sum(gas_energy(v, C, v0, n, law) for v in vols)
     out = {
-        "x1": pos[0], "x2": pos[1], "xd1": vel[0], "xd2": vel[1],
-        "v11": a1["v1"], "v12": a1["v2"], "v21": a2["v1"], "v22": a2["v2"],
-        "P11": a1["P1"], "P12": a1["P2"], "P21": a2["P1"], "P22": a2["P2"],
-        "F1": a1["F"], "F2": a2["F"], "T1": T1, "T2": T2, "tau": tau, "tau_ext": tau_ext,
-        "K1": a1["K"], "K2": a2["K"], "K_joint": r**2 * (a1["K"] + a2["K"]),  # eq. 19
-        "omega_dot": omega_dot, "energy": energy, "tau_gravity": tau_g,
-    }  # fmt: skip
+        "x1": pos[0],
+        "x2": pos[1],
+        "xd1": vel[0],
+        "xd2": vel[1],
+        "v11": a1["v1"],
+        "v12": a1["v2"],
+        "v21": a2["v1"],
+        "v22": a2["v2"],
+        "P11": a1["P1"],
+        "P12": a1["P2"],
+        "P21": a2["P1"],
+        "P22": a2["P2"],
+        "F1": a1["F"],
+        "F2": a2["F"],
+        "T1": T1,
+        "T2": T2,
+        "tau": tau,
+        "tau_ext": tau_ext,
+        "K1": a1["K"],
+        "K2": a2["K"],
+        "K_joint": r**2 * (a1["K"] + a2["K"]),  # eq. 19
+        "omega_dot": omega_dot,
+        "energy": energy,
+        "tau_gravity": tau_g,
+    }
     xdot = ca.vertcat(omega, omega_dot, u[0], u[1], u[2], u[3])
     return xdot, out
 
@@ -157,9 +194,12 @@ def stiffness_range(params: JointParameters, limits: Limits) -> tuple[float, flo
     volumes within [v_min, v_max] (Fig. 6): K_joint = 2 r² n S² · 2 P(v) / v at v_max … v_min."""
     lim = limits.resolved(params)
     r, S, C, v0, n = (
-        params.pulley_radius, params.piston_area, params.gas_constant, params.hpa_volume,
+        params.pulley_radius,
+        params.piston_area,
+        params.gas_constant,
+        params.hpa_volume,
         params.polytropic_exponent,
-    )  # fmt: skip
+    )
 
     def k_joint(v):
         return 2 * r**2 * 2 * n * S**2 * (C / v0) * (v0 / v) ** n / v

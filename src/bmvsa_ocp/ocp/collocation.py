@@ -1,4 +1,4 @@
-"""Direct collocation, generic over an `OdeModel` — the one transcription every OCP and the NMPC use.
+"""Direct collocation, generic over an `OdeModel`: the one transcription of every OCP and the NMPC.
 
 The horizon [0, T] is cut into N intervals of length h = T/N. On interval k the state is a
 Lagrange polynomial through the boundary state X_k and d collocation states at
@@ -259,9 +259,15 @@ class DirectCollocation:
 
         stage = self._stage_function().map(N)
         defect, x_end, cost = stage(
-            X[:, :N], ca.reshape(XC, nx, d * N), U, h, ca.reshape(Dc, nd, d * N),
-            ca.reshape(Rc, nr, d * N), p, w,
-        )  # fmt: skip
+            X[:, :N],
+            ca.reshape(XC, nx, d * N),
+            U,
+            h,
+            ca.reshape(Dc, nd, d * N),
+            ca.reshape(Rc, nr, d * N),
+            p,
+            w,
+        )
         # map() takes Xc of the single call (nx × d) side by side: nx × (d N)
         continuity = (x_end - X[:, 1:]) / ca.repmat(xs, 1, N)
 
@@ -335,7 +341,7 @@ class DirectCollocation:
         """Where signals are sampled: boundaries exactly (right limits, for path constraints
         there), collocation points of interval k strictly inside it — Radau's τ_d = 1 takes the
         left limit, so that a step at t_{k+1} acts from interval k+1 on, as it does physically."""
-        tb, tc = self.times(duration)
+        tb, _tc = self.times(duration)
         h = duration / self.N
         tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
         return tb, tb[:-1, None] + h * tau[None, :]

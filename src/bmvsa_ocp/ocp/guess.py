@@ -40,7 +40,7 @@ def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
 def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
     N, d = dc.N, dc.scheme.degree
-    tb, tc = dc.times(data.duration)
+    tb, _tc = dc.times(data.duration)
     h = data.duration / N
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau

@@ -41,8 +41,12 @@ PRESSURE_ROWS = ("P11", "P12", "P21", "P22")
 STIFFNESS_ROW = "stiffness_error"
 ROW_SCALE = {
     **dict.fromkeys(("v11", "v12", "v21", "v22", STIFFNESS_ROW), 1.0),
-    "x1": 0.1, "x2": 0.1, "T1": 10.0, "T2": 10.0, **dict.fromkeys(PRESSURE_ROWS, 1e6),
-}  # fmt: skip
+    "x1": 0.1,
+    "x2": 0.1,
+    "T1": 10.0,
+    "T2": 10.0,
+    **dict.fromkeys(PRESSURE_ROWS, 1e6),
+}
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
@@ -146,9 +150,20 @@ class JointOcp:
     def structure_key(self) -> tuple:
         """Problems with equal keys share one built solver."""
         t = self.transcription
-        return (self.gas_law, self.free_time, self.has_terminal, self.pressure_limited,
-                self.holds_stiffness, t.points, t.degree, self.intervals, t.solver, t.max_iter,
-                t.tol, t.print_level)  # fmt: skip
+        return (
+            self.gas_law,
+            self.free_time,
+            self.has_terminal,
+            self.pressure_limited,
+            self.holds_stiffness,
+            t.points,
+            t.degree,
+            self.intervals,
+            t.solver,
+            t.max_iter,
+            t.tol,
+            t.print_level,
+        )
 
     @property
     def pressure_limited(self) -> bool:
@@ -166,8 +181,13 @@ class JointOcp:
 
     def build(self) -> DirectCollocation:
         t = self.transcription
-        structure = joint_structure(JointModel(self.gas_law), self.free_time, self.has_terminal,
-                                    self.pressure_limited, self.holds_stiffness)  # fmt: skip
+        structure = joint_structure(
+            JointModel(self.gas_law),
+            self.free_time,
+            self.has_terminal,
+            self.pressure_limited,
+            self.holds_stiffness,
+        )
         opts = {"ipopt": {"max_iter": t.max_iter, "tol": t.tol, "print_level": t.print_level}}
         return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
 
@@ -246,21 +266,27 @@ class JointOcp:
 
     def path_rows(self) -> tuple[str, ...]:
         """Names of the path rows this problem's structure has (see `joint_structure`)."""
-        return (BASE_ROWS + (PRESSURE_ROWS if self.pressure_limited else ())
-                + ((STIFFNESS_ROW,) if self.holds_stiffness else ()))  # fmt: skip
+        return (
+            BASE_ROWS
+            + (PRESSURE_ROWS if self.pressure_limited else ())
+            + ((STIFFNESS_ROW,) if self.holds_stiffness else ())
+        )
 
     def data(self) -> OcpData:
         lim, v0 = self.limits, self.params.hpa_volume
         tol = self.stiffness_tolerance()
         band = (-tol, tol) if tol is not None else (-np.inf, np.inf)
         bounds = {
-            **dict.fromkeys(("v11", "v12", "v21", "v22"),
-                            (lim.gas_volume_min / v0, lim.gas_volume_max / v0)),
-            "x1": (lim.stroke_min, lim.stroke_max), "x2": (lim.stroke_min, lim.stroke_max),
-            "T1": (lim.tension_min, np.inf), "T2": (lim.tension_min, np.inf),
+            **dict.fromkeys(
+                ("v11", "v12", "v21", "v22"), (lim.gas_volume_min / v0, lim.gas_volume_max / v0)
+            ),
+            "x1": (lim.stroke_min, lim.stroke_max),
+            "x2": (lim.stroke_min, lim.stroke_max),
+            "T1": (lim.tension_min, np.inf),
+            "T2": (lim.tension_min, np.inf),
             **dict.fromkeys(PRESSURE_ROWS, (-np.inf, lim.pressure_max)),
             STIFFNESS_ROW: band,
-        }  # fmt: skip
+        }
         rows = self.path_rows()
         lb = [bounds[n][0] for n in rows]
         ub = [bounds[n][1] for n in rows]

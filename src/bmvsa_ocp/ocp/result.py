@@ -34,14 +34,28 @@ VALID_STATUSES = ("optimal", "target_missed")
 
 #: Units of every table column (DESIGN.md §2), written into metadata.json.
 COLUMN_UNITS = {
-    "t": "s", "theta": "rad", "omega": "rad/s",
+    "t": "s",
+    "theta": "rad",
+    "omega": "rad/s",
     **{c: "m^3" for c in ("va11", "va12", "va21", "va22", *GAS_COLUMNS)},
     **{c: "m^3/s" for c in INPUT_COLUMNS},
-    "x1": "m", "x2": "m", "xd1": "m/s", "xd2": "m/s",
+    "x1": "m",
+    "x2": "m",
+    "xd1": "m/s",
+    "xd2": "m/s",
     **{c: "Pa" for c in ("P11", "P12", "P21", "P22")},
-    "F1": "N", "F2": "N", "T1": "N", "T2": "N", "tau": "N m", "tau_ext": "N m",
-    "K1": "N/m", "K2": "N/m", "K_joint": "N m/rad", "theta_ref": "rad", "K_joint_ref": "N m/rad",
-}  # fmt: skip
+    "F1": "N",
+    "F2": "N",
+    "T1": "N",
+    "T2": "N",
+    "tau": "N m",
+    "tau_ext": "N m",
+    "K1": "N/m",
+    "K2": "N/m",
+    "K_joint": "N m/rad",
+    "theta_ref": "rad",
+    "K_joint_ref": "N m/rad",
+}
 
 
 def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str, np.ndarray]:
@@ -66,8 +80,10 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
     x = np.vstack([table["x1"], table["x2"]])
     q = np.vstack([table[c] for c in INPUT_COLUMNS])
     # stiffness is held along the path (tracking, point to point) or only reached (minimum time)
-    k_err = (table["K_joint"] / table["K_joint_ref"] - 1)[-1:] if ocp.free_time else (
-        table["K_joint"] / table["K_joint_ref"] - 1
+    k_err = (
+        (table["K_joint"] / table["K_joint_ref"] - 1)[-1:]
+        if ocp.free_time
+        else (table["K_joint"] / table["K_joint_ref"] - 1)
     )
     th_err = table["theta"] - table["theta_ref"]
     h = np.diff(table["t"])
@@ -82,8 +98,12 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
         "stiffness_max_rel_error": float(np.max(np.abs(k_err))),
         "stiffness_min": float(table["K_joint"].min()),
         "stiffness_max": float(table["K_joint"].max()),
-        "gas_volume_margin_min": float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max())),
-        "gas_volume_margin_rel": float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()) / v0),
+        "gas_volume_margin_min": float(
+            min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max())
+        ),
+        "gas_volume_margin_rel": float(
+            min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()) / v0
+        ),
         "stroke_margin_min": float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max())),
         "tension_min": float(min(table["T1"].min(), table["T2"].min())),
         "pressure_peak": float(max(table[c].max() for c in ("P11", "P12", "P21", "P22"))),
@@ -92,7 +112,7 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
         "objective": sol.objective,
         "iterations": sol.iterations,
         "solve_time": sol.wall_time,
-    }  # fmt: skip
+    }
 
 
 def active_limits(ocp: JointOcp, table: dict, rel: float = 1e-4) -> list[str]:
@@ -135,8 +155,15 @@ class OcpResult:
         return self.status in VALID_STATUSES
 
 
-def evaluate(name: str, ocp: JointOcp, model, sol: CollocationSolution, data: OcpData,
-             tol: Tolerances | None = None, warm_started: bool = False) -> OcpResult:  # fmt: skip
+def evaluate(
+    name: str,
+    ocp: JointOcp,
+    model,
+    sol: CollocationSolution,
+    data: OcpData,
+    tol: Tolerances | None = None,
+    warm_started: bool = False,
+) -> OcpResult:
     """Table, metrics, limit check, re-simulation and the case's status."""
     tol = tol or Tolerances()
     table = trajectory_table(ocp, model, sol)
@@ -145,9 +172,20 @@ def evaluate(name: str, ocp: JointOcp, model, sol: CollocationSolution, data: Oc
     resim = resimulation_errors(model, table, ocp.params, ocp.kind.tau_ext)
     status, reason = _verdict(ocp, sol, metrics, violations, resim, tol)
     return OcpResult(
-        name, ocp, sol, data, table, metrics, violations, resim, active_limits(ocp, table),
-        status, reason, tol, warm_started,
-    )  # fmt: skip
+        name,
+        ocp,
+        sol,
+        data,
+        table,
+        metrics,
+        violations,
+        resim,
+        active_limits(ocp, table),
+        status,
+        reason,
+        tol,
+        warm_started,
+    )
 
 
 def _verdict(ocp, sol, metrics, violations, resim, tol) -> tuple[str, str]:
