@@ -21,11 +21,12 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from bmvsa_ocp.models.gas import GAS_LAWS
+from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
-from bmvsa_ocp.ocp.kinds import ProblemKind
+from bmvsa_ocp.ocp.kinds import KIND_NAMES, ProblemKind, Tracking
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
+from bmvsa_ocp.signals import Constant, Ramp, Sine, Square, Step
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
@@ -97,10 +98,25 @@ class OutputSpec(BaseModel):
     plots: bool = True
 
 
+_KEY_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _key_paths(v: dict) -> dict:
+    for key in v:
+        if not _KEY_PATH.match(key):
+            raise ValueError(f"{key!r} is not a dotted key path (expected e.g. 'problem.stiffness')")
+    return v
+
+
 class BatchCase(BaseModel):
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$", min_length=1)
     set: dict[str, Any] = Field(default_factory=dict, description="dotted key path -> value")
+
+    @field_validator("set")
+    @classmethod
+    def _dotted(cls, v):
+        return _key_paths(v)
 
 
 class BatchSpec(BaseModel):
@@ -114,7 +130,7 @@ class BatchSpec(BaseModel):
         for key, values in v.items():
             if not values:
                 raise ValueError(f"sweep over {key!r} has no values")
-        return v
+        return _key_paths(v)
 
 
 class ProblemFile(BaseModel):
@@ -167,9 +183,28 @@ def _read_yaml(path: Path) -> dict:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise SpecError(path, where, f"malformed YAML: {problem}") from None
+    except RecursionError:
+        raise SpecError(path, "", "malformed YAML: nested too deeply") from None
     if not isinstance(data, dict):
         raise SpecError(path, "", f"expected a mapping of sections at the top, got {_kind(data)}")
     return data
+
+
+_FLOAT_MAX = float(np.finfo(float).max)  # a Python float: compares with any int exactly
+
+
+def _check_finite(file: Path, node, loc: tuple = ()) -> None:
+    """No `.inf` / `.nan` anywhere: every number of a problem file is a finite quantity."""
+    if isinstance(node, float) and not math.isfinite(node):
+        raise SpecError(file, _format_loc(loc), f"expected a finite number, got {node}")
+    if isinstance(node, int) and abs(node) > _FLOAT_MAX:
+        raise SpecError(file, _format_loc(loc), "expected a finite number, got a huge integer")
+    if isinstance(node, dict):
+        for key, value in node.items():
+            _check_finite(file, value, (*loc, key))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _check_finite(file, value, (*loc, i))
 
 
 def _kind(value) -> str:
@@ -186,38 +221,72 @@ def _format_loc(loc) -> str:
     return out
 
 
-def _clean_loc(loc: tuple) -> tuple:
-    """Drop pydantic's union tags (e.g. 'point_to_point', 'constant') from a location."""
-    tags = {
-        "tracking",
-        "point_to_point",
-        "minimum_time",
-        "constant",
-        "step",
-        "ramp",
-        "sine",
-        "square",
-        "table",
-        "function-before[_coerce(), tagged-union[Constant,Step,Ramp,Sine,Square,Table]]",
-    }
-    return tuple(p for p in loc if not (isinstance(p, str) and (p in tags or "(" in p)))
+_UNION_TAGS = frozenset(
+    {"tracking", "point_to_point", "minimum_time"}
+    | {"constant", "step", "ramp", "sine", "square", "table"}
+)
 
 
-def _validation_error(path: Path, exc: ValidationError, prefix: str = "") -> SpecError:
+_EXPECTED_TAGS = {
+    "kind": ", ".join(repr(k) for k in KIND_NAMES),
+    "type": "'constant', 'step', 'ramp', 'sine', 'square', 'table'",
+}
+
+
+def _is_union_tag(node, part) -> bool:
+    """Whether `part` is the tag pydantic inserted for the tagged union `node` (the input there)."""
+    if not isinstance(part, str) or part not in _UNION_TAGS:
+        return False
+    if isinstance(node, dict):
+        return part in (node.get("kind"), node.get("type"))
+    return part == "constant" and isinstance(node, int | float) and not isinstance(node, bool)
+
+
+def _clean_loc(loc: tuple, data) -> tuple:
+    """Drop pydantic's union tags (e.g. 'point_to_point', 'constant') and validator names from a
+    location, walking the input `data` alongside: a real key of the same name as a tag (e.g.
+    `transcription.step`) is kept."""
+    out: list = []
+    node, tag_dropped = data, False
+    for part in loc:
+        if isinstance(part, str) and "(" in part:
+            continue  # e.g. 'function-before[_coerce(), tagged-union[...]]', never a key
+        if not tag_dropped and _is_union_tag(node, part):
+            tag_dropped = True
+            continue
+        out.append(part)
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            node = None
+        tag_dropped = False
+    return tuple(out)
+
+
+def _validation_error(path: Path, exc: ValidationError, data, prefix: str = "") -> SpecError:
     err = exc.errors()[0]
-    loc = prefix + _format_loc(_clean_loc(tuple(err["loc"])))
+    loc = prefix + _format_loc(_clean_loc(tuple(err["loc"]), data))
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
     elif err["type"] == "missing":
         msg = "required field is missing"
-    elif err["type"] == "union_tag_invalid":
+    elif err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+        # the location is the union's mapping; name its `kind` / `type` key itself
         ctx = err.get("ctx", {})
-        what, tag = ctx.get("discriminator", "type"), ctx.get("tag")
-        msg = f"unknown {what} {tag!r}; expected one of {ctx.get('expected_tags')}"
-    elif err["type"] == "union_tag_not_found":
-        msg = f"missing {err.get('ctx', {}).get('discriminator', 'type')}"
-    if "input" in err and err["type"] not in ("missing", "extra_forbidden"):
+        what = str(ctx.get("discriminator", "type")).strip("'")
+        loc += f".{what}" if loc and not loc.endswith(" ") else what
+        expected = ctx.get("expected_tags") or _EXPECTED_TAGS.get(what, "?")
+        if err["type"] == "union_tag_invalid":
+            msg = f"unknown {what} {ctx.get('tag')!r}; expected one of {expected}"
+        else:
+            msg = f"required field is missing; expected one of {expected}"
+    if "input" in err and err["type"] not in (
+        "missing",
+        "extra_forbidden",
+        "union_tag_invalid",
+        "union_tag_not_found",
+    ):
         msg += f" (got {err['input']!r})"[:200]
     return SpecError(path, loc, msg)
 
@@ -258,8 +327,33 @@ def _expand(raw: dict, batch: BatchSpec | None) -> list[tuple[str, dict]]:
     return variants
 
 
+def _signal_min(signal) -> float:
+    """The least value a signal takes at any time."""
+    if isinstance(signal, Constant):
+        return signal.value
+    if isinstance(signal, Step):
+        return min(signal.before, signal.after)
+    if isinstance(signal, Ramp):
+        return min(signal.start, signal.end)
+    if isinstance(signal, Sine):
+        return signal.offset - abs(signal.amplitude)
+    if isinstance(signal, Square):
+        return min(signal.baseline, signal.baseline + signal.amplitude)
+    return min(signal.values)  # Table
+
+
 def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) -> None:
     """Cross-field checks pydantic cannot make on one field: limits and the initial state."""
+    kind = spec.problem
+    for key in ("stiffness", "stiffness_ref"):
+        target = getattr(kind, key, None)
+        if target is not None and _signal_min(target) <= 0:
+            raise SpecError(
+                file,
+                f"{prefix}problem.{key}",
+                f"expected a joint stiffness target > 0 N m/rad at all times, "
+                f"got one down to {_signal_min(target):.4g}",
+            )
     params = ocp.params
     raw_limits = spec.limits.limits()
     resolved = raw_limits.resolved(params)
@@ -272,6 +366,20 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
             f"{prefix}limits.gas_volume_max",
             f"must not exceed the HPA volume v0 = {params.hpa_volume} m³",
         )
+    p_floor = gas_pressure(
+        resolved.gas_volume_max,
+        params.gas_constant,
+        params.hpa_volume,
+        params.polytropic_exponent,
+        spec.model.gas_law,
+    )
+    if resolved.pressure_max < p_floor * (1 - 1e-9):
+        raise SpecError(
+            file,
+            f"{prefix}limits.pressure_max",
+            f"expected at least the gas pressure at gas_volume_max, {p_floor:.4g} Pa "
+            f"(no state can respect a lower limit), got {resolved.pressure_max:.4g}",
+        )
     try:
         x0 = ocp.initial_state()
     except (ValueError, RuntimeError) as exc:
@@ -280,6 +388,15 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
         raise SpecError(file, f"{prefix}problem.initial", "no finite equilibrium state exists")
     model_out = _initial_outputs(ocp, x0)
     lo, hi = stiffness_range(params, resolved)
+    k0 = kind.initial.stiffness
+    if k0 is not None and not (lo * (1 - 1e-9) <= k0 <= hi * (1 + 1e-9)):
+        raise SpecError(
+            file,
+            f"{prefix}problem.initial.stiffness",
+            f"expected a joint stiffness within the reachable range {lo:.4g} to {hi:.4g} N m/rad "
+            f"(all gas volumes within [{resolved.gas_volume_min:.4g}, "
+            f"{resolved.gas_volume_max:.4g}] m³), got {k0:.4g}",
+        )
     tol = 1e-9 * params.hpa_volume
     for name in ("v11", "v12", "v21", "v22"):
         v = model_out[name]
@@ -291,14 +408,27 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
                 f"[{resolved.gas_volume_min:.4g}, {resolved.gas_volume_max:.4g}] m³ "
                 f"(reachable joint stiffness {lo:.4g} to {hi:.4g} N m/rad)",
             )
+    if kind.initial.theta is not None:
+        theta_key = "problem.initial.theta"
+    else:
+        theta_key = "problem.theta_ref" if isinstance(kind, Tracking) else "problem.theta_start"
     for name in ("x1", "x2"):
         x = model_out[name]
         if not (resolved.stroke_min <= x <= resolved.stroke_max):
             raise SpecError(
                 file,
-                f"{prefix}problem.initial",
+                f"{prefix}{theta_key}",
                 f"initial piston position {name} = {x:.4g} m is outside the stroke "
                 f"[{resolved.stroke_min}, {resolved.stroke_max}] m",
+            )
+    for name in ("P11", "P12", "P21", "P22"):
+        if model_out[name] > resolved.pressure_max * (1 + 1e-9):
+            raise SpecError(
+                file,
+                f"{prefix}problem.initial",
+                f"initial gas pressure {name} = {model_out[name]:.4g} Pa is above "
+                f"limits.pressure_max = {resolved.pressure_max:.4g} Pa; expected a softer "
+                "initial state or a higher pressure_max",
             )
     for name in ("T1", "T2"):
         if model_out[name] < resolved.tension_min - 1e-9:
@@ -327,16 +457,25 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
     try:
         spec = ProblemFile.model_validate(data)
     except ValidationError as exc:
-        raise _validation_error(file, exc, prefix) from None
+        raise _validation_error(file, exc, data, prefix) from None
     params = spec.model.joint_parameters()
     if spec.model.gas_law == "isothermal" and params.polytropic_exponent != 1.0:
         raise SpecError(
             file, f"{prefix}model.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic"
         )
-    ocp = JointOcp(
-        spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law
-    )
-    _check_physics(file, prefix, spec, ocp)
+    try:
+        ocp = JointOcp(
+            spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law
+        )
+        _check_physics(file, prefix, spec, ocp)
+    except ArithmeticError as exc:  # overflow or division by zero: extreme magnitudes
+        given = spec.model.overrides.model_dump(exclude_none=True)
+        raise SpecError(
+            file,
+            f"{prefix}{'model.overrides' if given else 'limits'}",
+            f"these parameters and limits are out of a computable range ({exc}); "
+            "expected physically sized values in SI units (see model.overrides and limits)",
+        ) from None
     return Case(name, spec, ocp, overrides)
 
 
@@ -344,15 +483,19 @@ def load(path: str | Path) -> Batch:
     """Read, validate and expand a problem file. Raises `SpecError` on any problem."""
     path = Path(path)
     raw = _read_yaml(path)
+    _check_finite(path, raw)
     try:
         top = ProblemFile.model_validate(raw)
     except ValidationError as exc:
-        raise _validation_error(path, exc) from None
+        raise _validation_error(path, exc, raw) from None
     cases = []
     seen = set()
-    for i, (name, overrides) in enumerate(_expand(raw, top.batch)):
+    variants = _expand(raw, top.batch)
+    n_swept = len(variants) - (len(top.batch.cases) if top.batch else 0)
+    for i, (name, overrides) in enumerate(variants):
         if name in seen:
-            raise SpecError(path, f"batch.cases[{i}].name", f"duplicate case name {name!r}")
+            where = "batch.sweep" if i < n_swept else f"batch.cases[{i - n_swept}].name"
+            raise SpecError(path, where, f"duplicate case name {name!r}")
         seen.add(name)
         prefix = f"batch case {name!r}: " if overrides else ""
         cases.append(_make_case(path, name, raw, overrides, prefix))
