@@ -104,7 +104,9 @@ _KEY_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 def _key_paths(v: dict) -> dict:
     for key in v:
         if not _KEY_PATH.match(key):
-            raise ValueError(f"{key!r} is not a dotted key path (expected e.g. 'problem.stiffness')")
+            raise ValueError(
+                f"{key!r} is not a dotted key path (expected e.g. 'problem.stiffness')"
+            )
     return v
 
 
@@ -217,7 +219,8 @@ def _format_loc(loc) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += ("." if out else "") + str(part)
+            key = str(part) if str(part).strip() == str(part) != "" else repr(part)  # '', ' x'
+            out += ("." if out else "") + key
     return out
 
 
