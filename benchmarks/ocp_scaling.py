@@ -16,8 +16,8 @@ Measures, in one run, on the machine it is run on:
    (IPOPT's ``t_wall_nlp_*`` statistics; the rest is IPOPT itself, linear algebra included), and
    the NLP size (variables, constraints). The ratios
    t(1600) / t(100) of solve time and of time per iteration (linear growth: 16).
-3. Baseline: MUMPS' default ordering (``mumps_pivot_order: 7``, automatic) against the ordering
-   the library sets (6, QAMD) on the same tracking problem at N = 400, same guess, same options.
+3. Baseline: MUMPS' default ordering (``mumps_pivot_order: 7``, automatic, what the library
+   uses) against QAMD (6) on the same tracking problem at N = 400, same guess, same options.
 
 Usage (from the repository root)::
 
@@ -62,7 +62,7 @@ INTERVALS_FULL = (50, 100, 200, 400, 800, 1600)
 INTERVALS_QUICK = (50, 100)
 QUICK_CASES = 4
 ORDERING_N_FULL = 400
-LIBRARY_ORDER = 6  # what DirectCollocation._solver_options sets (QAMD)
+QAMD_ORDER = 6  # QAMD, the alternative measured against the default
 DEFAULT_ORDER = 7  # IPOPT's / MUMPS' default: automatic choice
 
 console = Console()
@@ -71,12 +71,12 @@ if not console.is_terminal:  # piped or redirected: wide enough for the tables
 
 
 # ------------------------------------------------------------------------------------ sweep
-def _case_rows(report: runner.BatchReport) -> list[dict[str, Any]]:
+def _case_rows(report: runner.BatchReport, warm_start: bool) -> list[dict[str, Any]]:
     """Per-case figures of one batch run; `warm_attempted` replays the runner's neighbour rule."""
     rows, solved_keys = [], set()
     for result in report.results:
         sol, key = result.solution, result.ocp.structure_key()
-        attempted = key in solved_keys
+        attempted = warm_start and key in solved_keys
         rows.append(
             {
                 "case": result.name,
@@ -99,7 +99,7 @@ def run_sweep(batch: spec.Batch, warm_start: bool) -> dict[str, Any]:
     """One library batch run into a throw-away directory."""
     with tempfile.TemporaryDirectory(prefix="ocp_bench_") as tmp:
         report = runner.run_batch(batch, out_dir=Path(tmp), plots=False, warm_start=warm_start)
-    cases = _case_rows(report)
+    cases = _case_rows(report, warm_start)
     return {
         "warm_start": warm_start,
         "wall_time": report.wall_time,
@@ -237,9 +237,9 @@ def ordering_solver(ocp: JointOcp, order: int) -> DirectCollocation:
 def ordering_benchmark(intervals: int) -> dict[str, Any]:
     ocp = with_intervals(spec.load(TRACKING_FILE).cases[0].ocp, intervals)
     runs = {}
-    for label, order in (("library", LIBRARY_ORDER), ("default", DEFAULT_ORDER)):
+    for label, order in (("qamd", QAMD_ORDER), ("default", DEFAULT_ORDER)):
         runs[label] = {"mumps_pivot_order": order, **timed_solve(ocp, ordering_solver(ocp, order))}
-    lib, dflt = runs["library"], runs["default"]
+    lib, dflt = runs["qamd"], runs["default"]
     return {
         "intervals": intervals,
         "runs": runs,
@@ -364,7 +364,7 @@ def print_ordering(res: dict[str, Any]) -> None:
         )
     console.print(table)
     console.print(
-        f"default/library: solve time {_f(res['ratio_solve_time'], '.2f')}, "
+        f"default/qamd: solve time {_f(res['ratio_solve_time'], '.2f')}, "
         f"time per iteration {_f(res['ratio_time_per_iter'], '.2f')}\n"
     )
 

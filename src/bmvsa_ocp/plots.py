@@ -99,6 +99,8 @@ def plot_sweep_summary(
                 ax.plot(x[bad], y[bad], "kx", ms=9, mew=2)
         if log:
             ax.set_yscale("log")
+        else:
+            ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     for ax in axes[1]:

@@ -44,6 +44,11 @@ class _Signal(BaseModel):
     def is_constant(self) -> bool:
         return False
 
+    @property
+    def minimum(self) -> float:  # pragma: no cover - abstract
+        """The least value the signal takes at any time."""
+        raise NotImplementedError
+
 
 class Constant(_Signal):
     type: Literal["constant"] = "constant"
@@ -51,6 +56,10 @@ class Constant(_Signal):
 
     def evaluate(self, t):
         return np.full_like(np.asarray(t, dtype=float), self.value)
+
+    @property
+    def minimum(self) -> float:
+        return self.value
 
     @property
     def is_constant(self) -> bool:
@@ -65,6 +74,10 @@ class Step(_Signal):
 
     def evaluate(self, t):
         return np.where(np.asarray(t) < self.time, self.before, self.after)
+
+    @property
+    def minimum(self) -> float:
+        return min(self.before, self.after)
 
 
 class Ramp(_Signal):
@@ -84,6 +97,10 @@ class Ramp(_Signal):
         s = np.clip((np.asarray(t) - self.start_time) / (self.end_time - self.start_time), 0, 1)
         return self.start + (self.end - self.start) * s
 
+    @property
+    def minimum(self) -> float:
+        return min(self.start, self.end)
+
 
 class Sine(_Signal):
     type: Literal["sine"]
@@ -94,6 +111,10 @@ class Sine(_Signal):
 
     def evaluate(self, t):
         return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency * t + self.phase)
+
+    @property
+    def minimum(self) -> float:
+        return self.offset - abs(self.amplitude)
 
 
 class Square(_Signal):
@@ -107,6 +128,10 @@ class Square(_Signal):
     def evaluate(self, t):
         frac = np.mod(np.asarray(t) * self.frequency - self.phase, 1.0)
         return np.where(frac < self.duty, self.baseline + self.amplitude, self.baseline)
+
+    @property
+    def minimum(self) -> float:
+        return min(self.baseline, self.baseline + self.amplitude)
 
 
 class Table(_Signal):
@@ -131,6 +156,10 @@ class Table(_Signal):
 
     def evaluate(self, t):
         return np.interp(t, self.times, self.values)
+
+    @property
+    def minimum(self) -> float:
+        return min(self.values)
 
     @property
     def is_constant(self) -> bool:

@@ -26,7 +26,6 @@ from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.ocp.kinds import KIND_NAMES, ProblemKind, Tracking
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
-from bmvsa_ocp.signals import Constant, Ramp, Sine, Square, Step
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
@@ -330,32 +329,17 @@ def _expand(raw: dict, batch: BatchSpec | None) -> list[tuple[str, dict]]:
     return variants
 
 
-def _signal_min(signal) -> float:
-    """The least value a signal takes at any time."""
-    if isinstance(signal, Constant):
-        return signal.value
-    if isinstance(signal, Step):
-        return min(signal.before, signal.after)
-    if isinstance(signal, Ramp):
-        return min(signal.start, signal.end)
-    if isinstance(signal, Sine):
-        return signal.offset - abs(signal.amplitude)
-    if isinstance(signal, Square):
-        return min(signal.baseline, signal.baseline + signal.amplitude)
-    return min(signal.values)  # Table
-
-
 def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) -> None:
     """Cross-field checks pydantic cannot make on one field: limits and the initial state."""
     kind = spec.problem
     for key in ("stiffness", "stiffness_ref"):
         target = getattr(kind, key, None)
-        if target is not None and _signal_min(target) <= 0:
+        if target is not None and target.minimum <= 0:
             raise SpecError(
                 file,
                 f"{prefix}problem.{key}",
                 f"expected a joint stiffness target > 0 N m/rad at all times, "
-                f"got one down to {_signal_min(target):.4g}",
+                f"got one down to {target.minimum:.4g}",
             )
     params = ocp.params
     raw_limits = spec.limits.limits()
@@ -503,11 +487,6 @@ def load(path: str | Path) -> Batch:
         prefix = f"batch case {name!r}: " if overrides else ""
         cases.append(_make_case(path, name, raw, overrides, prefix))
     return Batch(top.name or path.stem, path, top, raw, cases)
-
-
-def finite(value: float) -> float | None:
-    """JSON-safe number (None for ±inf / NaN)."""
-    return value if isinstance(value, int | float) and math.isfinite(value) else None
 
 
 __all__ = ["GAS_LAWS", "Batch", "Case", "ProblemFile", "SpecError", "load"]

@@ -320,9 +320,6 @@ class DirectCollocation:
                 "max_iter": 1000,
                 "linear_solver": "mumps",
                 "mu_strategy": "adaptive",
-                # QAMD ordering: ~2x faster factorisations than MUMPS' default on these KKT
-                # systems (benchmarks/ocp_scaling.py measures both)
-                "mumps_pivot_order": 6,
             }
             ipopt.update(options.pop("ipopt", {}))
             opts["ipopt"] = ipopt
