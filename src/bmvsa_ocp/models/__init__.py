@@ -2,7 +2,13 @@
 
 from bmvsa_ocp.models.actuator import ActuatorModel, actuator_state
 from bmvsa_ocp.models.base import OdeModel
-from bmvsa_ocp.models.gas import GAS_LAWS, gas_energy, gas_pressure, gas_stiffness_term
+from bmvsa_ocp.models.gas import (
+    GAS_LAWS,
+    gas_energy,
+    gas_pressure,
+    gas_stiffness_term,
+    gas_volume,
+)
 from bmvsa_ocp.models.joint import JointModel, equilibrium_state
 
 __all__ = [
@@ -15,4 +21,5 @@ __all__ = [
     "gas_energy",
     "gas_pressure",
     "gas_stiffness_term",
+    "gas_volume",
 ]

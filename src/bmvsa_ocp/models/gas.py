@@ -43,3 +43,11 @@ def gas_energy(volume, C, v0, n, law: str = "isothermal"):
     if law == "isothermal":
         return -C * ca.log(volume)
     return C * v0 ** (n - 1) * volume ** (1 - n) / (n - 1)
+
+
+def gas_volume(pressure, C, v0, n, law: str = "isothermal"):
+    """Inverse of `gas_pressure`: the gas volume [m³] at `pressure` [Pa]."""
+    _check(law)
+    if law == "isothermal":
+        return C / pressure
+    return v0 * ((C / v0) / pressure) ** (1.0 / n)

@@ -1,0 +1,181 @@
+"""Closed-loop simulation: the symbolic joint model as plant, any `Controller`, sensors, a log.
+
+The plant is integrated by CasADi's CVODES (variable-order BDF with error control, relative
+tolerance `tolerance`, default 1e-9) or, on request, by fixed-step RK4 with `substeps` steps
+per controller sample (4th order; at the default 1 ms sample and 10 substeps the local error on
+the 39 Hz mode is below 1e-9 rad). The controller runs at its own sample time with zero-order
+hold; the external moment is held over each plant substep at its value at the substep's start.
+The valves saturate at ±q_max (physically); the commanded flow is logged beside the applied one.
+
+The log is a reference table (DESIGN.md §2 columns, row k holds the flow applied on
+[t_k, t_k+1)) plus `controller_time` (wall time of the controller's step) and the controller's
+own signals, so the same exporter and the same independent re-simulation check apply to it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.control.base import Controller, Measurement
+from bmvsa_ocp.models.joint import TABLE_OUTPUTS, JointModel
+from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.verify import INPUT_COLUMNS, STATE_COLUMNS
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """Encoder resolution [rad/count] (None: exact), pressure-gauge noise σ [Pa] (None: none),
+    joint rate from the exact state or by differencing encoder readings, and the noise seed."""
+
+    encoder_resolution: float | None = None
+    pressure_noise: float | None = None
+    velocity: Literal["exact", "difference"] = "exact"
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    """The plant: its own parameters and gas law (plant–model mismatch lives here)."""
+
+    params: JointParameters = field(default_factory=JointParameters)
+    gas_law: str = "isothermal"
+    integrator: Literal["cvodes", "rk4"] = "cvodes"
+    tolerance: float = 1e-9
+    substeps: int = 1
+    valve_saturation: bool = True
+
+
+class Plant:
+    """One controller sample of the plant, built once: x_{k+1} = Φ(x_k, q_k, τ_ext)."""
+
+    def __init__(self, settings: PlantSettings, sample_time: float) -> None:
+        self.settings = settings
+        self.model = JointModel(settings.gas_law)
+        x = ca.SX.sym("x", 6)
+        u = ca.SX.sym("u", 4)
+        d = ca.SX.sym("d", 1)
+        p = ca.DM(settings.params.vector())
+        dae = {"x": x, "p": ca.vertcat(u, d), "ode": self.model.ode(x, u, d, p)}
+        h = sample_time / settings.substeps
+        if settings.integrator == "cvodes":
+            opts = {"reltol": settings.tolerance, "abstol": settings.tolerance * 1e-5}
+            self._step = ca.integrator("plant", "cvodes", dae, 0.0, h, opts)
+        else:
+            opts = {"number_of_finite_elements": 1, "simplify": True}
+            self._step = ca.integrator("plant", "rk", dae, 0.0, h, opts)
+        self._h = h
+        self._outputs = self.model.output_function(("P11", "P12", "P21", "P22"))
+        self._p = settings.params.vector()
+
+    def advance(self, x: np.ndarray, q: np.ndarray, tau_ext, t: float) -> np.ndarray:
+        """State after one controller sample from t, τ_ext(t) held per substep."""
+        for s in range(self.settings.substeps):
+            d = float(np.asarray(tau_ext(np.array([t + s * self._h]))).ravel()[0])
+            x = np.array(self._step(x0=x, p=np.append(q, d))["xf"]).ravel()
+        return x
+
+    def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:
+        return np.array(self._outputs(x, np.zeros(4), [tau], self._p)).ravel()
+
+
+class Sensors:
+    """Encoder and pressure gauges (DESIGN.md: proprioceptive sensing only)."""
+
+    def __init__(self, settings: SensorSettings, sample_time: float) -> None:
+        self.settings = settings
+        self.rng = np.random.default_rng(settings.seed)
+        self.dt = sample_time
+        self._last_theta: float | None = None
+
+    def measure(self, t: float, x: np.ndarray, pressures: np.ndarray) -> Measurement:
+        s = self.settings
+        theta = x[0]
+        if s.encoder_resolution:
+            theta = np.round(theta / s.encoder_resolution) * s.encoder_resolution
+        if s.velocity == "exact" or self._last_theta is None:
+            omega = x[1]
+        else:
+            omega = (theta - self._last_theta) / self.dt
+        self._last_theta = theta
+        p = np.array(pressures, dtype=float)
+        if s.pressure_noise:
+            p = p + self.rng.normal(0.0, s.pressure_noise, 4)
+        return Measurement(t=t, theta=float(theta), omega=float(omega), pressures=p)
+
+
+@dataclass
+class SimulationResult:
+    """The log table and what the loop measured about itself."""
+
+    table: dict[str, np.ndarray]
+    controller: str
+    sample_time: float
+    wall_time: float
+    failures: int
+
+
+def simulate(
+    controller: Controller,
+    plant: PlantSettings,
+    x_init: np.ndarray,
+    duration: float,
+    tau_ext,
+    reference,
+    limits: Limits,
+    sensors: SensorSettings | None = None,
+) -> SimulationResult:
+    """Run the loop for `duration` seconds; `reference(t)` gives θ_ref and K_joint_ref rows."""
+    dt = controller.sample_time
+    n = int(round(duration / dt))
+    sim_plant = Plant(plant, dt)
+    sens = Sensors(sensors or SensorSettings(), dt)
+    q_max = limits.resolved(plant.params).flow_max
+    X = np.zeros((6, n + 1))
+    U = np.zeros((4, n + 1))
+    Q_cmd = np.zeros((4, n + 1))
+    timing = np.zeros(n + 1)
+    failed = np.zeros(n + 1)
+    signals = {name: np.full(n + 1, np.nan) for name in controller.signal_names}
+    x = np.asarray(x_init, dtype=float).copy()
+    t_wall = time.perf_counter()
+    for k in range(n + 1):
+        t = k * dt
+        tau = float(np.asarray(tau_ext(np.array([t]))).ravel()[0])
+        meas = sens.measure(t, x, sim_plant.pressures(x, tau))
+        if k == 0:
+            controller.reset(meas)
+        t0 = time.perf_counter()
+        out = controller.step(meas)
+        timing[k] = time.perf_counter() - t0
+        q = np.clip(out.flows, -q_max, q_max) if plant.valve_saturation else out.flows
+        X[:, k], U[:, k], Q_cmd[:, k], failed[k] = x, q, out.flows, out.failed
+        for name, value in out.signals.items():
+            signals[name][k] = value
+        if k < n:
+            x = sim_plant.advance(x, q, tau_ext, t)
+    wall = time.perf_counter() - t_wall
+    U[:, n] = U[:, n - 1]  # DESIGN.md §2: the last row repeats the last applied flow
+    t = np.arange(n + 1) * dt
+    table = _log_table(sim_plant.model, plant.params, t, X, U, tau_ext, reference)
+    table.update({f"{c}_cmd": Q_cmd[i] for i, c in enumerate(INPUT_COLUMNS)})
+    table["controller_time"] = timing
+    table["controller_failed"] = failed
+    table.update(signals)
+    return SimulationResult(table, controller.name, dt, wall, int(failed.sum()))
+
+
+def _log_table(model, params, t, X, U, tau_ext, reference) -> dict[str, np.ndarray]:
+    D = np.atleast_2d(np.asarray(tau_ext(t), dtype=float))
+    y = model.evaluate_outputs(X, U, D, params.vector())
+    table = {"t": t}
+    table.update({c: X[i] for i, c in enumerate(STATE_COLUMNS)})
+    table.update({c: U[i] for i, c in enumerate(INPUT_COLUMNS)})
+    table.update({c: y[c] for c in TABLE_OUTPUTS})
+    ref = np.asarray(reference(t), dtype=float)
+    table["theta_ref"], table["K_joint_ref"] = ref[0], ref[1]
+    return table
