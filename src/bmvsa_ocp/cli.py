@@ -2,6 +2,7 @@
 
     bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
     bmvsa-ocp validate FILE                                  check a problem file, solve nothing
+    bmvsa-ocp simulate FILE [--out DIR] [--no-plots]         closed-loop simulation file
 
 Exit codes: 0 every case is a valid reference; 1 at least one case failed, violated a limit
 or could not be verified (all cases are still written, marked); 2 bad input (nothing written);
@@ -42,6 +43,12 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--quiet", action="store_true", help="no summary table on the terminal")
     validate = sub.add_parser("validate", help="check a problem file without solving")
     validate.add_argument("file", type=Path)
+    simulate = sub.add_parser("simulate", help="run a closed-loop simulation file")
+    simulate.add_argument("file", type=Path, help="simulation file (YAML)")
+    simulate.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: results/<name>/)"
+    )
+    simulate.add_argument("--no-plots", action="store_true", help="tables only, no report")
     return parser
 
 
@@ -105,6 +112,27 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
     return EXIT_OK
 
 
+def _cmd_simulate(args, out: Console, err: Console) -> int:
+    from bmvsa_ocp.sim.runner import run_simulation
+    from bmvsa_ocp.sim.scenario import load_simulation
+    from bmvsa_ocp.spec import SpecError
+
+    try:
+        sim = load_simulation(args.file)
+    except SpecError as exc:
+        err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        return EXIT_BAD_INPUT
+    out_dir = args.out or Path("results") / sim.name
+    plots = sim.spec.output.plots and not args.no_plots
+    cases = run_simulation(sim, out_dir, plots=plots, log=lambda msg: err.print(msg))
+    out.print(f"wrote {len(cases)} closed-loop case(s) to {out_dir}")
+    bad = [c.name for c in cases if not c.verified]
+    if bad:
+        err.print("[bold red]re-simulation disagrees for:[/] " + ", ".join(bad))
+        return EXIT_FAILED_CASES
+    return EXIT_OK
+
+
 def _cmd_validate(args, out: Console, err: Console) -> int:
     batch = _load(args.file, err)
     if batch is None:
@@ -117,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `bmvsa-ocp` console script."""
     args = _parser().parse_args(argv)
     out, err = Console(width=None if sys.stdout.isatty() else 150), Console(stderr=True)
-    commands = {"solve": _cmd_solve, "validate": _cmd_validate}
+    commands = {"solve": _cmd_solve, "validate": _cmd_validate, "simulate": _cmd_simulate}
     try:
         return commands[args.command](args, out, err)
     except KeyboardInterrupt:

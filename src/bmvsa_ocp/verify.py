@@ -1,15 +1,19 @@
 """Trust checks on any trajectory table: limits at every row, and re-simulation.
 
 `resimulate` integrates the model from the table's first state with the table's piecewise-
-constant flows using scipy's DOP853 (an explicit Runge–Kutta of order 8 with tight tolerances,
-restarted at every control switch) — an integrator independent of the collocation equations.
+constant flows, independently of the collocation equations and of the closed-loop plant's
+CVODES: by default with classical RK4 in substeps of at most 50 µs (stage-exact disturbance,
+one compiled `mapaccum` call for the whole table), or with scipy's DOP853 (order 8, rtol 1e-10,
+restarted at every control switch; slower, `method="dop853"`).
 The tables' columns follow DESIGN.md §2.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -74,11 +78,63 @@ def limits_hold(violations: dict[str, float], limits: Limits, params, tol: Toler
     return all(violations[k] <= allowed[k] for k in allowed)
 
 
-def resimulate(model, table: dict, params: JointParameters, disturbance, rtol: float = 1e-10):
+def resimulate(model, table: dict, params: JointParameters, disturbance, method: str = "rk4"):
     """States at the table's times from an independent integration (see module docstring).
 
     `disturbance(t)` gives τ_ext at any time (the problem's signal, not the sampled column).
+    A signal step at t_k+1 belongs to the next control interval [t_k+1, t_k+2).
     """
+    if method == "dop853":
+        return _resimulate_dop853(model, table, params, disturbance)
+    if method != "rk4":
+        raise ValueError(f"method must be 'rk4' or 'dop853', got {method!r}")
+    return _resimulate_rk4(model, table, params, disturbance)
+
+
+#: Longest RK4 substep of the re-simulation [s]: local error ~(ω h)^5/120 < 1e-10 for the
+#: joint's fastest mode (ω ≈ 250 rad/s at 277 N m/rad).
+RK4_SUBSTEP = 5e-5
+
+
+@cache
+def _rk4_interval(ode: ca.Function, substeps: int) -> ca.Function:
+    """x_{k+1} from x_k over one control interval: `substeps` classical RK4 steps, the
+    disturbance sampled at each stage time (start, middle, end of every substep)."""
+    nx, nu, nd, npar = (ode.size1_in(i) for i in range(4))
+    x, u, p, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("h")
+    D = ca.SX.sym("D", nd, 3 * substeps)
+    dt = h / substeps
+    xs = x
+    for s in range(substeps):
+        d0, dm, d1 = D[:, 3 * s], D[:, 3 * s + 1], D[:, 3 * s + 2]
+        k1 = ode(xs, u, d0, p)
+        k2 = ode(xs + dt / 2 * k1, u, dm, p)
+        k3 = ode(xs + dt / 2 * k2, u, dm, p)
+        k4 = ode(xs + dt * k3, u, d1, p)
+        xs = xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4_interval", [x, u, ca.vec(D), p, h], [xs])
+
+
+def _resimulate_rk4(model, table, params, disturbance):
+    t = np.asarray(table["t"], dtype=float)
+    X = np.vstack([table[c] for c in STATE_COLUMNS])
+    U = np.vstack([table[c] for c in INPUT_COLUMNS])
+    h = np.diff(t)
+    m = max(1, int(np.ceil(h.max() / RK4_SUBSTEP)))
+    c = np.linspace(0.0, 1.0, 2 * m + 1)  # stage fractions of the interval
+    stages = np.concatenate([[c[2 * s], c[2 * s + 1], c[2 * s + 2]] for s in range(m)])
+    stages = np.minimum(stages, 1.0 - 1e-9)  # the interval's own side of a step at t_k+1
+    times = t[:-1, None] + h[:, None] * stages[None, :]
+    D = np.atleast_2d(np.asarray(disturbance(times.ravel()), dtype=float))
+    nd = model.nd
+    D = D.reshape(nd, len(h), 3 * m).transpose(0, 2, 1).reshape(nd * 3 * m, len(h), order="F")
+    step = _rk4_interval(model.ode, m).mapaccum(len(h))
+    P = np.repeat(params.vector()[:, None], len(h), axis=1)
+    traj = np.array(step(X[:, 0], U[:, :-1], D, P, h[None, :]))
+    return np.hstack([X[:, :1], traj])
+
+
+def _resimulate_dop853(model, table, params, disturbance, rtol: float = 1e-10):
     t = np.asarray(table["t"], dtype=float)
     X = np.vstack([table[c] for c in STATE_COLUMNS])
     U = np.vstack([table[c] for c in INPUT_COLUMNS])
@@ -87,7 +143,6 @@ def resimulate(model, table: dict, params: JointParameters, disturbance, rtol: f
     atol = np.asarray(model.state_scale, dtype=float) * rtol * 10
 
     def rhs(time, x, u, t_end):
-        # the control interval is [t_k, t_k+1): a signal step at t_k+1 belongs to the next one
         t_in = min(time, t_end - 1e-9 * max(1.0, abs(t_end)))
         d = np.atleast_1d(disturbance(np.array([t_in]))).ravel()
         return np.array(ode(x, u, d, p)).ravel()

@@ -89,9 +89,19 @@ class PaperController:
     """RJC + two actuator-level controllers (eq. 5–15); `variant` is `paper` or `exact`."""
 
     signal_names = (
-        "x1_ref", "x2_ref", "K1_ref", "K2_ref", "F1_ref", "F2_ref", "P_ref1", "P_ref2",
-        "e1", "e2", "ep1", "ep2",
-    )  # fmt: skip
+        "x1_ref",
+        "x2_ref",
+        "K1_ref",
+        "K2_ref",
+        "F1_ref",
+        "F2_ref",
+        "P_ref1",
+        "P_ref2",
+        "e1",
+        "e2",
+        "ep1",
+        "ep2",
+    )
 
     def __init__(
         self,
@@ -172,24 +182,49 @@ class PaperController:
         vel = (r * m.omega, -r * m.omega)
         flows, sig = [], {}
         if self.variant == "exact":
-            z = np.array([
-                self._exact_inputs(m.pressures[2 * j], m.pressures[2 * j + 1], pos[j], vel[j],
-                                   f_ref[j], fd_ref[j], k_ref[j], kd_ref[j])
-                for j in range(2)
-            ]).T  # fmt: skip
+            z = np.array(
+                [
+                    self._exact_inputs(
+                        m.pressures[2 * j],
+                        m.pressures[2 * j + 1],
+                        pos[j],
+                        vel[j],
+                        f_ref[j],
+                        fd_ref[j],
+                        k_ref[j],
+                        kd_ref[j],
+                    )
+                    for j in range(2)
+                ]
+            ).T
             res = np.array(self._law(z, self._p))
             outs = [(*res[:, j], z[6, j]) for j in range(2)]
         else:
             outs = [
-                self._paper_law(m.pressures[2 * j], m.pressures[2 * j + 1], vel[j],
-                                S * (m.pressures[2 * j + 1] - m.pressures[2 * j]),
-                                f_ref[j], fd_ref[j], k_ref[j], kd_ref[j])
+                self._paper_law(
+                    m.pressures[2 * j],
+                    m.pressures[2 * j + 1],
+                    vel[j],
+                    S * (m.pressures[2 * j + 1] - m.pressures[2 * j]),
+                    f_ref[j],
+                    fd_ref[j],
+                    k_ref[j],
+                    kd_ref[j],
+                )
                 for j in range(2)
-            ]  # fmt: skip
+            ]
         for j in range(2):
             q1, q2, e, ep, p_ref = outs[j]
             flows += [q1, q2]
             n = j + 1
-            sig.update({f"x{n}_ref": x_ref[j], f"K{n}_ref": k_ref[j], f"F{n}_ref": f_ref[j],
-                        f"P_ref{n}": p_ref, f"e{n}": e, f"ep{n}": ep})  # fmt: skip
+            sig.update(
+                {
+                    f"x{n}_ref": x_ref[j],
+                    f"K{n}_ref": k_ref[j],
+                    f"F{n}_ref": f_ref[j],
+                    f"P_ref{n}": p_ref,
+                    f"e{n}": e,
+                    f"ep{n}": ep,
+                }
+            )
         return ControlOutput(np.array(flows), sig)

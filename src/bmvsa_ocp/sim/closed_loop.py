@@ -131,7 +131,7 @@ def simulate(
 ) -> SimulationResult:
     """Run the loop for `duration` seconds; `reference(t)` gives θ_ref and K_joint_ref rows."""
     dt = controller.sample_time
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     sim_plant = Plant(plant, dt)
     sens = Sensors(sensors or SensorSettings(), dt)
     q_max = limits.resolved(plant.params).flow_max

@@ -1,0 +1,127 @@
+"""Run a simulation file: every controller in closed loop, checked, written, compared.
+
+Per controller: the log table (trajectory.csv, DESIGN.md §2 columns + controller timing and
+signals), metadata.json (scenario as resolved, plant and model parameters, limit monitor,
+re-simulation errors, figures of merit), written atomically like OCP tables. Then the
+comparison figures and the reproduction report (`sim/report.py`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bmvsa_ocp import __version__
+from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
+from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
+from bmvsa_ocp.sim.metrics import closed_loop_metrics
+from bmvsa_ocp.sim.monitor import limit_report
+from bmvsa_ocp.sim.scenario import Simulation
+from bmvsa_ocp.verify import Tolerances, resimulation_errors, resimulation_ok
+
+
+@dataclass
+class ClosedLoopCase:
+    """One controller's run and what was measured about it."""
+
+    name: str
+    controller_type: str
+    result: SimulationResult
+    limits: dict[str, dict]
+    resim_errors: dict[str, float]
+    verified: bool
+    metrics: dict[str, float]
+
+
+def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
+    sc = sim.spec.scenario
+    res = simulate(
+        controller,
+        sim.plant,
+        sim.x_init,
+        sc.duration,
+        sc.tau_ext,
+        sim.reference,
+        sim.limits,
+        sim.sensors,
+    )
+    model = JointModel(sim.plant.gas_law)
+    resim = resimulation_errors(model, res.table, sim.plant.params, sc.tau_ext)
+    verified = resimulation_ok(resim, sim.plant.params, Tolerances())
+    limits = limit_report(res.table, sim.limits, sim.plant.params)
+    metrics = closed_loop_metrics(res.table, sim)
+    kind = next(c.type for c in sim.spec.controllers if c.name == controller.name)
+    return ClosedLoopCase(controller.name, kind, res, limits, resim, verified, metrics)
+
+
+def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
+    res = case.result
+    t = res.table["controller_time"]
+    return {
+        "case": case.name,
+        "simulation": sim.name,
+        "source": str(sim.source),
+        "package": {"name": "bmvsa-ocp", "version": __version__},
+        "controller": next(c.model_dump() for c in sim.spec.controllers if c.name == case.name),
+        "scenario_resolved": sim.spec.model_dump(mode="json"),
+        "model_parameters": sim.model_params.as_dict(),
+        "plant_parameters": sim.plant.params.as_dict(),
+        "plant": {
+            "gas_law": sim.plant.gas_law,
+            "integrator": sim.plant.integrator,
+            "tolerance": sim.plant.tolerance,
+            "substeps": sim.plant.substeps,
+            "valve_saturation": sim.plant.valve_saturation,
+        },
+        "limits": sim.limits.resolved(sim.plant.params).as_dict(),
+        "limit_monitor": case.limits,
+        "resimulation": {
+            "integrator": "scipy DOP853, rtol 1e-10",
+            **case.resim_errors,
+            "verified": case.verified,
+        },
+        "metrics": case.metrics,
+        "controller_timing": {
+            "median": float(np.median(t)),
+            "p99": float(np.percentile(t, 99)),
+            "max": float(t.max()),
+            "sample_time": res.sample_time,
+        },
+        "controller_failures": res.failures,
+        "wall_time": res.wall_time,
+        "valid": case.verified,
+    }
+
+
+def write_controller_case(out_dir: Path, sim: Simulation, case: ClosedLoopCase) -> None:
+    with atomic_directory(out_dir / case.name) as tmp:
+        with atomic_file(tmp / "trajectory.csv") as handle:
+            write_table(handle, case.result.table)
+        with atomic_file(tmp / "metadata.json") as handle:
+            write_json(handle, _metadata(sim, case))
+
+
+def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print) -> list:
+    """Simulate every controller, write its case, then the figures and the report."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cases = []
+    for controller in sim.controllers():
+        t0 = time.perf_counter()
+        case = run_controller(sim, controller)
+        write_controller_case(out_dir, sim, case)
+        log(
+            f"{case.name}: simulated {sim.spec.scenario.duration:g} s in "
+            f"{time.perf_counter() - t0:.1f} s, verified={case.verified}"
+        )
+        cases.append(case)
+    if plots:
+        from bmvsa_ocp.sim.report import write_figures, write_report
+
+        write_figures(sim, cases, out_dir)
+        write_report(sim, cases, out_dir)
+    return cases

@@ -1,0 +1,224 @@
+"""Closed-loop simulation files (`bmvsa-ocp simulate FILE`): schema and loading.
+
+Sections: `model` (the controllers' nominal model, as in problem files), `plant` (the simulated
+joint: mismatch by overrides or scale factors, gas law, integrator), `limits`, `scenario`
+(references, external moment, initial state, duration), `sensors`, `controllers` (one case
+each, compared in the same figures), `output`. Errors are `SpecError`s like problem files'.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from bmvsa_ocp.control.paper import JointReference, PaperController
+from bmvsa_ocp.models.joint import equilibrium_state
+from bmvsa_ocp.ocp.kinds import InitialState
+from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
+from bmvsa_ocp.signals import Signal
+from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
+from bmvsa_ocp.spec import (
+    LimitsSpec,
+    ModelSpec,
+    OutputSpec,
+    ParameterOverrides,
+    SpecError,
+    _check_finite,
+    _read_yaml,
+    _validation_error,
+)
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class PlantSpec(BaseModel):
+    """The simulated joint. Defaults: the controllers' model, exactly (no mismatch)."""
+
+    model_config = _STRICT
+    overrides: ParameterOverrides = ParameterOverrides()
+    scale: dict[str, float] = Field(
+        default_factory=dict, description="parameter name -> factor on the model's value"
+    )
+    gas_law: Literal["isothermal", "polytropic"] | None = None
+    integrator: Literal["cvodes", "rk4"] = "cvodes"
+    tolerance: float = Field(1e-9, gt=0, le=1e-3)
+    substeps: int = Field(1, ge=1, le=1000)
+    valve_saturation: bool = True
+
+    @model_validator(mode="after")
+    def _known_scales(self):
+        for key, factor in self.scale.items():
+            if key not in PARAMETER_NAMES:
+                raise ValueError(f"unknown parameter {key!r} in scale; known: {PARAMETER_NAMES}")
+            if factor <= 0:
+                raise ValueError(f"scale factor of {key!r} must be > 0, got {factor}")
+        return self
+
+
+class ScenarioSpec(BaseModel):
+    model_config = _STRICT
+    duration: float = Field(gt=0, le=3600, description="s")
+    theta_ref: Signal
+    stiffness_ref: Signal
+    tau_ext: Signal = 0.0
+    initial: InitialState = Field(default_factory=InitialState)
+
+
+class SensorSpec(BaseModel):
+    model_config = _STRICT
+    encoder_resolution: float | None = Field(None, gt=0, description="rad per count")
+    pressure_noise: float | None = Field(None, ge=0, description="σ of the gauges [Pa]")
+    velocity: Literal["exact", "difference"] = "exact"
+    seed: int = 0
+
+
+class GainsSpec(BaseModel):
+    model_config = _STRICT
+    spring_gain: float = Field(2500.0, gt=0, description="K_E [N/m]")
+    gamma: float = Field(-70.0, description="1/s; |γ| is used (Table I prints −70)")
+    lam: float = Field(-100.0, description="1/s; |λ| is used (Table I prints −100)")
+
+
+class ControllerSpec(BaseModel):
+    model_config = _STRICT
+    name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$")
+    type: Literal["paper", "exact"]
+    sample_time: float = Field(1e-3, gt=0, le=0.1, description="s")
+    gains: GainsSpec = GainsSpec()
+    preload_force: float = Field(0.0, ge=0, description="RJC co-contraction F_pre [N]")
+
+
+class SimulationFile(BaseModel):
+    model_config = _STRICT
+    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    model: ModelSpec = ModelSpec()
+    plant: PlantSpec = PlantSpec()
+    limits: LimitsSpec = LimitsSpec()
+    scenario: ScenarioSpec
+    sensors: SensorSpec = SensorSpec()
+    controllers: list[ControllerSpec] = Field(min_length=1)
+    output: OutputSpec = OutputSpec()
+
+    @model_validator(mode="after")
+    def _unique_names(self):
+        names = [c.name for c in self.controllers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"controller names must be unique, got {names}")
+        return self
+
+
+@dataclass
+class Simulation:
+    """A loaded simulation file, resolved into library objects."""
+
+    name: str
+    source: Path
+    spec: SimulationFile
+    model_params: JointParameters
+    plant: PlantSettings
+    limits: Limits
+    sensors: SensorSettings
+    x_init: np.ndarray
+
+    def reference(self, t) -> np.ndarray:
+        s = self.spec.scenario
+        t = np.asarray(t, dtype=float)
+        return np.vstack([s.theta_ref(t), s.stiffness_ref(t)])
+
+    def controllers(self) -> list[PaperController]:
+        s = self.spec.scenario
+        ref = JointReference(s.theta_ref, s.stiffness_ref)
+        return [
+            PaperController(
+                ref,
+                self.model_params,
+                PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam),
+                variant=c.type,
+                sample_time=c.sample_time,
+                preload_force=c.preload_force,
+                name=c.name,
+            )
+            for c in self.spec.controllers
+        ]
+
+
+def _plant_parameters(spec: SimulationFile, nominal: JointParameters) -> JointParameters:
+    params = nominal.with_values(**spec.plant.overrides.model_dump(exclude_none=True))
+    scaled = {k: getattr(params, k) * f for k, f in spec.plant.scale.items()}
+    return params.with_values(**scaled)
+
+
+def load_simulation(path: str | Path) -> Simulation:
+    """Read and validate a simulation file; raises `SpecError`."""
+    path = Path(path)
+    raw = _read_yaml(path)
+    _check_finite(path, raw)
+    try:
+        spec = SimulationFile.model_validate(raw)
+    except ValidationError as exc:
+        raise _validation_error(path, exc, raw) from None
+    nominal = spec.model.joint_parameters()
+    if spec.model.gas_law != "isothermal":
+        raise SpecError(
+            path,
+            "model.gas_law",
+            "the paper's controllers assume an isothermal "
+            "model (a polytropic plant is set in plant.gas_law)",
+        )
+    plant_params = _plant_parameters(spec, nominal)
+    gas_law = spec.plant.gas_law or spec.model.gas_law
+    if gas_law == "isothermal" and plant_params.polytropic_exponent != 1.0:
+        raise SpecError(path, "plant.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic")
+    limits = spec.limits.limits()
+    for err in limits.resolved(plant_params).check():
+        raise SpecError(path, f"limits.{err.split(' ')[0]}", err)
+    x_init = _initial_state(path, spec, plant_params, gas_law)
+    s = spec.sensors
+    return Simulation(
+        name=spec.name or path.stem,
+        source=path,
+        spec=spec,
+        model_params=nominal,
+        plant=PlantSettings(
+            plant_params,
+            gas_law,
+            spec.plant.integrator,
+            spec.plant.tolerance,
+            spec.plant.substeps,
+            spec.plant.valve_saturation,
+        ),
+        limits=limits,
+        sensors=SensorSettings(s.encoder_resolution, s.pressure_noise, s.velocity, s.seed),
+        x_init=x_init,
+    )
+
+
+def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, law: str):
+    """The plant starts at rest in the static equilibrium of the references at t = 0."""
+    sc = spec.scenario
+    theta = sc.initial.theta if sc.initial.theta is not None else float(sc.theta_ref(0.0))
+    stiffness = sc.initial.stiffness or float(sc.stiffness_ref(0.0))
+    preload = sc.initial.preload_force or 0.0
+    try:
+        x0 = equilibrium_state(params, theta, stiffness, preload, float(sc.tau_ext(0.0)), law)
+    except (ValueError, RuntimeError) as exc:
+        raise SpecError(path, "scenario.initial", f"no equilibrium state: {exc}") from None
+    lim = Limits(**spec.limits.model_dump()).resolved(params)
+    r, S, v0, x_mid = params.pulley_radius, params.piston_area, params.hpa_volume, params.mid_stroke
+    dx = r * (theta - params.theta_mid)
+    v = [v0 - x0[2] - S * dx, v0 - x0[3] + S * dx, v0 - x0[4] + S * dx, v0 - x0[5] - S * dx]
+    if min(v) < lim.gas_volume_min * (1 - 1e-9) or max(v) > lim.gas_volume_max * (1 + 1e-9):
+        raise SpecError(
+            path,
+            "scenario.initial",
+            f"initial gas volumes {np.round(v, 9)} m³ are "
+            f"outside [{lim.gas_volume_min:.4g}, {lim.gas_volume_max:.4g}] m³",
+        )
+    if not lim.stroke_min <= x_mid + abs(dx) <= lim.stroke_max:
+        raise SpecError(path, "scenario.theta_ref", "the initial angle is outside the stroke")
+    return x0
