@@ -17,3 +17,5 @@ scenario:
 controllers:
   - {name: paper, type: paper, sample_time: 0.001}
   - {name: exact, type: exact, sample_time: 0.001}
+  # the exact variant with the co-contraction a 0.5 N m step needs (DESIGN.md: ≥ 4.24 N)
+  - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}

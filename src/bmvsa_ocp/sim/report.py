@@ -193,6 +193,10 @@ def write_report(sim, cases, out_dir: Path) -> None:
         "",
         *_figure_notes(cases),
         "",
+        "## Disagreements with the paper, explained",
+        "",
+        *_discussion(sim, cases),
+        "",
         "## Limit monitor",
         "",
         "Time outside and worst excursion of every limit of DESIGN.md (commanded flow for q_max).",
@@ -251,3 +255,62 @@ def _figure_notes(cases) -> list[str]:
         '- **Fig. 13, cable tensions.** Paper: "never zero due to pre-tensioning". Here: minimum '
         "tension " + each("tension_min") + " N.",
     ]
+
+
+def _discussion(sim, cases) -> list[str]:
+    """Physics behind every difference between the paper's claims and the numbers above."""
+    p = sim.plant.params
+    r, J = p.pulley_radius, p.effective_inertia
+    ctrl = sim.spec.controllers[0]
+    k_spring = 2 * ctrl.gains.spring_gain * r**2
+    tau_max = float(np.max(np.abs(cases[0].result.table["tau_ext"])))
+    need = tau_max / (2 * r) - p.cable_pretension
+    slack = [c for c in cases if c.metrics["tension_min"] < 0]
+    taut = [c for c in cases if c.metrics["tension_min"] >= 0]
+    lines = [
+        f"- **Cables do go slack (Fig. 13).** With rigid cables the link's balance sets "
+        f"T1 − T2 = −τ_ext/r the instant the moment steps, before any valve acts: "
+        f"T1 = T_pre + (F1 + F2)/2 − τ_ext/(2r) = {p.cable_pretension:g} − {tau_max / (2 * r):.3g} "
+        f"N for a {tau_max:g} N m step without co-contraction. The paper's 1 N pre-tension is far "
+        f"below the {need:.3g} N of co-contraction that step needs (DESIGN.md §1). "
+        + (
+            f"Controllers without it ({', '.join(c.name for c in slack)}) leave a cable slack "
+            "for the first samples after each step; "
+            if slack
+            else ""
+        )
+        + (
+            f"with co-contraction ({', '.join(c.name for c in taut)}) the cables stay taut."
+            if taut
+            else "a controller with `preload_force` ≥ that value keeps them taut."
+        ),
+        f'- **Settling is not "minimal" (Fig. 7).** The virtual springs make the joint a '
+        f"spring of 2 K_E r² = {k_spring:.3g} N m/rad on J_eff = {J:.3g} kg m² "
+        f"({np.sqrt(k_spring / J) / (2 * np.pi):.2g} Hz), damped only by the pistons' k_v "
+        f"(ζ ≈ {p.viscous_damping * r**2 / np.sqrt(k_spring * J):.2g}) and by the force loop's "
+        "sampled lag; after each step the torque rings down over the settling times above. The "
+        "paper does not say what it counts as settled; we use a 10 % band. The `paper` variant "
+        "rings down faster than `exact`: its printed w_p term (15) feeds the piston velocity into "
+        "the mean-pressure loop, which the exact law does not — extra damping consistent with the "
+        "shorter settling (an observation, not separately tested).",
+        f'- **"Tracked but not reached" (Fig. 8) agrees.** Under a constant moment the virtual '
+        f"springs balance it with an angle error τ_ext/(2 K_E r²) = "
+        f"{tau_max / k_spring:.3g} rad; the measured loaded − unloaded offset is "
+        + ", ".join(
+            f"{c.metrics['theta_offset_loaded_minus_unloaded']:.3g} rad ({c.name})" for c in cases
+        )
+        + ".",
+        "- **Stiffness is obtained (Figs. 9, 12) — agrees**, within the maximum relative errors "
+        "above: the mean-pressure loop (eq. 8–9) is fast (|λ| = 100 1/s) and the stiffness "
+        "reference slow (0.1 Hz).",
+        "- **`paper` and `exact` nearly coincide here** because the approximate inverse (10)–(11) "
+        "is exact at P1 = P2, and in this scenario |P2 − P1| = |F|/S stays below ~1 % of the mean "
+        "pressure. They part where pressures differ: with 200 N of co-contraction the paper "
+        "variant's pressure error decays at ~46 1/s instead of |λ| = 100 1/s "
+        "(tests/test_closed_loop.py). The printed (15) also has S² where S belongs (corrected) "
+        "and (P1² + P2²) where the model gives (P1² − P2²) (kept in `paper`).",
+        "- **Neither controller knows the valve limit**: both command more than q_max right after "
+        "each step (time above in the limit monitor); the valves saturate and the plant gets "
+        "q_max — one reason the force loop lags and the torque rings.",
+    ]
+    return lines
