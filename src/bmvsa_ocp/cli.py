@@ -81,13 +81,18 @@ def _summary_table(report) -> Table:
     return table
 
 
+def _print_error(err: Console, exc: Exception) -> None:
+    """One line naming the file, the key path and what was expected (no markup from input)."""
+    err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+
+
 def _load(file: Path, err: Console):
     from bmvsa_ocp.spec import SpecError, load
 
     try:
         return load(file)
     except SpecError as exc:
-        err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        _print_error(err, exc)
         return None
 
 
@@ -120,7 +125,7 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
     try:
         sim = load_simulation(args.file)
     except SpecError as exc:
-        err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        _print_error(err, exc)
         return EXIT_BAD_INPUT
     out_dir = args.out or Path("results") / sim.name
     plots = sim.spec.output.plots and not args.no_plots
@@ -134,6 +139,18 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
 
 
 def _cmd_validate(args, out: Console, err: Console) -> int:
+    """Problem files and simulation files (those with a `scenario` section) alike."""
+    from bmvsa_ocp.sim.scenario import load_simulation
+    from bmvsa_ocp.spec import SpecError, _read_yaml
+
+    try:
+        if "scenario" in _read_yaml(args.file):
+            sim = load_simulation(args.file)
+            out.print(f"{args.file}: valid simulation, {len(sim.spec.controllers)} controller(s)")
+            return EXIT_OK
+    except SpecError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
     batch = _load(args.file, err)
     if batch is None:
         return EXIT_BAD_INPUT
