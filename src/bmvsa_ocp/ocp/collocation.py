@@ -446,6 +446,47 @@ class DirectCollocation:
             V[a:b] = duration
         return V
 
+    # ------------------------------------------------------- receding horizon
+    @staticmethod
+    def _shift(block: np.ndarray, rows: int, groups: int, N: int) -> np.ndarray:
+        """Columns of `groups` interval-indexed (rows × N) blocks moved one interval earlier;
+        the last interval keeps its values (stored column-major, groups side by side)."""
+        if block.size == 0:
+            return block
+        arr = block.reshape(groups, N, rows).copy()  # column-major: [group, interval, row]
+        arr[:, :-1, :] = arr[:, 1:, :]
+        return arr.ravel()
+
+    def shift_primal(self, V: np.ndarray) -> np.ndarray:
+        """A primal (or lam_x) vector moved one interval ahead: the warm start of the next
+        receding-horizon step."""
+        N, d = self.N, self.scheme.degree
+        out = np.array(V, dtype=float).copy()
+        a, b = self._offsets["X"]
+        X = out[a:b].reshape(N + 1, self.nx)
+        X[:-1] = X[1:].copy()
+        out[a:b] = X.ravel()
+        for key, rows, groups in (("XC", self.nx * d, 1), ("U", self.nu, 1),
+                                  ("SL", self.n_soft, 1 + self.n_int)):  # fmt: skip
+            a, b = self._offsets[key]
+            out[a:b] = self._shift(out[a:b], rows, groups, N)
+        return out
+
+    def shift_dual(self, lam_g: np.ndarray) -> np.ndarray:
+        """Constraint multipliers moved one interval ahead (same layout as `_build`'s g)."""
+        N, d = self.N, self.scheme.degree
+        out = np.array(lam_g, dtype=float).copy()
+        blocks = [(self.nx, 1, 0), (self.nx * d, 1, N), (self.nx, 1, N),
+                  (self.ng, 1 + self.n_int, N)]  # fmt: skip
+        blocks += [(self.n_soft, 1 + self.n_int, N)] * (2 if self.n_soft else 0)
+        start = 0
+        for rows, groups, n in blocks:
+            size = rows * groups * max(n, 1)
+            if n:
+                out[start : start + size] = self._shift(out[start : start + size], rows, groups, n)
+            start += size
+        return out
+
     # ----------------------------------------------------------------- solve
     def solve(
         self,
@@ -453,9 +494,11 @@ class DirectCollocation:
         guess: np.ndarray,
         lam_x: np.ndarray | None = None,
         lam_g: np.ndarray | None = None,
+        bounds: dict | None = None,
     ) -> CollocationSolution:
-        """Solve for `data` from the primal guess `guess` (and optional multipliers)."""
-        args = dict(x0=guess, p=self.parameters(data), **self.bounds(data))
+        """Solve for `data` from the primal guess `guess` (and optional multipliers); `bounds`
+        may be passed in precomputed (`self.bounds(data)`) when they do not change."""
+        args = dict(x0=guess, p=self.parameters(data), **(bounds or self.bounds(data)))
         if lam_x is not None:
             args["lam_x0"] = lam_x
         if lam_g is not None:
@@ -463,7 +506,10 @@ class DirectCollocation:
         t0 = time.perf_counter()
         res = self.solver(**args)
         wall = time.perf_counter() - t0
-        stats = self.solver.stats()
+        try:
+            stats = self.solver.stats()
+        except RuntimeError:  # seen with sqpmethod after a failed QP: report, do not crash
+            stats = {"success": False, "return_status": "stats_unavailable", "iter_count": -1}
         return self._unpack(res, args["p"], stats, wall)
 
     def _unpack(self, res, p, stats, wall) -> CollocationSolution:

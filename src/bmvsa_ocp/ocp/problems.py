@@ -87,8 +87,11 @@ def joint_structure(
     terminal: bool,
     pressure_rows: bool = False,
     stiffness_row: bool = True,
+    soft: tuple[str, ...] = (),
 ) -> OcpStructure:
-    """The shared structure of all joint OCPs (see the module docstring)."""
+    """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
+    are exact-penalty (L1) soft constraints, as the stiffness band always is (the NMPC softens
+    the state limits so that no disturbance makes a step infeasible)."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
@@ -117,12 +120,28 @@ def joint_structure(
         path=ca.Function("path", args, [ca.vertcat(*path)]),
         path_names=names,
         path_scale=np.array([ROW_SCALE[n] for n in names]),
-        soft_rows=(names.index(STIFFNESS_ROW),) if stiffness_row else (),
+        soft_rows=tuple(i for i, n in enumerate(names) if n in soft or n == STIFFNESS_ROW),
         terminal=ca.Function("terminal", args, [term]) if terminal else None,
         terminal_names=TERMINAL_ROWS if terminal else (),
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
         free_time=free_time,
     )
+
+
+def path_bounds(lim: Limits, v0: float, rows, band=(-np.inf, np.inf)):
+    """Lower and upper bounds of the named path rows from resolved limits (module docstring)."""
+    bounds = {
+        **dict.fromkeys(
+            ("v11", "v12", "v21", "v22"), (lim.gas_volume_min / v0, lim.gas_volume_max / v0)
+        ),
+        "x1": (lim.stroke_min, lim.stroke_max),
+        "x2": (lim.stroke_min, lim.stroke_max),
+        "T1": (lim.tension_min, np.inf),
+        "T2": (lim.tension_min, np.inf),
+        **dict.fromkeys(PRESSURE_ROWS, (-np.inf, lim.pressure_max)),
+        STIFFNESS_ROW: band,
+    }
+    return np.array([bounds[n][0] for n in rows]), np.array([bounds[n][1] for n in rows])
 
 
 @dataclass
@@ -276,20 +295,7 @@ class JointOcp:
         lim, v0 = self.limits, self.params.hpa_volume
         tol = self.stiffness_tolerance()
         band = (-tol, tol) if tol is not None else (-np.inf, np.inf)
-        bounds = {
-            **dict.fromkeys(
-                ("v11", "v12", "v21", "v22"), (lim.gas_volume_min / v0, lim.gas_volume_max / v0)
-            ),
-            "x1": (lim.stroke_min, lim.stroke_max),
-            "x2": (lim.stroke_min, lim.stroke_max),
-            "T1": (lim.tension_min, np.inf),
-            "T2": (lim.tension_min, np.inf),
-            **dict.fromkeys(PRESSURE_ROWS, (-np.inf, lim.pressure_max)),
-            STIFFNESS_ROW: band,
-        }
-        rows = self.path_rows()
-        lb = [bounds[n][0] for n in rows]
-        ub = [bounds[n][1] for n in rows]
+        lb, ub = path_bounds(lim, v0, self.path_rows(), band)
         term_lb = term_ub = None
         if self.has_terminal:
             k_free = np.inf if isinstance(self.kind, PointToPoint) else 0.0
@@ -304,8 +310,8 @@ class JointOcp:
             duration=self.duration,
             disturbance=self.disturbance,
             reference=self.reference,
-            path_lb=np.array(lb),
-            path_ub=np.array(ub),
+            path_lb=lb,
+            path_ub=ub,
             input_lb=np.full(4, -q),
             input_ub=np.full(4, q),
             terminal_lb=term_lb,

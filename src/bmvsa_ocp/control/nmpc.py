@@ -1,0 +1,193 @@
+"""Direct-collocation NMPC on the offline transcription (one code path: `DirectCollocation`).
+
+Each sample: estimate the state from the encoder and the gauges (`observer.estimate_state`),
+take the external moment either previewed (the scenario's signal, known in advance) or
+estimated (the momentum observer, held over the horizon — the default: proprioceptive sensors
+only, as the paper says is possible), shift the previous primal and dual solution one interval,
+and solve the tracking OCP of `ocp/problems.py` over N intervals of one sample each. Gas
+volumes, stroke and cable tension are exact-penalty (L1) soft constraints, so that a
+disturbance or mismatch never makes a step infeasible; flows are hard bounds.
+
+Solvers: `ipopt` (the reference, interior point, full convergence each step) and `sqp_rti`
+(SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP — qrqp, osqp,
+highs … — warm-started from the shifted solution). A failed step (solver status) falls back to
+the shifted previous plan's next input, is logged and counted; the loop goes on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bmvsa_ocp.control.base import ControlOutput, Measurement
+from bmvsa_ocp.control.observer import MomentObserver, estimate_state
+from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.ocp.collocation import CollocationScheme, DirectCollocation, OcpData
+from bmvsa_ocp.ocp.problems import BASE_ROWS, SOFT_WEIGHT, joint_structure, path_bounds
+from bmvsa_ocp.params import JointParameters, Limits
+
+#: State limits softened in closed loop (DESIGN.md: tension, like the others, is soft and its
+#: violation reported).
+SOFT_STATE_ROWS = BASE_ROWS
+#: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
+RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+
+
+@dataclass(frozen=True)
+class NmpcSettings:
+    """Horizon, transcription, weights and solver of the NMPC."""
+
+    sample_time: float = 5e-3
+    horizon: int = 20
+    degree: int = 1
+    points: str = "radau"
+    weights: tuple[float, float, float] = (100.0, 100.0, 1e-5)  # theta, stiffness, flow
+    soft_weight: float = SOFT_WEIGHT
+    solver: str = "sqp_rti"
+    qpsol: str = "qrqp"
+    disturbance: str = "estimate"  # or "preview"
+    observer_gain: float = 50.0
+    ipopt_max_iter: int = 50
+    options: dict = field(default_factory=dict)
+
+
+def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
+    if s.solver == "ipopt":
+        ipopt = {"max_iter": s.ipopt_max_iter, "tol": 1e-6, "acceptable_tol": 1e-4,
+                 "warm_start_init_point": "yes", "mu_init": 1e-3}  # fmt: skip
+        return "ipopt", {"ipopt": ipopt, **s.options}
+    if s.solver == "sqp_rti":
+        qp_opts = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+                   "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                                     "max_iter": 4000}, "error_on_fail": False},
+                   "highs": {"error_on_fail": False}}.get(s.qpsol, {"error_on_fail": False})  # fmt: skip
+        opts = {
+            "qpsol": s.qpsol, "qpsol_options": qp_opts, "max_iter": 1, "print_header": False,
+            "print_iteration": False, "print_status": False, "error_on_fail": False,
+            "convexify_strategy": "eigen-clip", "convexify_margin": 1e-7, "max_iter_ls": 0,
+        }  # fmt: skip
+        return "sqpmethod", {**opts, **s.options}
+    raise ValueError(f"NMPC solver must be 'ipopt' or 'sqp_rti', got {s.solver!r}")
+
+
+class NmpcController:
+    """Receding-horizon tracking of θ_ref and K_joint_ref with every limit as a constraint."""
+
+    signal_names = ("tau_ext_estimate", "nmpc_iterations", "nmpc_fallback", "nmpc_slack_max")
+
+    def __init__(
+        self,
+        reference,
+        params: JointParameters | None = None,
+        limits: Limits | None = None,
+        settings: NmpcSettings | None = None,
+        tau_ext=None,
+        name: str = "nmpc",
+    ) -> None:
+        self.reference = reference  # JointReference: .theta(t), .stiffness(t)
+        self.params = params or JointParameters()
+        self.limits = (limits or Limits()).resolved(self.params)
+        self.s = settings or NmpcSettings()
+        if self.s.disturbance not in ("estimate", "preview"):
+            raise ValueError("disturbance must be 'estimate' or 'preview'")
+        if self.s.disturbance == "preview" and tau_ext is None:
+            raise ValueError("previewing the disturbance needs its signal")
+        self.tau_ext = tau_ext
+        self.name = name
+        self.sample_time = self.s.sample_time
+        structure = joint_structure(JointModel(), free_time=False, terminal=False,
+                                    stiffness_row=False, soft=SOFT_STATE_ROWS)  # fmt: skip
+        solver, opts = _solver_setup(self.s)
+        scheme = CollocationScheme(self.s.points, self.s.degree)
+        self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts)
+        # the first step (and any step without a previous plan) is solved to convergence
+        self._init = (
+            self.dc
+            if solver == "ipopt"
+            else DirectCollocation(structure, self.s.horizon, scheme, *_solver_setup(
+                NmpcSettings(solver="ipopt", ipopt_max_iter=200)))
+        )  # fmt: skip
+        self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
+        lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
+        self._data = OcpData(
+            x_init=np.zeros(6), params=self.params.vector(), weights=np.array(self.s.weights),
+            duration=self.s.horizon * self.sample_time, disturbance=None, reference=None,
+            path_lb=lb, path_ub=ub, input_lb=np.full(4, -self.limits.flow_max),
+            input_ub=np.full(4, self.limits.flow_max), soft_weight=self.s.soft_weight,
+        )  # fmt: skip
+        self._bounds = self.dc.bounds(self._data)
+        self._prev = None
+        self.failures = 0
+
+    # ----------------------------------------------------------------- loop
+    def reset(self, measurement: Measurement) -> None:
+        """Before the loop starts: the first plan, solved to convergence (not a timed step)."""
+        self.observer.reset()
+        self._prev = None
+        self.failures = 0
+        self._prepare(measurement)
+        sol = self._init.solve(self._data, self._cold_guess(self._data.x_init), bounds=self._bounds)
+        self._prev = sol if sol.success else None
+        if self._prev is not None and self._init is not self.dc:
+            # the fast solver's first call sets itself up (~2 s): do it here, not in a step
+            self.dc.solve(self._data, sol.primal, sol.lam_x, sol.lam_g, bounds=self._bounds)
+
+    def _cold_guess(self, x: np.ndarray) -> np.ndarray:
+        N, d = self.dc.N, self.dc.scheme.degree
+        xs = np.repeat(x[:, None], N + 1, axis=1)
+        return self.dc.pack_guess(xs, np.repeat(xs[:, :N, None], d, axis=2), np.zeros((4, N)),
+                                  self._data.duration)  # fmt: skip
+
+    def _disturbance(self, t0: float, tau_hat: float):
+        if self.s.disturbance == "preview":
+            return lambda t: np.atleast_2d(self.tau_ext(t0 + np.asarray(t)))
+        return lambda t: np.full((1, len(np.atleast_1d(t))), tau_hat)
+
+    def _reference(self, t0: float):
+        ref = self.reference
+        return lambda t: np.vstack(
+            [ref.theta(t0 + np.asarray(t)), ref.stiffness(t0 + np.asarray(t))]
+        )
+
+    def _prepare(self, m: Measurement) -> float:
+        """State estimate, disturbance and references of this sample into the OCP data."""
+        tau_hat = self.observer.update(m)
+        data = self._data
+        data.x_init = estimate_state(self.params, m)
+        data.disturbance = self._disturbance(m.t, tau_hat)
+        data.reference = self._reference(m.t)
+        return tau_hat
+
+    def step(self, m: Measurement) -> ControlOutput:
+        tau_hat = self._prepare(m) if m.t > 0 or self._prev is None else self.observer.estimate
+        data = self._data
+        if self._prev is None:
+            sol = self._init.solve(data, self._cold_guess(data.x_init), bounds=self._bounds)
+        else:
+            prev = self._prev
+            guess = self.dc.shift_primal(prev.primal)
+            lam_x, lam_g = self.dc.shift_primal(prev.lam_x), self.dc.shift_dual(prev.lam_g)
+            sol = self.dc.solve(data, guess, lam_x, lam_g, bounds=self._bounds)
+        rti_ok = self.s.solver == "sqp_rti" and sol.status in RTI_OK_STATUS
+        ok = (sol.success or rti_ok) and bool(np.all(np.isfinite(sol.primal)))
+        fallback = not ok
+        if fallback:
+            self.failures += 1
+            q = self._fallback_input()
+        else:
+            self._prev = sol
+            q = sol.inputs[:, 0]
+        signals = {"tau_ext_estimate": tau_hat, "nmpc_iterations": sol.iterations,
+                   "nmpc_fallback": float(fallback), "nmpc_slack_max": sol.max_slack}  # fmt: skip
+        return ControlOutput(np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals,
+                             failed=fallback)  # fmt: skip
+
+    def _fallback_input(self) -> np.ndarray:
+        """The previous plan's next input (its shift), or no flow if there is none."""
+        if self._prev is None:
+            return np.zeros(4)
+        self._prev.primal = self.dc.shift_primal(self._prev.primal)
+        a, _ = self.dc._offsets["U"]
+        us = np.asarray(self.dc.model.input_scale, dtype=float)
+        return self._prev.primal[a : a + 4] * us

@@ -1,0 +1,54 @@
+"""Estimating what the controller cannot measure, from the encoder and the pressure gauges only.
+
+• Oil volumes: each gauge gives its chamber's gas volume through the gas law (v = C/P,
+  isothermal), and eq. 3 turns it into the oil added, va = v0 − v ∓ S (x − x0).
+• The external moment: a generalised-momentum observer (De Luca's residual) on the joint,
+      τ̂ = K_o [ J_eff (θ̇ − θ̇(0)) − ∫ (τ − 2 k_v r² θ̇ + τ̂) dt ],   τ = r (F1 − F2) from the gauges,
+  a first-order estimate of τ_ext with bandwidth K_o (default 50 1/s), no acceleration needed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.models.gas import gas_volume
+from bmvsa_ocp.params import JointParameters
+
+
+def estimate_state(params: JointParameters, m: Measurement) -> np.ndarray:
+    """[θ, θ̇, va11, va12, va21, va22] from one measurement (the controller's model)."""
+    p = params
+    S, C, v0 = p.piston_area, p.gas_constant, p.hpa_volume
+    dx = p.pulley_radius * (m.theta - p.theta_mid)
+    pos = (dx, -dx)  # x_j − x0 (eq. 17)
+    v = [gas_volume(P, C, v0, 1.0) for P in m.pressures]
+    va = [v0 - v[0] - S * pos[0], v0 - v[1] + S * pos[0],
+          v0 - v[2] - S * pos[1], v0 - v[3] + S * pos[1]]  # fmt: skip
+    return np.array([m.theta, m.omega, *va])
+
+
+class MomentObserver:
+    """Generalised-momentum observer of τ_ext (module docstring), discretised at `dt`."""
+
+    def __init__(self, params: JointParameters, dt: float, gain: float = 50.0) -> None:
+        self.p, self.dt, self.gain = params, dt, gain
+        self.reset()
+
+    def reset(self) -> None:
+        self._p0: float | None = None
+        self._integral = 0.0
+        self.estimate = 0.0
+
+    def update(self, m: Measurement) -> float:
+        p = self.p
+        r, S = p.pulley_radius, p.piston_area
+        P = m.pressures
+        tau = r * S * ((P[1] - P[0]) - (P[3] - P[2]))  # r (F1 − F2), F = S (P2 − P1)
+        momentum = p.effective_inertia * m.omega
+        if self._p0 is None:
+            self._p0 = momentum
+        damping = 2 * p.viscous_damping * r**2 * m.omega
+        self.estimate = self.gain * (momentum - self._p0 - self._integral)
+        self._integral += self.dt * (tau - damping + self.estimate)
+        return self.estimate
