@@ -118,20 +118,26 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
 
 
 def _cmd_simulate(args, out: Console, err: Console) -> int:
-    from bmvsa_ocp.sim.runner import run_simulation
-    from bmvsa_ocp.sim.scenario import load_simulation
+    from bmvsa_ocp.sim.runner import comparison_rows, run_simulation, write_comparison
+    from bmvsa_ocp.sim.scenario import load_simulations
     from bmvsa_ocp.spec import SpecError
 
     try:
-        sim = load_simulation(args.file)
+        sims = load_simulations(args.file)
     except SpecError as exc:
         _print_error(err, exc)
         return EXIT_BAD_INPUT
-    out_dir = args.out or Path("results") / sim.name
-    plots = sim.spec.output.plots and not args.no_plots
-    cases = run_simulation(sim, out_dir, plots=plots, log=lambda msg: err.print(msg))
-    out.print(f"wrote {len(cases)} closed-loop case(s) to {out_dir}")
-    bad = [c.name for c in cases if not c.verified]
+    out_dir = args.out or Path("results") / (sims[0].spec.name or args.file.stem)
+    results = []
+    for sim in sims:
+        sim_dir = out_dir if len(sims) == 1 else out_dir / sim.name
+        plots = sim.spec.output.plots and not args.no_plots
+        cases = run_simulation(sim, sim_dir, plots=plots, log=lambda msg: err.print(msg))
+        results.append((sim.name, cases))
+    rows = comparison_rows(results)
+    write_comparison(out_dir, rows)
+    out.print(f"wrote {len(rows)} closed-loop run(s) and comparison.csv to {out_dir}")
+    bad = [f"{s}/{c.name}" for s, cases in results for c in cases if not c.verified]
     if bad:
         err.print("[bold red]re-simulation disagrees for:[/] " + ", ".join(bad))
         return EXIT_FAILED_CASES
@@ -140,13 +146,14 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
 
 def _cmd_validate(args, out: Console, err: Console) -> int:
     """Problem files and simulation files (those with a `scenario` section) alike."""
-    from bmvsa_ocp.sim.scenario import load_simulation
+    from bmvsa_ocp.sim.scenario import load_simulations
     from bmvsa_ocp.spec import SpecError, _read_yaml
 
     try:
         if "scenario" in _read_yaml(args.file):
-            sim = load_simulation(args.file)
-            out.print(f"{args.file}: valid simulation, {len(sim.spec.controllers)} controller(s)")
+            sims = load_simulations(args.file)
+            n = len(sims[0].spec.controllers)
+            out.print(f"{args.file}: valid simulation, {len(sims)} case(s), {n} controller(s)")
             return EXIT_OK
     except SpecError as exc:
         _print_error(err, exc)

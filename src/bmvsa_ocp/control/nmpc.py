@@ -54,19 +54,35 @@ class NmpcSettings:
 
 def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
     if s.solver == "ipopt":
-        ipopt = {"max_iter": s.ipopt_max_iter, "tol": 1e-6, "acceptable_tol": 1e-4,
-                 "warm_start_init_point": "yes", "mu_init": 1e-3}  # fmt: skip
+        ipopt = {
+            "max_iter": s.ipopt_max_iter,
+            "tol": 1e-6,
+            "acceptable_tol": 1e-4,
+            "warm_start_init_point": "yes",
+            "mu_init": 1e-3,
+        }
         return "ipopt", {"ipopt": ipopt, **s.options}
     if s.solver == "sqp_rti":
-        qp_opts = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-                   "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                     "max_iter": 4000}, "error_on_fail": False},
-                   "highs": {"error_on_fail": False}}.get(s.qpsol, {"error_on_fail": False})  # fmt: skip
+        qp_opts = {
+            "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "osqp": {
+                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000},
+                "error_on_fail": False,
+            },
+            "highs": {"error_on_fail": False},
+        }.get(s.qpsol, {"error_on_fail": False})
         opts = {
-            "qpsol": s.qpsol, "qpsol_options": qp_opts, "max_iter": 1, "print_header": False,
-            "print_iteration": False, "print_status": False, "error_on_fail": False,
-            "convexify_strategy": "eigen-clip", "convexify_margin": 1e-7, "max_iter_ls": 0,
-        }  # fmt: skip
+            "qpsol": s.qpsol,
+            "qpsol_options": qp_opts,
+            "max_iter": 1,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "error_on_fail": False,
+            "convexify_strategy": "eigen-clip",
+            "convexify_margin": 1e-7,
+            "max_iter_ls": 0,
+        }
         return "sqpmethod", {**opts, **s.options}
     raise ValueError(f"NMPC solver must be 'ipopt' or 'sqp_rti', got {s.solver!r}")
 
@@ -96,8 +112,9 @@ class NmpcController:
         self.tau_ext = tau_ext
         self.name = name
         self.sample_time = self.s.sample_time
-        structure = joint_structure(JointModel(), free_time=False, terminal=False,
-                                    stiffness_row=False, soft=SOFT_STATE_ROWS)  # fmt: skip
+        structure = joint_structure(
+            JointModel(), free_time=False, terminal=False, stiffness_row=False, soft=SOFT_STATE_ROWS
+        )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
         self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts)
@@ -105,17 +122,28 @@ class NmpcController:
         self._init = (
             self.dc
             if solver == "ipopt"
-            else DirectCollocation(structure, self.s.horizon, scheme, *_solver_setup(
-                NmpcSettings(solver="ipopt", ipopt_max_iter=200)))
-        )  # fmt: skip
+            else DirectCollocation(
+                structure,
+                self.s.horizon,
+                scheme,
+                *_solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200)),
+            )
+        )
         self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         self._data = OcpData(
-            x_init=np.zeros(6), params=self.params.vector(), weights=np.array(self.s.weights),
-            duration=self.s.horizon * self.sample_time, disturbance=None, reference=None,
-            path_lb=lb, path_ub=ub, input_lb=np.full(4, -self.limits.flow_max),
-            input_ub=np.full(4, self.limits.flow_max), soft_weight=self.s.soft_weight,
-        )  # fmt: skip
+            x_init=np.zeros(6),
+            params=self.params.vector(),
+            weights=np.array(self.s.weights),
+            duration=self.s.horizon * self.sample_time,
+            disturbance=None,
+            reference=None,
+            path_lb=lb,
+            path_ub=ub,
+            input_lb=np.full(4, -self.limits.flow_max),
+            input_ub=np.full(4, self.limits.flow_max),
+            soft_weight=self.s.soft_weight,
+        )
         self._bounds = self.dc.bounds(self._data)
         self._prev = None
         self.failures = 0
@@ -136,8 +164,9 @@ class NmpcController:
     def _cold_guess(self, x: np.ndarray) -> np.ndarray:
         N, d = self.dc.N, self.dc.scheme.degree
         xs = np.repeat(x[:, None], N + 1, axis=1)
-        return self.dc.pack_guess(xs, np.repeat(xs[:, :N, None], d, axis=2), np.zeros((4, N)),
-                                  self._data.duration)  # fmt: skip
+        return self.dc.pack_guess(
+            xs, np.repeat(xs[:, :N, None], d, axis=2), np.zeros((4, N)), self._data.duration
+        )
 
     def _disturbance(self, t0: float, tau_hat: float):
         if self.s.disturbance == "preview":
@@ -178,10 +207,15 @@ class NmpcController:
         else:
             self._prev = sol
             q = sol.inputs[:, 0]
-        signals = {"tau_ext_estimate": tau_hat, "nmpc_iterations": sol.iterations,
-                   "nmpc_fallback": float(fallback), "nmpc_slack_max": sol.max_slack}  # fmt: skip
-        return ControlOutput(np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals,
-                             failed=fallback)  # fmt: skip
+        signals = {
+            "tau_ext_estimate": tau_hat,
+            "nmpc_iterations": sol.iterations,
+            "nmpc_fallback": float(fallback),
+            "nmpc_slack_max": sol.max_slack,
+        }
+        return ControlOutput(
+            np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals, failed=fallback
+        )
 
     def _fallback_input(self) -> np.ndarray:
         """The previous plan's next input (its shift), or no flow if there is none."""

@@ -23,8 +23,12 @@ def estimate_state(params: JointParameters, m: Measurement) -> np.ndarray:
     dx = p.pulley_radius * (m.theta - p.theta_mid)
     pos = (dx, -dx)  # x_j − x0 (eq. 17)
     v = [gas_volume(P, C, v0, 1.0) for P in m.pressures]
-    va = [v0 - v[0] - S * pos[0], v0 - v[1] + S * pos[0],
-          v0 - v[2] - S * pos[1], v0 - v[3] + S * pos[1]]  # fmt: skip
+    va = [
+        v0 - v[0] - S * pos[0],
+        v0 - v[1] + S * pos[0],
+        v0 - v[2] - S * pos[1],
+        v0 - v[3] + S * pos[1],
+    ]
     return np.array([m.theta, m.omega, *va])
 
 

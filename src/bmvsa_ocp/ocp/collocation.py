@@ -466,8 +466,11 @@ class DirectCollocation:
         X = out[a:b].reshape(N + 1, self.nx)
         X[:-1] = X[1:].copy()
         out[a:b] = X.ravel()
-        for key, rows, groups in (("XC", self.nx * d, 1), ("U", self.nu, 1),
-                                  ("SL", self.n_soft, 1 + self.n_int)):  # fmt: skip
+        for key, rows, groups in (
+            ("XC", self.nx * d, 1),
+            ("U", self.nu, 1),
+            ("SL", self.n_soft, 1 + self.n_int),
+        ):
             a, b = self._offsets[key]
             out[a:b] = self._shift(out[a:b], rows, groups, N)
         return out
@@ -476,8 +479,12 @@ class DirectCollocation:
         """Constraint multipliers moved one interval ahead (same layout as `_build`'s g)."""
         N, d = self.N, self.scheme.degree
         out = np.array(lam_g, dtype=float).copy()
-        blocks = [(self.nx, 1, 0), (self.nx * d, 1, N), (self.nx, 1, N),
-                  (self.ng, 1 + self.n_int, N)]  # fmt: skip
+        blocks = [
+            (self.nx, 1, 0),
+            (self.nx * d, 1, N),
+            (self.nx, 1, N),
+            (self.ng, 1 + self.n_int, N),
+        ]
         blocks += [(self.n_soft, 1 + self.n_int, N)] * (2 if self.n_soft else 0)
         start = 0
         for rows, groups, n in blocks:

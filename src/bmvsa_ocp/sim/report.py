@@ -152,9 +152,7 @@ def write_report(sim, cases, out_dir: Path) -> None:
         f"K_joint,d = {sc.stiffness_ref.model_dump()}, τ_ext = {sc.tau_ext.model_dump()}. "
         f"Plant: {sim.plant.gas_law}, {sim.plant.integrator} (tol {sim.plant.tolerance:g}); "
         f"controllers: "
-        + ", ".join(
-            f"`{c.name}` ({c.type}, {c.sample_time * 1e3:g} ms)" for c in sim.spec.controllers
-        )
+        + ", ".join(f"`{c.name}` ({c.type}, {c.dt * 1e3:g} ms)" for c in sim.spec.controllers)
         + ".",
         "",
         "## Numbers",

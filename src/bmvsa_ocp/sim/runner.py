@@ -125,3 +125,69 @@ def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print
         write_figures(sim, cases, out_dir)
         write_report(sim, cases, out_dir)
     return cases
+
+
+COMPARISON_COLUMNS = (
+    ("theta_rms_error", "θ RMS [rad]"),
+    ("theta_max_error", "θ max [rad]"),
+    ("stiffness_rms_error", "K RMS [N m/rad]"),
+    ("stiffness_max_error", "K max [N m/rad]"),
+    ("gas_volume_margin_min", "min gas margin / v0"),
+    ("tension_min", "min tension [N]"),
+    ("stroke_margin_min", "min stroke margin [m]"),
+    ("oil_moved", "oil moved [m³]"),
+)
+
+
+def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dict]:
+    """One row per (scenario, controller): tracking, margins, violations, step time."""
+    rows = []
+    for scenario, cases in results:
+        for c in cases:
+            t = c.result.table["controller_time"]
+            row = {"scenario": scenario, "controller": c.name, "type": c.controller_type}
+            row.update({key: c.metrics[key] for key, _ in COMPARISON_COLUMNS})
+            outside = {k: v for k, v in c.limits.items() if v["time_outside"] > 0}
+            row["violations"] = (
+                ";".join(
+                    f"{k} {v['time_outside']:.3g} s (worst {v['worst_excursion']:.3g} {v['unit']})"
+                    for k, v in outside.items()
+                )
+                or "none"
+            )
+            row["time_outside_total"] = sum(
+                v["time_outside"] for k, v in outside.items() if k != "flow_max"
+            )
+            row.update(
+                {
+                    "step_median": float(np.median(t)),
+                    "step_p99": float(np.percentile(t, 99)),
+                    "step_max": float(t.max()),
+                    "sample_time": c.result.sample_time,
+                    "fallbacks": c.result.failures,
+                    "verified": c.verified,
+                }
+            )
+            rows.append(row)
+    return rows
+
+
+def write_comparison(out_dir: Path, rows: list[dict]) -> None:
+    """comparison.csv and comparison.md (the same table, for people)."""
+    from bmvsa_ocp.export import write_summary
+
+    write_summary(out_dir / "comparison.csv", rows)
+    head = ["scenario", "controller"] + [label for _, label in COMPARISON_COLUMNS]
+    head += ["limit violations (time outside, worst)", "step median / p99 [ms]", "fallbacks"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for r in rows:
+        cells = [r["scenario"], r["controller"]]
+        cells += [f"{r[key]:.3g}" for key, _ in COMPARISON_COLUMNS]
+        cells += [
+            r["violations"].replace(";", "; "),
+            f"{1e3 * r['step_median']:.3g} / {1e3 * r['step_p99']:.3g}",
+            str(r["fallbacks"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    with atomic_file(out_dir / "comparison.md") as handle:
+        handle.write("# Closed-loop comparison\n\n" + "\n".join(lines) + "\n")

@@ -8,6 +8,7 @@ each, compared in the same figures), `output`. Errors are `SpecError`s like prob
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -15,6 +16,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.models.joint import equilibrium_state
 from bmvsa_ocp.ocp.kinds import InitialState
@@ -22,6 +24,7 @@ from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGain
 from bmvsa_ocp.signals import Signal
 from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
 from bmvsa_ocp.spec import (
+    BatchCase,
     LimitsSpec,
     ModelSpec,
     OutputSpec,
@@ -29,6 +32,7 @@ from bmvsa_ocp.spec import (
     SpecError,
     _check_finite,
     _read_yaml,
+    _set_path,
     _validation_error,
 )
 
@@ -83,13 +87,44 @@ class GainsSpec(BaseModel):
     lam: float = Field(-100.0, description="1/s; |λ| is used (Table I prints −100)")
 
 
+class NmpcWeights(BaseModel):
+    model_config = _STRICT
+    theta: float = Field(100.0, ge=0)
+    stiffness: float = Field(100.0, ge=0)
+    flow: float = Field(1e-5, ge=0)
+
+
+class NmpcSpec(BaseModel):
+    """The NMPC's horizon, transcription, weights and solver (control/nmpc.py)."""
+
+    model_config = _STRICT
+    horizon: int = Field(20, ge=2, le=400)
+    degree: int = Field(1, ge=1, le=5)
+    points: Literal["radau", "legendre"] = "radau"
+    weights: NmpcWeights = NmpcWeights()
+    soft_weight: float = Field(1e4, gt=0, description="exact-penalty weight on slacks")
+    solver: Literal["ipopt", "sqp_rti"] = "sqp_rti"
+    qpsol: Literal["qrqp", "osqp", "highs", "qpoases", "proxqp", "daqp"] = "qrqp"
+    disturbance: Literal["estimate", "preview"] = "estimate"
+    observer_gain: float = Field(50.0, gt=0, description="1/s")
+
+
 class ControllerSpec(BaseModel):
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$")
-    type: Literal["paper", "exact"]
-    sample_time: float = Field(1e-3, gt=0, le=0.1, description="s")
+    type: Literal["paper", "exact", "nmpc"]
+    sample_time: float | None = Field(
+        None, gt=0, le=0.1, description="s; default 1 ms (paper, exact), 5 ms (nmpc)"
+    )
     gains: GainsSpec = GainsSpec()
     preload_force: float = Field(0.0, ge=0, description="RJC co-contraction F_pre [N]")
+    nmpc: NmpcSpec = NmpcSpec()
+
+    @property
+    def dt(self) -> float:
+        if self.sample_time is not None:
+            return self.sample_time
+        return 5e-3 if self.type == "nmpc" else 1e-3
 
 
 class SimulationFile(BaseModel):
@@ -102,6 +137,9 @@ class SimulationFile(BaseModel):
     scenario: ScenarioSpec
     sensors: SensorSpec = SensorSpec()
     controllers: list[ControllerSpec] = Field(min_length=1)
+    cases: list[BatchCase] = Field(
+        default_factory=list, description="scenario variants: name + dotted-path overrides"
+    )
     output: OutputSpec = OutputSpec()
 
     @model_validator(mode="after")
@@ -130,21 +168,38 @@ class Simulation:
         t = np.asarray(t, dtype=float)
         return np.vstack([s.theta_ref(t), s.stiffness_ref(t)])
 
-    def controllers(self) -> list[PaperController]:
+    def controllers(self) -> list:
+        """The file's controllers, built (solvers included) in the order given."""
+        return [self.controller(c) for c in self.spec.controllers]
+
+    def controller(self, c: ControllerSpec):
         s = self.spec.scenario
         ref = JointReference(s.theta_ref, s.stiffness_ref)
-        return [
-            PaperController(
-                ref,
-                self.model_params,
-                PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam),
-                variant=c.type,
-                sample_time=c.sample_time,
-                preload_force=c.preload_force,
-                name=c.name,
+        if c.type == "nmpc":
+            n = c.nmpc
+            settings = NmpcSettings(
+                sample_time=c.dt,
+                horizon=n.horizon,
+                degree=n.degree,
+                points=n.points,
+                weights=(n.weights.theta, n.weights.stiffness, n.weights.flow),
+                soft_weight=n.soft_weight,
+                solver=n.solver,
+                qpsol=n.qpsol,
+                disturbance=n.disturbance,
+                observer_gain=n.observer_gain,
             )
-            for c in self.spec.controllers
-        ]
+            return NmpcController(ref, self.model_params, self.limits, settings, s.tau_ext, c.name)
+        gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
+        return PaperController(
+            ref,
+            self.model_params,
+            gains,
+            variant=c.type,
+            sample_time=c.dt,
+            preload_force=c.preload_force,
+            name=c.name,
+        )
 
 
 def _plant_parameters(spec: SimulationFile, nominal: JointParameters) -> JointParameters:
@@ -153,15 +208,42 @@ def _plant_parameters(spec: SimulationFile, nominal: JointParameters) -> JointPa
     return params.with_values(**scaled)
 
 
-def load_simulation(path: str | Path) -> Simulation:
-    """Read and validate a simulation file; raises `SpecError`."""
+def load_simulations(path: str | Path) -> list[Simulation]:
+    """Read and validate a simulation file: one `Simulation` per case (just one without
+    `cases`), all validated before anything runs. Raises `SpecError`."""
     path = Path(path)
     raw = _read_yaml(path)
     _check_finite(path, raw)
+    top = _validate(path, raw, "")
+    if not top.cases:
+        return [_resolve(path, top, top.name or path.stem)]
+    sims = []
+    for case in top.cases:
+        data = copy.deepcopy(raw)
+        data.pop("cases")
+        prefix = f"case {case.name!r}: "
+        for key, value in case.set.items():
+            _set_path(data, key, value, path, prefix + key)
+        sims.append(_resolve(path, _validate(path, data, prefix), case.name))
+    return sims
+
+
+def load_simulation(path: str | Path) -> Simulation:
+    """A simulation file without cases (see `load_simulations`)."""
+    sims = load_simulations(path)
+    if len(sims) != 1:
+        raise SpecError(path, "cases", "expected a file without cases here")
+    return sims[0]
+
+
+def _validate(path: Path, raw: dict, prefix: str) -> SimulationFile:
     try:
-        spec = SimulationFile.model_validate(raw)
+        return SimulationFile.model_validate(raw)
     except ValidationError as exc:
-        raise _validation_error(path, exc, raw) from None
+        raise _validation_error(path, exc, raw, prefix) from None
+
+
+def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
     nominal = spec.model.joint_parameters()
     if spec.model.gas_law != "isothermal":
         raise SpecError(
@@ -180,7 +262,7 @@ def load_simulation(path: str | Path) -> Simulation:
     x_init = _initial_state(path, spec, plant_params, gas_law)
     s = spec.sensors
     return Simulation(
-        name=spec.name or path.stem,
+        name=name,
         source=path,
         spec=spec,
         model_params=nominal,

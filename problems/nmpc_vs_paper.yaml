@@ -1,0 +1,41 @@
+# NMPC against the paper's controller, side by side, on three scenarios:
+#   paper   — the paper's Section IV scenario (Figs. 7–13), 20 s
+#   stress  — near full stiffness (K_d up to 280 N m/rad, above the reachable 276.8) with a
+#             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
+#   robust  — the paper scenario with plant–model mismatch in the plant only (polytropic gas
+#             n = 1.2, C +10 %, piston mass −20 %) and sensor noise (16-bit encoder with a
+#             differenced rate, 5 kPa gauge noise)
+# The NMPC sees only the encoder and the gauges and estimates the external moment
+# (nmpc.disturbance: estimate, the default); `preview` would give it the signal in advance.
+name: nmpc_vs_paper
+description: Direct-collocation NMPC (SQP-RTI) against the paper's controller.
+model: {parameters: lugo2019}
+plant: {integrator: cvodes, tolerance: 1.0e-9}
+scenario:
+  duration: 20.0
+  theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.7853981633974483, frequency: 0.1}
+  stiffness_ref: {type: sine, offset: 50.0, amplitude: 25.0, frequency: 0.1}
+  tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.1, phase: 0.5}
+controllers:
+  - {name: paper, type: paper, sample_time: 0.001}
+  - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
+  - name: nmpc
+    type: nmpc
+    sample_time: 0.005
+    nmpc: {horizon: 20, degree: 1, solver: sqp_rti, qpsol: qrqp, disturbance: estimate}
+cases:
+  - name: paper
+    set: {}
+  - name: stress
+    set:
+      scenario.duration: 8.0
+      scenario.theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.5, frequency: 0.25}
+      scenario.stiffness_ref: {type: sine, offset: 255.0, amplitude: 25.0, frequency: 0.25}
+      scenario.tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.25, phase: 0.5}
+  - name: robust
+    set:
+      scenario.duration: 10.0
+      plant.gas_law: polytropic
+      plant.overrides: {polytropic_exponent: 1.2}
+      plant.scale: {gas_constant: 1.1, piston_mass: 0.8}
+      sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: difference, seed: 7}
