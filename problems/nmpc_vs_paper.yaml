@@ -3,8 +3,9 @@
 #   stress  — near full stiffness (K_d up to 280 N m/rad, above the reachable 276.8) with a
 #             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
 #   robust  — the paper scenario with plant–model mismatch in the plant only (polytropic gas
-#             n = 1.2, C +10 %, piston mass −20 %) and sensor noise (16-bit encoder with a
-#             differenced rate, 5 kPa gauge noise)
+#             n = 1.2, C +10 %, piston mass −20 %) and sensor noise (16-bit encoder, 5 kPa
+#             gauge noise; the joint rate from a rate sensor — differencing the encoder at 5 ms
+#             degrades the NMPC without a state estimator, see results/nmpc_vs_paper/README)
 # The NMPC sees only the encoder and the gauges and estimates the external moment
 # (nmpc.disturbance: estimate, the default); `preview` would give it the signal in advance.
 name: nmpc_vs_paper
@@ -32,10 +33,17 @@ cases:
       scenario.theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.5, frequency: 0.25}
       scenario.stiffness_ref: {type: sine, offset: 255.0, amplitude: 25.0, frequency: 0.25}
       scenario.tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.25, phase: 0.5}
+      controllers:   # adds the converged reference NMPC (IPOPT, Radau degree 3; not real time)
+        - {name: paper, type: paper, sample_time: 0.001}
+        - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
+        - {name: nmpc, type: nmpc, sample_time: 0.005,
+           nmpc: {horizon: 20, degree: 1, solver: sqp_rti, qpsol: qrqp}}
+        - {name: nmpc_ipopt_d3, type: nmpc, sample_time: 0.005,
+           nmpc: {horizon: 20, degree: 3, solver: ipopt}}
   - name: robust
     set:
       scenario.duration: 10.0
       plant.gas_law: polytropic
       plant.overrides: {polytropic_exponent: 1.2}
       plant.scale: {gas_constant: 1.1, piston_mass: 0.8}
-      sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: difference, seed: 7}
+      sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: exact, seed: 7}

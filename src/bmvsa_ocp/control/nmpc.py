@@ -48,6 +48,9 @@ class NmpcSettings:
     qpsol: str = "qrqp"
     disturbance: str = "estimate"  # or "preview"
     observer_gain: float = 50.0
+    #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
+    #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
+    tension_margin: float = 5.0
     ipopt_max_iter: int = 50
     options: dict = field(default_factory=dict)
 
@@ -131,6 +134,9 @@ class NmpcController:
         )
         self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
+        for i, row in enumerate(structure.path_names):
+            if row in ("T1", "T2"):
+                lb[i] += self.s.tension_margin
         self._data = OcpData(
             x_init=np.zeros(6),
             params=self.params.vector(),

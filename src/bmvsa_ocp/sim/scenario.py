@@ -107,6 +107,7 @@ class NmpcSpec(BaseModel):
     qpsol: Literal["qrqp", "osqp", "highs", "qpoases", "proxqp", "daqp"] = "qrqp"
     disturbance: Literal["estimate", "preview"] = "estimate"
     observer_gain: float = Field(50.0, gt=0, description="1/s")
+    tension_margin: float = Field(5.0, ge=0, description="N kept above T_min (soft)")
 
 
 class ControllerSpec(BaseModel):

@@ -1,0 +1,375 @@
+"""Benchmark: what one NMPC step costs per solver option, and what it buys, in closed loop.
+
+Runs, in one run, on the machine it is run on, the closed loop of the paper's scenario (θ_ref
+and K_joint_ref sines at 0.1 Hz, a 0.5 N m square-wave moment switching on at 5 s; the plant
+is the simulator's CVODES model from the equilibrium at θ = π/2, K_joint = 50 N m/rad) once per
+controller option:
+
+    ipopt_d1      NMPC, IPOPT to convergence each step, Radau degree 1
+    ipopt_d3      NMPC, IPOPT, degree 3
+    rti_qrqp_d1   NMPC, SQP real-time iteration with qrqp, degree 1 (the library default)
+    rti_qrqp_d2   NMPC, SQP-RTI with qrqp, degree 2
+    rti_osqp_d1   NMPC, SQP-RTI with OSQP, degree 1
+    paper         the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
+
+Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
+observer, no preview). Per option: the controller's build time (constructing the object, which
+builds its solvers), the median / p90 / p99 / max wall time of a controller step (the
+simulator's ``controller_time`` column; ``controller.reset()``, which does the first converged
+solve before the loop, is not a step and is not timed), the mean solver iterations per step, the
+fallbacks (failed steps), the RMS tracking errors of θ [rad] and K_joint [N m/rad], whether p99
+is below the controller's sample time ("real-time"), the median step time relative to
+``ipopt_d1``'s in the same run, and the time spent outside the limits (``limit_report``, summed
+over the limits except ``flow_max``, which the valves enforce; overlapping limits count twice).
+
+Usage (from the repository root)::
+
+    python benchmarks/nmpc_step.py                   # full run: 10 s of closed loop per option
+    python benchmarks/nmpc_step.py --duration 20     # another duration
+    python benchmarks/nmpc_step.py --json out.json   # also write every figure as JSON
+    python benchmarks/nmpc_step.py --quick           # smoke test: 1 s (no disturbance step),
+                                                     # ipopt_d1, rti_qrqp_d1, rti_osqp_d1, paper
+
+The solver plugins (IPOPT, qrqp, OSQP, CVODES) are loaded once first on a tiny problem, untimed,
+so that loading them falls on no build time. Each figure comes from a single run; step times on
+a loaded machine are noisy, so the load average before and after is printed and stored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
+from bmvsa_ocp.control.paper import JointReference, PaperController
+from bmvsa_ocp.models import equilibrium_state
+from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.signals import make_signal
+from bmvsa_ocp.sim.closed_loop import PlantSettings, SimulationResult, simulate
+from bmvsa_ocp.sim.monitor import limit_report
+
+NMPC_SAMPLE_TIME = 5e-3
+PAPER_SAMPLE_TIME = 1e-3
+HORIZON = 20
+DURATION_FULL = 10.0
+DURATION_QUICK = 1.0
+BASELINE = "ipopt_d1"
+UNCOUNTED_LIMITS = ("flow_max",)
+SCENARIO: dict[str, dict[str, Any]] = {
+    "theta_ref": {"type": "sine", "offset": np.pi / 2, "amplitude": np.pi / 4, "frequency": 0.1},
+    "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.1},
+    "tau_ext": {
+        "type": "square",
+        "baseline": 0.0,
+        "amplitude": 0.5,
+        "frequency": 0.1,
+        "phase": 0.5,
+    },
+}
+#: option name → NmpcSettings fields (None: the paper's controller)
+OPTIONS: dict[str, dict[str, Any] | None] = {
+    "ipopt_d1": {"solver": "ipopt", "degree": 1},
+    "ipopt_d3": {"solver": "ipopt", "degree": 3},
+    "rti_qrqp_d1": {"solver": "sqp_rti", "qpsol": "qrqp", "degree": 1},
+    "rti_qrqp_d2": {"solver": "sqp_rti", "qpsol": "qrqp", "degree": 2},
+    "rti_osqp_d1": {"solver": "sqp_rti", "qpsol": "osqp", "degree": 1},
+    "paper": None,
+}
+QUICK_OPTIONS = ("ipopt_d1", "rti_qrqp_d1", "rti_osqp_d1", "paper")
+
+PARAMS = JointParameters()
+console = Console()
+if not console.is_terminal:  # piped or redirected: wide enough for the tables
+    console = Console(width=150)
+
+
+# --------------------------------------------------------------------------------- scenario
+class Scenario:
+    """The paper scenario's signals, the reference function and the initial state."""
+
+    def __init__(self) -> None:
+        self.theta = make_signal(SCENARIO["theta_ref"])
+        self.stiffness = make_signal(SCENARIO["stiffness_ref"])
+        self.tau_ext = make_signal(SCENARIO["tau_ext"])
+        self.x_init = equilibrium_state(PARAMS, float(self.theta(0.0)), float(self.stiffness(0.0)))
+
+    def joint_reference(self) -> JointReference:
+        return JointReference(self.theta, self.stiffness)
+
+    def reference(self, t: np.ndarray) -> np.ndarray:
+        return np.vstack([self.theta(t), self.stiffness(t)])
+
+
+def nmpc_settings(fields: dict[str, Any]) -> NmpcSettings:
+    return NmpcSettings(
+        sample_time=NMPC_SAMPLE_TIME, horizon=HORIZON, disturbance="estimate", **fields
+    )
+
+
+def build_controller(name: str, scenario: Scenario) -> NmpcController | PaperController:
+    """The controller of option `name`, solvers built."""
+    fields = OPTIONS[name]
+    ref = scenario.joint_reference()
+    if fields is None:
+        return PaperController(
+            ref, PARAMS, variant="paper", sample_time=PAPER_SAMPLE_TIME, name=name
+        )
+    return NmpcController(ref, PARAMS, Limits(), nmpc_settings(fields), scenario.tau_ext, name)
+
+
+def warm_up() -> float:
+    """Load the solver plugins (IPOPT, qrqp, OSQP, CVODES) on a tiny problem, untimed."""
+    t0 = time.perf_counter()
+    x = ca.MX.sym("x")
+    nlp = {"x": x, "f": (x - 1) ** 2, "g": x}
+    quiet = {"print_time": False, "error_on_fail": False}
+    ipopt = {"ipopt": {"print_level": 0, "sb": "yes"}}
+    sqp = {"print_header": False, "print_iteration": False, "print_status": False}
+    qp_opts = {
+        "qrqp": {"print_iter": False, "print_header": False},
+        "osqp": {"osqp": {"verbose": False}},
+    }
+    solvers = [ca.nlpsol("warm_ipopt", "ipopt", nlp, {**quiet, **ipopt})]
+    for qp, opts in qp_opts.items():
+        sqp_opts = {**quiet, **sqp, "qpsol": qp, "qpsol_options": opts}
+        solvers.append(ca.nlpsol(f"warm_{qp}", "sqpmethod", nlp, sqp_opts))
+    for solver in solvers:
+        solver(x0=0.0, lbg=-2.0, ubg=2.0)
+    ca.integrator("warm_cvodes", "cvodes", {"x": x, "ode": -x}, 0.0, 1e-3)(x0=1.0)
+    return time.perf_counter() - t0
+
+
+# ------------------------------------------------------------------------------------- runs
+def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]:
+    """Build the controller (timed), run the closed loop, reduce the log to figures."""
+    t0 = time.perf_counter()
+    controller = build_controller(name, scenario)
+    build_time = time.perf_counter() - t0
+    result = simulate(
+        controller,
+        PlantSettings(),
+        scenario.x_init,
+        duration,
+        scenario.tau_ext,
+        scenario.reference,
+        Limits(),
+    )
+    figures = {
+        "option": name,
+        "settings": OPTIONS[name] or {"variant": "paper"},
+        "sample_time": controller.sample_time,
+        "build_time": build_time,
+        "loop_wall_time": result.wall_time,
+        **summarize(result),
+    }
+    console.log(
+        f"{name}: build {build_time:.2f} s, loop {result.wall_time:.2f} s, "
+        f"median step {1e3 * figures['step_time']['median']:.2f} ms"
+    )
+    return figures
+
+
+def summarize(result: SimulationResult) -> dict[str, Any]:
+    """Step-time statistics, iterations, fallbacks, tracking and limits of one run."""
+    table = result.table
+    limits = limit_report(table, Limits(), PARAMS)
+    counted = {k: v["time_outside"] for k, v in limits.items() if k not in UNCOUNTED_LIMITS}
+    p99 = float(np.percentile(table["controller_time"], 99))
+    return {
+        "steps": len(table["controller_time"]),
+        "step_time": step_stats(table["controller_time"]),
+        "real_time": p99 < result.sample_time,
+        "overruns": int(np.sum(table["controller_time"] > result.sample_time)),
+        "slowest_step": slowest_step(table),
+        "mean_iterations": mean_iterations(table),
+        "fallbacks": result.failures,
+        "theta_rms": rms(table["theta"], table["theta_ref"]),
+        "K_joint_rms": rms(table["K_joint"], table["K_joint_ref"]),
+        "time_outside_limits": sum(counted.values()),
+        "time_outside_by_limit": counted,
+        "limit_report": limits,
+    }
+
+
+def step_stats(times: np.ndarray) -> dict[str, float]:
+    """Median, p90, p99, max and mean of the per-step wall times [s]."""
+    p50, p90, p99 = np.percentile(times, [50, 90, 99])
+    return {
+        "median": float(p50),
+        "p90": float(p90),
+        "p99": float(p99),
+        "max": float(np.max(times)),
+        "mean": float(np.mean(times)),
+    }
+
+
+def slowest_step(table: dict[str, np.ndarray]) -> dict[str, Any]:
+    """When the slowest step happened, how long it took and its iterations (NMPC)."""
+    k = int(np.argmax(table["controller_time"]))
+    its = table.get("nmpc_iterations")
+    return {
+        "index": k,
+        "t": float(table["t"][k]),
+        "time": float(table["controller_time"][k]),
+        "iterations": None if its is None else float(its[k]),
+        "failed": bool(table["controller_failed"][k]),
+    }
+
+
+def mean_iterations(table: dict[str, np.ndarray]) -> float | None:
+    """Mean solver iterations per step (NMPC only: the `nmpc_iterations` column)."""
+    its = table.get("nmpc_iterations")
+    if its is None or not np.isfinite(its).any():
+        return None
+    return float(np.nanmean(its))
+
+
+def rms(value: np.ndarray, reference: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((np.asarray(value) - np.asarray(reference)) ** 2)))
+
+
+def add_ratios(runs: list[dict[str, Any]]) -> None:
+    """Median step time over the baseline's (`ipopt_d1`, same run), when it was run."""
+    base = next((r for r in runs if r["option"] == BASELINE), None)
+    for r in runs:
+        ratio = None
+        if base is not None and base["step_time"]["median"] > 0:
+            ratio = r["step_time"]["median"] / base["step_time"]["median"]
+        r["median_ratio_to_baseline"] = ratio
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _f(value: float | None, fmt: str = ".3f") -> str:
+    return "—" if value is None else format(value, fmt)
+
+
+def _ms(seconds: float) -> str:
+    return f"{1e3 * seconds:.2f}"
+
+
+def environment() -> dict[str, Any]:
+    return {
+        "python": sys.version.split()[0],
+        "casadi": ca.__version__,
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "load_average_start": list(os.getloadavg()),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+# ---------------------------------------------------------------------------------- printing
+def print_timing(runs: list[dict[str, Any]], duration: float) -> None:
+    table = Table(title=f"Controller step wall time, paper scenario, {duration:g} s closed loop")
+    cols = ("option", "Ts (ms)", "build (s)", "median (ms)", "p90 (ms)", "p99 (ms)", "max (ms)")
+    for col in (*cols, "real-time", f"median / {BASELINE}", "iters/step"):
+        table.add_column(col, justify="left" if col == "option" else "right")
+    for r in runs:
+        s = r["step_time"]
+        rt = "[green]yes[/green]" if r["real_time"] else "[red]no[/red]"
+        table.add_row(
+            r["option"],
+            _ms(r["sample_time"]),
+            _f(r["build_time"], ".2f"),
+            _ms(s["median"]),
+            _ms(s["p90"]),
+            _ms(s["p99"]),
+            _ms(s["max"]),
+            rt,
+            _f(r["median_ratio_to_baseline"], ".2f"),
+            _f(r["mean_iterations"], ".2f"),
+        )
+    console.print(table)
+
+
+def print_quality(runs: list[dict[str, Any]]) -> None:
+    limit_names = list(runs[0]["time_outside_by_limit"]) if runs else []
+    table = Table(title="Closed-loop quality: tracking RMS, fallbacks, time outside limits (s)")
+    cols = ("option", "fallbacks", "θ RMS (rad)", "K_joint RMS (N m/rad)", "outside (s)")
+    for col in (*cols, *limit_names):
+        table.add_column(col, justify="left" if col == "option" else "right")
+    for r in runs:
+        fb = str(r["fallbacks"]) if not r["fallbacks"] else f"[red]{r['fallbacks']}[/red]"
+        table.add_row(
+            r["option"],
+            fb,
+            _f(r["theta_rms"], ".2e"),
+            _f(r["K_joint_rms"], ".3f"),
+            _f(r["time_outside_limits"], ".3f"),
+            *(_f(r["time_outside_by_limit"][k], ".3f") for k in limit_names),
+        )
+    console.print(table)
+    console.print(
+        f"outside (s): sum over the limits except {', '.join(UNCOUNTED_LIMITS)} "
+        "(overlaps count twice); real-time: p99 step time < the controller's sample time\n"
+    )
+
+
+# -------------------------------------------------------------------------------------- main
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help=f"closed-loop seconds (default {DURATION_FULL:g})",
+    )
+    parser.add_argument("--json", type=Path, metavar="FILE", help="write all figures as JSON")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"smoke test: {DURATION_QUICK:g} s, options {', '.join(QUICK_OPTIONS)}",
+    )
+    args = parser.parse_args(argv)
+    if args.duration is not None and args.duration <= 0:
+        parser.error("--duration must be positive")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    duration = args.duration or (DURATION_QUICK if args.quick else DURATION_FULL)
+    options = QUICK_OPTIONS if args.quick else tuple(OPTIONS)
+    out: dict[str, Any] = {
+        "quick": args.quick,
+        "duration": duration,
+        "scenario": SCENARIO,
+        "horizon": HORIZON,
+        "environment": environment(),
+    }
+    t0 = time.perf_counter()
+    out["environment"]["warm_up_time"] = warm_up()
+    scenario = Scenario()
+    runs = [run_option(name, scenario, duration) for name in options]
+    add_ratios(runs)
+    out["runs"] = runs
+    out["environment"]["load_average_end"] = list(os.getloadavg())
+    out["environment"]["benchmark_wall_time"] = time.perf_counter() - t0
+    print_timing(runs, duration)
+    print_quality(runs)
+    env = out["environment"]
+    console.print(
+        f"casadi {env['casadi']}, {env['cpu_count']} CPUs, load average "
+        f"{env['load_average_start'][0]:.2f} → {env['load_average_end'][0]:.2f}, "
+        f"benchmark took {env['benchmark_wall_time']:.1f} s"
+    )
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
+        console.print(f"figures written to {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""The NMPC: limits where the paper's controller leaves them, tracking under the disturbance,
+the fast path against IPOPT on one OCP, and the fallback on a forced solver failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
+from bmvsa_ocp.control.paper import JointReference, PaperController
+from bmvsa_ocp.models import JointModel, equilibrium_state
+from bmvsa_ocp.ocp.collocation import DirectCollocation
+from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.signals import make_signal
+from bmvsa_ocp.sim.closed_loop import PlantSettings, simulate
+from bmvsa_ocp.sim.monitor import limit_report
+
+P = JointParameters()
+HALF_PI = np.pi / 2
+PAPER = (
+    {"type": "sine", "offset": HALF_PI, "amplitude": np.pi / 4, "frequency": 0.1},
+    {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.1},
+    {"type": "square", "baseline": 0.0, "amplitude": 0.5, "frequency": 0.1, "phase": 0.5},
+)
+STRESS = (
+    {"type": "sine", "offset": HALF_PI, "amplitude": 0.5, "frequency": 0.25},
+    {"type": "sine", "offset": 255.0, "amplitude": 25.0, "frequency": 0.25},
+    {"type": "square", "baseline": 0.0, "amplitude": 0.5, "frequency": 0.25, "phase": 0.5},
+)
+
+
+def signals(scenario):
+    th, k, tau = (make_signal(s) for s in scenario)
+    return JointReference(th, k), tau, lambda t: np.vstack([th(t), k(t)])
+
+
+def closed_loop(controller, scenario, duration):
+    ref, tau, reference = signals(scenario)
+    x0 = equilibrium_state(P, float(ref.theta(0.0)), float(ref.stiffness(0.0)))
+    return simulate(controller, PlantSettings(), x0, duration, tau, reference, Limits())
+
+
+def nmpc(scenario, **settings) -> NmpcController:
+    ref, tau, _ = signals(scenario)
+    return NmpcController(ref, P, Limits(), NmpcSettings(**settings), tau_ext=tau)
+
+
+def paper(scenario) -> PaperController:
+    ref, _, _ = signals(scenario)
+    return PaperController(ref, P, variant="paper")
+
+
+def test_nmpc_respects_limits_where_the_paper_controller_leaves_them():
+    """Near full stiffness with a large, fast motion and a 0.5 N m step at 2 s: the paper's
+    controller drives the gas below v_min (and slackens a cable); the converged NMPC keeps every
+    state limit within its soft-constraint tolerance (1e-4 v0 for gas, 0.05 N for tension)."""
+    duration = 2.5
+    ours = closed_loop(nmpc(STRESS, solver="ipopt", degree=3), STRESS, duration)
+    theirs = closed_loop(paper(STRESS), STRESS, duration)
+    mon_ours = limit_report(ours.table, Limits(), P)
+    mon_theirs = limit_report(theirs.table, Limits(), P)
+    assert mon_theirs["gas_volume_min"]["time_outside"] > 0.1
+    assert mon_theirs["tension_min"]["worst_excursion"] > 1.0
+    assert mon_ours["gas_volume_min"]["worst_excursion"] < 1e-4 * P.hpa_volume
+    assert mon_ours["gas_volume_max"]["worst_excursion"] < 1e-4 * P.hpa_volume
+    assert mon_ours["tension_min"]["worst_excursion"] < 0.05
+    assert ours.failures == 0
+
+
+def test_nmpc_tracks_the_angle_better_under_the_disturbance():
+    """The paper scenario through the first disturbance step (5 s): the real-time NMPC
+    (SQP-RTI, estimated moment) tracks θ an order of magnitude better in RMS."""
+    duration = 6.0
+    ours = closed_loop(nmpc(PAPER), PAPER, duration).table
+    theirs = closed_loop(paper(PAPER), PAPER, duration).table
+    rms = [
+        np.sqrt(np.mean((t["theta"] - t["theta_ref"])[t["tau_ext"] > 0] ** 2))
+        for t in (ours, theirs)
+    ]
+    assert rms[0] < 0.1 * rms[1]
+    assert min(ours["T1"].min(), ours["T2"].min()) > -0.05  # the tension reserve holds
+
+
+def test_fast_path_agrees_with_ipopt_on_one_ocp():
+    """sqpmethod + qrqp iterated to convergence and IPOPT solve the same NMPC OCP alike."""
+    ctrl_ipopt = nmpc(PAPER, solver="ipopt", degree=2)
+    ctrl_sqp = nmpc(PAPER, solver="sqp_rti", degree=2)
+    sqp = DirectCollocation(
+        ctrl_sqp.dc.structure,
+        ctrl_sqp.dc.N,
+        ctrl_sqp.dc.scheme,
+        "sqpmethod",
+        {
+            "qpsol": "qrqp",
+            "max_iter": 100,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "qpsol_options": {"print_iter": False, "print_header": False},
+            "convexify_strategy": "eigen-clip",
+            "tol_pr": 1e-9,
+            "tol_du": 1e-9,
+        },
+    )
+    x0 = equilibrium_state(P, HALF_PI + 0.05, 60.0)
+    model = JointModel()
+    pressures = np.array(
+        model.output_function(("P11", "P12", "P21", "P22"))(x0, np.zeros(4), [0.0], P.vector())
+    ).ravel()
+    meas = Measurement(0.0, x0[0], 0.0, pressures)
+    ctrl_ipopt._prepare(meas)
+    data = ctrl_ipopt._data
+    guess = ctrl_ipopt._cold_guess(data.x_init)
+    a = ctrl_ipopt.dc.solve(data, guess, bounds=ctrl_ipopt._bounds)
+    b = sqp.solve(data, guess, bounds=ctrl_ipopt._bounds)
+    assert a.success and b.success, (a.status, b.status)
+    assert b.objective == pytest.approx(a.objective, rel=1e-4)
+    np.testing.assert_allclose(b.inputs[:, 0], a.inputs[:, 0], atol=1e-3 * P.hpa_volume)
+    np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-5)
+
+
+def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
+    """Force failures at some steps: the controller applies the shifted previous plan, logs
+    the event and counts it; the simulation completes."""
+    ctrl = nmpc(PAPER)
+    real_solve = ctrl.dc.solve
+    calls = {"n": 0}
+
+    def flaky(*args, **kwargs):
+        sol = real_solve(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] % 10 == 0:
+            sol.success, sol.status = False, "forced_failure"
+            sol.primal = sol.primal * np.nan
+        return sol
+
+    monkeypatch.setattr(ctrl.dc, "solve", flaky)
+    res = closed_loop(ctrl, PAPER, 0.5)
+    t = res.table
+    assert res.failures == ctrl.failures == np.sum(t["nmpc_fallback"]) > 5
+    assert np.all(np.isfinite(t["theta"]))
+    assert np.all(t["controller_failed"][t["nmpc_fallback"] > 0] == 1)
+    rms = np.sqrt(np.mean((t["theta"] - t["theta_ref"]) ** 2))
+    assert rms < 0.01  # falling back now and then does not lose the joint
