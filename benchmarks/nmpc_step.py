@@ -13,14 +13,21 @@ controller option:
     paper         the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
-observer, no preview). Per option: the controller's build time (constructing the object, which
-builds its solvers), the median / p90 / p99 / max wall time of a controller step (the
-simulator's ``controller_time`` column; ``controller.reset()``, which does the first converged
-solve before the loop, is not a step and is not timed), the mean solver iterations per step, the
-fallbacks (failed steps), the RMS tracking errors of θ [rad] and K_joint [N m/rad], whether p99
-is below the controller's sample time ("real-time"), the median step time relative to
-``ipopt_d1``'s in the same run, and the time spent outside the limits (``limit_report``, summed
-over the limits except ``flow_max``, which the valves enforce; overlapping limits count twice).
+observer, no preview). Per option:
+
+* build time: constructing the controller object, which builds its solvers;
+* reset time: ``controller.reset()``, which the simulator calls before the first step and does
+  not time (the first plan solved to convergence, and for SQP-RTI the fast solver's first call);
+  measured here through a thin wrapper, reported apart, in no step statistic;
+* median / p90 / p99 / max wall time of a controller step (the simulator's ``controller_time``
+  column), when the slowest step happened, and the steps longer than the sample time;
+* real-time: p99 below the controller's sample time;
+* the median step time relative to ``ipopt_d1``'s, measured in the same run;
+* mean solver iterations per step (``nmpc_iterations``; NMPC only) and fallbacks (failed steps,
+  ``SimulationResult.failures``);
+* RMS tracking errors of θ [rad] and K_joint [N m/rad] over the whole run;
+* time outside the limits (``limit_report``), summed over every limit except ``flow_max`` (a
+  commanded flow; the valves saturate it), overlapping limits counting twice; per limit in JSON.
 
 Usage (from the repository root)::
 
@@ -91,7 +98,7 @@ QUICK_OPTIONS = ("ipopt_d1", "rti_qrqp_d1", "rti_osqp_d1", "paper")
 PARAMS = JointParameters()
 console = Console()
 if not console.is_terminal:  # piped or redirected: wide enough for the tables
-    console = Console(width=150)
+    console = Console(width=160)
 
 
 # --------------------------------------------------------------------------------- scenario
@@ -151,13 +158,31 @@ def warm_up() -> float:
 
 
 # ------------------------------------------------------------------------------------- runs
+class TimedReset:
+    """The controller, with the wall time of its `reset` (the first converged solve and the
+    fast solver's first call, before the loop) measured; everything else is passed through."""
+
+    def __init__(self, controller: NmpcController | PaperController) -> None:
+        self._controller = controller
+        self.reset_time = 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._controller, name)
+
+    def reset(self, measurement: Any) -> None:
+        t0 = time.perf_counter()
+        self._controller.reset(measurement)
+        self.reset_time = time.perf_counter() - t0
+
+
 def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]:
     """Build the controller (timed), run the closed loop, reduce the log to figures."""
     t0 = time.perf_counter()
     controller = build_controller(name, scenario)
     build_time = time.perf_counter() - t0
+    timed = TimedReset(controller)
     result = simulate(
-        controller,
+        timed,
         PlantSettings(),
         scenario.x_init,
         duration,
@@ -170,12 +195,13 @@ def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]
         "settings": OPTIONS[name] or {"variant": "paper"},
         "sample_time": controller.sample_time,
         "build_time": build_time,
+        "reset_time": timed.reset_time,
         "loop_wall_time": result.wall_time,
         **summarize(result),
     }
     console.log(
-        f"{name}: build {build_time:.2f} s, loop {result.wall_time:.2f} s, "
-        f"median step {1e3 * figures['step_time']['median']:.2f} ms"
+        f"{name}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
+        f"loop {result.wall_time:.2f} s, median step {1e3 * figures['step_time']['median']:.2f} ms"
     )
     return figures
 
@@ -272,9 +298,11 @@ def environment() -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------- printing
 def print_timing(runs: list[dict[str, Any]], duration: float) -> None:
-    table = Table(title=f"Controller step wall time, paper scenario, {duration:g} s closed loop")
-    cols = ("option", "Ts (ms)", "build (s)", "median (ms)", "p90 (ms)", "p99 (ms)", "max (ms)")
-    for col in (*cols, "real-time", f"median / {BASELINE}", "iters/step"):
+    title = f"Controller step wall time (ms), paper scenario, {duration:g} s closed loop"
+    table = Table(title=title)
+    cols = ("option", "Ts", "build (s)", "reset (s)", "median", "p90", "p99", "max")
+    cols += ("max at t (s)", "overruns", "real-time", f"÷ {BASELINE}", "iters/step")
+    for col in cols:
         table.add_column(col, justify="left" if col == "option" else "right")
     for r in runs:
         s = r["step_time"]
@@ -283,37 +311,45 @@ def print_timing(runs: list[dict[str, Any]], duration: float) -> None:
             r["option"],
             _ms(r["sample_time"]),
             _f(r["build_time"], ".2f"),
+            _f(r["reset_time"], ".2f"),
             _ms(s["median"]),
             _ms(s["p90"]),
             _ms(s["p99"]),
             _ms(s["max"]),
+            _f(r["slowest_step"]["t"], ".3f"),
+            f"{r['overruns']}/{r['steps']}",
             rt,
-            _f(r["median_ratio_to_baseline"], ".2f"),
+            _f(r["median_ratio_to_baseline"], ".3g"),
             _f(r["mean_iterations"], ".2f"),
         )
     console.print(table)
+    console.print(
+        "reset: the untimed controller.reset() before the loop (first converged solve)\n"
+        "overruns: steps longer than the sample time Ts; real-time: p99 < Ts\n"
+        f"÷ {BASELINE}: median step time over {BASELINE}'s (same run)\n"
+    )
 
 
 def print_quality(runs: list[dict[str, Any]]) -> None:
-    limit_names = list(runs[0]["time_outside_by_limit"]) if runs else []
-    table = Table(title="Closed-loop quality: tracking RMS, fallbacks, time outside limits (s)")
+    table = Table(title="Closed-loop quality: tracking RMS, fallbacks, time outside limits")
     cols = ("option", "fallbacks", "θ RMS (rad)", "K_joint RMS (N m/rad)", "outside (s)")
-    for col in (*cols, *limit_names):
-        table.add_column(col, justify="left" if col == "option" else "right")
+    for col in (*cols, "limits left (s)"):
+        table.add_column(col, justify="left" if col in ("option", "limits left (s)") else "right")
     for r in runs:
         fb = str(r["fallbacks"]) if not r["fallbacks"] else f"[red]{r['fallbacks']}[/red]"
+        left = {k: v for k, v in r["time_outside_by_limit"].items() if v > 0}
         table.add_row(
             r["option"],
             fb,
-            _f(r["theta_rms"], ".2e"),
-            _f(r["K_joint_rms"], ".3f"),
+            _f(r["theta_rms"], ".3g"),
+            _f(r["K_joint_rms"], ".3g"),
             _f(r["time_outside_limits"], ".3f"),
-            *(_f(r["time_outside_by_limit"][k], ".3f") for k in limit_names),
+            ", ".join(f"{k} {v:.3f}" for k, v in left.items()) or "none",
         )
     console.print(table)
     console.print(
-        f"outside (s): sum over the limits except {', '.join(UNCOUNTED_LIMITS)} "
-        "(overlaps count twice); real-time: p99 step time < the controller's sample time\n"
+        f"outside (s): time outside, summed over the limits except {', '.join(UNCOUNTED_LIMITS)} "
+        "(overlaps count twice)\n"
     )
 
 

@@ -52,6 +52,10 @@ class NmpcSettings:
     #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
     tension_margin: float = 5.0
     ipopt_max_iter: int = 50
+    qp_max_iter: int = 200
+    #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
+    #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
+    warm_duals: bool = True
     options: dict = field(default_factory=dict)
 
 
@@ -66,8 +70,14 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
         }
         return "ipopt", {"ipopt": ipopt, **s.options}
     if s.solver == "sqp_rti":
+        # the QP's iterations are capped so that no step can run away (it then falls back)
         qp_opts = {
-            "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "qrqp": {
+                "print_iter": False,
+                "print_header": False,
+                "error_on_fail": False,
+                "max_iter": s.qp_max_iter,
+            },
             "osqp": {
                 "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000},
                 "error_on_fail": False,
@@ -161,11 +171,18 @@ class NmpcController:
         self._prev = None
         self.failures = 0
         self._prepare(measurement)
+        self._prev_t = measurement.t
         sol = self._init.solve(self._data, self._cold_guess(self._data.x_init), bounds=self._bounds)
         self._prev = sol if sol.success else None
         if self._prev is not None and self._init is not self.dc:
-            # the fast solver's first call sets itself up (~2 s): do it here, not in a step
-            self.dc.solve(self._data, sol.primal, sol.lam_x, sol.lam_g, bounds=self._bounds)
+            # hand the plan over to the fast solver before the loop: a few real-time
+            # iterations in place give it its own (active-set) multipliers, so that the first
+            # timed step is an ordinary one
+            for _ in range(3):
+                p = self._prev
+                rti = self.dc.solve(self._data, p.primal, p.lam_x, p.lam_g, bounds=self._bounds)
+                if np.all(np.isfinite(rti.primal)) and rti.status in RTI_OK_STATUS:
+                    self._prev = rti
 
     def _cold_guess(self, x: np.ndarray) -> np.ndarray:
         N, d = self.dc.N, self.dc.scheme.degree
@@ -201,9 +218,15 @@ class NmpcController:
             sol = self._init.solve(data, self._cold_guess(data.x_init), bounds=self._bounds)
         else:
             prev = self._prev
-            guess = self.dc.shift_primal(prev.primal)
-            lam_x, lam_g = self.dc.shift_primal(prev.lam_x), self.dc.shift_dual(prev.lam_g)
+            if m.t - self._prev_t > 0.5 * self.sample_time:  # one sample on: shift the plan
+                guess = self.dc.shift_primal(prev.primal)
+                lam_x, lam_g = self.dc.shift_primal(prev.lam_x), self.dc.shift_dual(prev.lam_g)
+            else:  # the same instant as the plan (the first step after reset)
+                guess, lam_x, lam_g = prev.primal, prev.lam_x, prev.lam_g
+            if not self.s.warm_duals:
+                lam_x = lam_g = None
             sol = self.dc.solve(data, guess, lam_x, lam_g, bounds=self._bounds)
+        self._prev_t = m.t
         rti_ok = self.s.solver == "sqp_rti" and sol.status in RTI_OK_STATUS
         ok = (sol.success or rti_ok) and bool(np.all(np.isfinite(sol.primal)))
         fallback = not ok
