@@ -149,7 +149,10 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
         "metrics": result.metrics,
         "active_limits": result.active,
         "limit_violations": result.violations,
-        "resimulation": {"integrator": "scipy DOP853, rtol 1e-10", **result.resim_errors},
+        "resimulation": {
+            "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify)",
+            **result.resim_errors,
+        },
         "tolerances": result.tolerances.__dict__,
         "units": {k: COLUMN_UNITS[k] for k in result.table},
     }

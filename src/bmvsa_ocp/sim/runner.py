@@ -80,7 +80,7 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         "limits": sim.limits.resolved(sim.plant.params).as_dict(),
         "limit_monitor": case.limits,
         "resimulation": {
-            "integrator": "scipy DOP853, rtol 1e-10",
+            "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify)",
             **case.resim_errors,
             "verified": case.verified,
         },
