@@ -39,30 +39,36 @@ def _save(fig, ax, path: Path) -> None:
     tmp.replace(path)
 
 
+def _overlay(ax, cases, columns: tuple[str, ...], label) -> None:
+    """Every controller's `columns` (one line style per controller)."""
+    for case, ls in zip(cases, _STYLES, strict=False):
+        tab = case.result.table
+        for col in columns:
+            ax.plot(tab["t"], tab[col], ls, lw=0.9, label=label(col, case.name))
+
+
 def write_figures(sim, cases, out_dir: Path) -> None:
-    """fig07 … fig13 (one PNG each)."""
+    """fig07 … fig13 (one PNG each); references from the scenario (eq. 17, eq. 19)."""
     first = cases[0].result.table
     t = first["t"]
     p = sim.plant.params
+    r, x0, th0 = p.pulley_radius, p.mid_stroke, p.theta_mid
+    by_name = lambda col, name: name  # noqa: E731
+    with_col = lambda col, name: f"{col} ({name})"  # noqa: E731
 
     fig, ax = _figure(out_dir, "moment [N m]", "Fig. 7 — joint torque against external moment")
     ax.plot(t, -first["tau_ext"], **_REF, label="−τ_ext")
-    for case, ls in zip(cases, _STYLES, strict=False):
-        ax.plot(
-            case.result.table["t"], case.result.table["tau"], ls, lw=0.9, label=f"τ ({case.name})"
-        )
+    _overlay(ax, cases, ("tau",), with_col)
     _save(fig, ax, out_dir / "fig07_torque.png")
 
     fig, ax = _figure(out_dir, "θ [rad]", "Fig. 8 — joint angle against desired")
     ax.plot(t, first["theta_ref"], **_REF, label="θ_d")
-    for case, ls in zip(cases, _STYLES, strict=False):
-        ax.plot(case.result.table["t"], case.result.table["theta"], ls, lw=0.9, label=case.name)
+    _overlay(ax, cases, ("theta",), by_name)
     _save(fig, ax, out_dir / "fig08_angle.png")
 
     fig, ax = _figure(out_dir, "K_joint [N m/rad]", "Fig. 9 — joint stiffness against desired")
     ax.plot(t, first["K_joint_ref"], **_REF, label="K_joint,d")
-    for case, ls in zip(cases, _STYLES, strict=False):
-        ax.plot(case.result.table["t"], case.result.table["K_joint"], ls, lw=0.9, label=case.name)
+    _overlay(ax, cases, ("K_joint",), by_name)
     _save(fig, ax, out_dir / "fig09_stiffness.png")
 
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -79,45 +85,21 @@ def write_figures(sim, cases, out_dir: Path) -> None:
     ax.grid(True, alpha=0.3)
     _save(fig, ax, out_dir / "fig10_point_B.png")
 
-    fig, ax = _figure(
-        out_dir, "piston position [m]", "Fig. 11 — actuator positions with references"
-    )
-    for j in (1, 2):
-        ax.plot(t, first[f"x{j}_ref"], **_REF, label=f"x{j}*" if j == 1 else None)
-        for case, ls in zip(cases, _STYLES, strict=False):
-            ax.plot(
-                case.result.table["t"],
-                case.result.table[f"x{j}"],
-                ls,
-                lw=0.9,
-                label=f"x{j} ({case.name})",
-            )
+    fig, ax = _figure(out_dir, "piston position [m]", "Fig. 11 — actuator positions")
+    dx = r * (first["theta_ref"] - th0)
+    ax.plot(t, x0 + dx, **_REF, label="x_j* (eq. 17)")
+    ax.plot(t, x0 - dx, **_REF)
+    _overlay(ax, cases, ("x1", "x2"), with_col)
     _save(fig, ax, out_dir / "fig11_positions.png")
 
     fig, ax = _figure(out_dir, "actuator stiffness [N/m]", "Fig. 12 — actuator stiffness")
-    ax.plot(t, first["K1_ref"], **_REF, label="K_j*")
-    for case, ls in zip(cases, _STYLES, strict=False):
-        for j in (1, 2):
-            ax.plot(
-                case.result.table["t"],
-                case.result.table[f"K{j}"],
-                ls,
-                lw=0.9,
-                label=f"K{j} ({case.name})",
-            )
+    ax.plot(t, first["K_joint_ref"] / (2 * r**2), **_REF, label="K_j* = K_joint,d/(2r²)")
+    _overlay(ax, cases, ("K1", "K2"), with_col)
     _save(fig, ax, out_dir / "fig12_actuator_stiffness.png")
 
     fig, ax = _figure(out_dir, "cable tension [N]", "Fig. 13 — cable tensions")
     ax.axhline(0.0, **_REF, label="0 N (slack)")
-    for case, ls in zip(cases, _STYLES, strict=False):
-        for j in (1, 2):
-            ax.plot(
-                case.result.table["t"],
-                case.result.table[f"T{j}"],
-                ls,
-                lw=0.9,
-                label=f"T{j} ({case.name})",
-            )
+    _overlay(ax, cases, ("T1", "T2"), with_col)
     _save(fig, ax, out_dir / "fig13_tensions.png")
 
 
