@@ -143,3 +143,27 @@ def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
     assert np.all(t["controller_failed"][t["nmpc_fallback"] > 0] == 1)
     rms = np.sqrt(np.mean((t["theta"] - t["theta_ref"]) ** 2))
     assert rms < 0.01  # falling back now and then does not lose the joint
+
+
+def test_stagewise_fatrop_layout_solves_the_same_ocp():
+    """The stage-wise variable/constraint order (for fatrop's structure detection) is only a
+    permutation: fatrop and IPOPT reach the same optimum of one NMPC OCP."""
+    ctrl_ipopt = nmpc(PAPER, solver="ipopt", degree=2)
+    ctrl_fatrop = nmpc(PAPER, solver="fatrop", degree=2)
+    x0 = equilibrium_state(P, HALF_PI + 0.05, 60.0)
+    pressures = np.array(
+        JointModel().output_function(("P11", "P12", "P21", "P22"))(
+            x0, np.zeros(4), [0.0], P.vector()
+        )
+    ).ravel()
+    meas = Measurement(0.0, x0[0], 0.0, pressures)
+    sols = []
+    for ctrl in (ctrl_ipopt, ctrl_fatrop):
+        ctrl._prepare(meas)
+        sols.append(
+            ctrl.dc.solve(ctrl._data, ctrl._cold_guess(ctrl._data.x_init), bounds=ctrl._bounds)
+        )
+    a, b = sols
+    assert a.success and b.success, (a.status, b.status)
+    assert b.objective == pytest.approx(a.objective, rel=1e-3)
+    np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-5)

@@ -8,10 +8,12 @@ and solve the tracking OCP of `ocp/problems.py` over N intervals of one sample e
 volumes, stroke and cable tension are exact-penalty (L1) soft constraints, so that a
 disturbance or mismatch never makes a step infeasible; flows are hard bounds.
 
-Solvers: `ipopt` (the reference, interior point, full convergence each step) and `sqp_rti`
-(SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP — qrqp, osqp,
-highs … — warm-started from the shifted solution). A failed step (solver status) falls back to
-the shifted previous plan's next input, is logged and counted; the loop goes on.
+Solvers: `ipopt` (the reference, interior point, full convergence each step), `fatrop`
+(structure-exploiting interior point on the stage-wise layout of `DirectCollocation`) and
+`sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
+qrqp, osqp, highs … — warm-started from the shifted solution; the default). A failed step
+(solver status) falls back to the shifted previous plan's next input, is logged and counted;
+the loop goes on.
 """
 
 from __future__ import annotations
@@ -69,6 +71,9 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "mu_init": 1e-3,
         }
         return "ipopt", {"ipopt": ipopt, **s.options}
+    if s.solver == "fatrop":
+        fatrop = {"print_level": 0, "max_iter": s.ipopt_max_iter, "tol": 1e-6}
+        return "fatrop", {"fatrop": fatrop, **s.options}
     if s.solver == "sqp_rti":
         # the QP's iterations are capped so that no step can run away (it then falls back)
         qp_opts = {
@@ -97,7 +102,7 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "max_iter_ls": 0,
         }
         return "sqpmethod", {**opts, **s.options}
-    raise ValueError(f"NMPC solver must be 'ipopt' or 'sqp_rti', got {s.solver!r}")
+    raise ValueError(f"NMPC solver must be 'ipopt', 'fatrop' or 'sqp_rti', got {s.solver!r}")
 
 
 class NmpcController:
@@ -134,7 +139,7 @@ class NmpcController:
         # the first step (and any step without a previous plan) is solved to convergence
         self._init = (
             self.dc
-            if solver == "ipopt"
+            if solver in ("ipopt", "fatrop")
             else DirectCollocation(
                 structure,
                 self.s.horizon,

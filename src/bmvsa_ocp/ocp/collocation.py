@@ -154,6 +154,14 @@ class DirectCollocation:
         self.model = structure.model
         self.N = intervals
         self.scheme = scheme or CollocationScheme()
+        self.stagewise = solver == "fatrop"
+        if self.stagewise and (
+            self.scheme.points != "radau" or structure.free_time or structure.terminal is not None
+        ):
+            raise ValueError(
+                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon and no "
+                "terminal constraints"
+            )
         self._build(solver, solver_options or {})
 
     # ----------------------------------------------------------------- layout
@@ -197,6 +205,51 @@ class DirectCollocation:
             start += size
         self.n_par = start
 
+    def _stage_variable_order(self) -> np.ndarray:
+        """Positions in the block layout of the stage-wise variables x_0, u_0, x_1, u_1, …, x_N
+        (u_k = [q_k, collocation states of k, slacks of k's points])."""
+        N, nx, nu, d = self.N, self.nx, self.nu, self.scheme.degree
+        o = self._offsets
+        order = []
+        for k in range(N):
+            order += list(o["X"][0] + k * nx + np.arange(nx))
+            order += list(o["U"][0] + k * nu + np.arange(nu))
+            order += list(o["XC"][0] + k * nx * d + np.arange(nx * d))
+            for g in range(1 + self.n_int):
+                order += list(o["SL"][0] + (g * N + k) * self.n_soft + np.arange(self.n_soft))
+        order += list(o["X"][0] + N * nx + np.arange(nx))
+        return np.array(order, dtype=int)
+
+    def _stage_constraint_order(self) -> np.ndarray:
+        """Block-layout rows of g in stage order: the initial condition, then per interval its
+        defects, path and soft rows, and last its continuity (the gap to x_{k+1})."""
+        N, nx, d, ng, ns = self.N, self.nx, self.scheme.degree, self.ng, self.n_soft
+        defect = nx
+        cont = defect + nx * d * N
+        path = cont + nx * N
+        soft = (path + ng * self.n_points, path + (ng + ns) * self.n_points)
+        order = []
+        for k in range(N):
+            order += list(cont + k * nx + np.arange(nx))  # the gap first
+            if k == 0:
+                order += list(range(nx))
+            order += list(defect + k * nx * d + np.arange(nx * d))
+            cols = [g * N + k for g in range(1 + self.n_int)]
+            for c in cols:
+                order += list(path + c * ng + np.arange(ng))
+            for start in soft if ns else ():
+                for c in cols:
+                    order += list(start + c * ns + np.arange(ns))
+        return np.array(order, dtype=int)
+
+    def _equality_rows(self) -> np.ndarray:
+        """True for the rows of g (block layout) that are equalities."""
+        n_eq = self.nx + self.nx * self.scheme.degree * self.N + self.nx * self.N
+        n_all = n_eq + (self.ng + 2 * self.n_soft) * self.n_points
+        eq = np.zeros(n_all, dtype=bool)
+        eq[:n_eq] = True
+        return eq
+
     def _slice(self, vec, key, offsets=None):
         a, b = (offsets or self._offsets)[key]
         return vec[a:b]
@@ -234,11 +287,15 @@ class DirectCollocation:
 
     def _build(self, solver: str, options: dict) -> None:
         self._layout()
+        if self.stagewise:
+            self._vperm = self._stage_variable_order()
+            self._vinv = np.argsort(self._vperm)
         s, N, d = self.structure, self.N, self.scheme.degree
         nx, nu, nd, nr = self.nx, self.nu, self.nd, self.nr
         xs = ca.DM(np.asarray(self.model.state_scale, dtype=float))
         us = ca.DM(np.asarray(self.model.input_scale, dtype=float))
-        V = ca.MX.sym("V", self.n_var)
+        W = ca.MX.sym("W", self.n_var)
+        V = W[self._vinv] if self.stagewise else W
         P = ca.MX.sym("P", self.n_par)
         X = ca.reshape(self._slice(V, "X"), nx, N + 1) * ca.repmat(xs, 1, N + 1)
         XC = ca.reshape(self._slice(V, "XC"), nx * d, N) * ca.repmat(xs, d, N)
@@ -269,11 +326,16 @@ class DirectCollocation:
             w,
         )
         # map() takes Xc of the single call (nx × d) side by side: nx × (d N)
-        continuity = (x_end - X[:, 1:]) / ca.repmat(xs, 1, N)
+        # x_{k+1} − F(x_k, u_k) in scaled variables: the coefficient of x_{k+1} is exactly 1
+        Xs = ca.reshape(self._slice(V, "X"), nx, N + 1)
+        continuity = Xs[:, 1:] - x_end / ca.repmat(xs, 1, N)
 
         # path constraints at boundaries X_1..X_N (input of the interval that ends there) ...
         gscale = ca.DM(np.asarray(s.path_scale, dtype=float))
-        path_b = s.path.map(N)(X[:, 1:], U, Db[:, 1:], Rb[:, 1:], p) / ca.repmat(gscale, 1, N)
+        # stage-wise layout (fatrop): Radau's last collocation state *is* X_{k+1}; using it keeps
+        # every path row of interval k inside stage k
+        Xb = XC[(d - 1) * nx :, :] if self.stagewise else X[:, 1:]
+        path_b = s.path.map(N)(Xb, U, Db[:, 1:], Rb[:, 1:], p) / ca.repmat(gscale, 1, N)
         blocks = [path_b]
         # ... and at interior collocation points
         if self.n_int:
@@ -302,11 +364,17 @@ class DirectCollocation:
             obj += T
             g.append(TT[:-1] - TT[1:])
         self._g_sizes = [int(gi.numel()) for gi in g]
-        nlp = {"x": V, "p": P, "f": obj, "g": ca.vertcat(*g)}
+        gall = ca.vertcat(*g)
         opts = self._solver_options(solver, options)
+        if self.stagewise:
+            self._gperm = self._stage_constraint_order()
+            gall = gall[self._gperm]
+            opts["equality"] = [bool(e) for e in self._equality_rows()[self._gperm]]
+            opts["structure_detection"] = "auto"
+        nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
         self.solver = ca.nlpsol("ocp", solver, nlp, opts)
-        self._trajectory = ca.Function("trajectory", [V, P], [X, U, XC, T])
+        self._trajectory = ca.Function("trajectory", [W, P], [X, U, XC, T])
 
     @staticmethod
     def _solver_options(solver: str, options: dict) -> dict:
@@ -510,6 +578,13 @@ class DirectCollocation:
             args["lam_x0"] = lam_x
         if lam_g is not None:
             args["lam_g0"] = lam_g
+        if self.stagewise:
+            for key in ("x0", "lbx", "ubx", "lam_x0"):
+                if key in args:
+                    args[key] = np.asarray(args[key])[self._vperm]
+            for key in ("lbg", "ubg", "lam_g0"):
+                if key in args:
+                    args[key] = np.asarray(args[key])[self._gperm]
         t0 = time.perf_counter()
         res = self.solver(**args)
         wall = time.perf_counter() - t0
@@ -520,8 +595,12 @@ class DirectCollocation:
         return self._unpack(res, args["p"], stats, wall)
 
     def _unpack(self, res, p, stats, wall) -> CollocationSolution:
-        V = np.array(res["x"]).ravel()
-        X, U, XC, T = (np.array(a) for a in self._trajectory(V, p))
+        W = np.array(res["x"]).ravel()
+        X, U, XC, T = (np.array(a) for a in self._trajectory(W, p))
+        lam_x, lam_g = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
+        V = W
+        if self.stagewise:  # back to the block layout
+            V, lam_x, lam_g = W[self._vinv], lam_x[self._vinv], lam_g[np.argsort(self._gperm)]
         T = float(T.ravel()[0])
         d = self.scheme.degree
         xc = XC.reshape(self.nx, d, self.N, order="F").transpose(0, 2, 1)  # nx × N × d
@@ -541,6 +620,6 @@ class DirectCollocation:
             objective=float(res["f"]),
             max_slack=float(np.max(sl)) if sl.size else 0.0,
             primal=V,
-            lam_x=np.array(res["lam_x"]).ravel(),
-            lam_g=np.array(res["lam_g"]).ravel(),
+            lam_x=lam_x,
+            lam_g=lam_g,
         )

@@ -103,7 +103,7 @@ class NmpcSpec(BaseModel):
     points: Literal["radau", "legendre"] = "radau"
     weights: NmpcWeights = NmpcWeights()
     soft_weight: float = Field(1e4, gt=0, description="exact-penalty weight on slacks")
-    solver: Literal["ipopt", "sqp_rti"] = "sqp_rti"
+    solver: Literal["ipopt", "fatrop", "sqp_rti"] = "sqp_rti"
     qpsol: Literal["qrqp", "osqp", "highs", "qpoases", "proxqp", "daqp"] = "qrqp"
     disturbance: Literal["estimate", "preview"] = "estimate"
     observer_gain: float = Field(50.0, gt=0, description="1/s")
