@@ -3,6 +3,7 @@
     bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
     bmvsa-ocp validate FILE                                  check a problem file, solve nothing
     bmvsa-ocp simulate FILE [--out DIR] [--no-plots]         closed-loop simulation file
+    bmvsa-ocp study FILE [--out DIR] [--executor process|serial] [--workers N]
 
 Exit codes: 0 every case is a valid reference; 1 at least one case failed, violated a limit
 or could not be verified (all cases are still written, marked); 2 bad input (nothing written);
@@ -41,6 +42,16 @@ def _parser() -> argparse.ArgumentParser:
         "--cold", action="store_true", help="no warm starts between neighbouring cases"
     )
     solve.add_argument("--quiet", action="store_true", help="no summary table on the terminal")
+    study = sub.add_parser("study", help="run a design study (HPA sizing)")
+    study.add_argument("file", type=Path, help="study file (YAML)")
+    study.add_argument("--out", type=Path, default=None, help="default: results/<name>/")
+    study.add_argument(
+        "--executor",
+        choices=("process", "serial"),
+        default="process",
+        help="local process pool (default, all cores) or serial",
+    )
+    study.add_argument("--workers", type=int, default=None, help="process-pool size")
     validate = sub.add_parser("validate", help="check a problem file without solving")
     validate.add_argument("file", type=Path)
     simulate = sub.add_parser("simulate", help="run a closed-loop simulation file")
@@ -144,6 +155,25 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
     return EXIT_OK
 
 
+def _cmd_study(args, out: Console, err: Console) -> int:
+    from bmvsa_ocp.spec import SpecError
+    from bmvsa_ocp.studies.study import load_study, run_study
+
+    try:
+        spec, _ = load_study(args.file)
+    except SpecError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
+    out_dir = args.out or Path("results") / (spec.name or args.file.stem)
+    results = run_study(args.file, out_dir, args.executor, args.workers, log=err.print)
+    failed = [r for r in results if r["status"] != "ok"]
+    out.print(f"wrote {len(results)} design(s), summary.csv and plots to {out_dir}")
+    if failed:
+        err.print(f"[bold red]{len(failed)} design(s) failed[/]")
+        return EXIT_FAILED_CASES
+    return EXIT_OK
+
+
 def _cmd_validate(args, out: Console, err: Console) -> int:
     """Problem files and simulation files (those with a `scenario` section) alike."""
     from bmvsa_ocp.sim.scenario import load_simulations
@@ -169,7 +199,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `bmvsa-ocp` console script."""
     args = _parser().parse_args(argv)
     out, err = Console(width=None if sys.stdout.isatty() else 150), Console(stderr=True)
-    commands = {"solve": _cmd_solve, "validate": _cmd_validate, "simulate": _cmd_simulate}
+    commands = {
+        "solve": _cmd_solve,
+        "validate": _cmd_validate,
+        "simulate": _cmd_simulate,
+        "study": _cmd_study,
+    }
     try:
         return commands[args.command](args, out, err)
     except KeyboardInterrupt:

@@ -189,19 +189,36 @@ def equilibrium_state(
     return np.array([theta, 0.0, *va])
 
 
-def stiffness_range(params: JointParameters, limits: Limits) -> tuple[float, float]:
-    """Static joint stiffness range [N m/rad] with both actuators, zero net force, all four gas
-    volumes within [v_min, v_max] (Fig. 6): K_joint = 2 r² n S² · 2 P(v) / v at v_max … v_min."""
-    lim = limits.resolved(params)
-    r, S, C, v0, n = (
-        params.pulley_radius,
+def symmetric_actuator_stiffness(params: JointParameters, volume) -> np.ndarray:
+    """K_j [N/m] of one actuator at mid-stroke with both gas volumes equal to `volume` (eq. 4,
+    polytropic form): K_j = 2 n S² P(v) / v; C S² · 2/v² when isothermal (Fig. 5)."""
+    S, C, v0, n = (
         params.piston_area,
         params.gas_constant,
         params.hpa_volume,
         params.polytropic_exponent,
     )
+    v = np.asarray(volume, dtype=float)
+    return 2 * n * S**2 * (C / v0) * (v0 / v) ** n / v
 
-    def k_joint(v):
-        return 2 * r**2 * 2 * n * S**2 * (C / v0) * (v0 / v) ** n / v
 
-    return k_joint(lim.gas_volume_max), k_joint(lim.gas_volume_min)
+def stiffness_range(
+    params: JointParameters, limits: Limits, deflection: float = 0.0
+) -> tuple[float, float]:
+    """Joint stiffness range [N m/rad], both actuators, zero net force, all gas volumes within
+    [v_min, v_max] (Fig. 6): K_joint = 2 r² K_j(v) for v from v_max down to v_min.
+
+    With a passive `deflection` δ [rad] (oil held, the joint pushed away from the equilibrium),
+    every chamber's volume moves by ± S r δ, so only v ∈ [v_min + S r δ, v_max − S r δ] keeps
+    all four inside: the reachable range shrinks, and is empty (nan, nan) once 2 S r δ exceeds
+    v_max − v_min or r δ leaves the stroke.
+    """
+    lim = limits.resolved(params)
+    r, S = params.pulley_radius, params.piston_area
+    dv = S * r * abs(deflection)
+    lo_v, hi_v = lim.gas_volume_min + dv, lim.gas_volume_max - dv
+    x_room = min(params.mid_stroke - lim.stroke_min, lim.stroke_max - params.mid_stroke)
+    if lo_v > hi_v or r * abs(deflection) > x_room:
+        return float("nan"), float("nan")
+    k = 2 * r**2 * symmetric_actuator_stiffness(params, np.array([hi_v, lo_v]))
+    return float(k[0]), float(k[1])

@@ -1,0 +1,258 @@
+"""`bmvsa-ocp study FILE`: a sweep over design fields, each design scored, resumable.
+
+A study file:
+
+    name: hpa_sizing
+    model: {parameters: lugo2019}
+    limits: {...}
+    designs:
+      sweep:                        # cartesian product; fields of JointParameters, or
+        hpa_volume: [7.5e-5, 1.6e-4, 3.2e-4, 5.0e-4]        # catalogue sizes [m³]
+        precharge_pressure: [1.0e6, 2.0e6, 4.0e6]            # P0 [Pa]: C = P0 v0
+    static: {deflections: [0.1, 0.3]}                        # rad
+    requirement: {stiffness_min: 20, stiffness_max: 200, deflection: 0.3}
+    heatmap: {x: hpa_volume, y: precharge_pressure, metric: stiffness_ratio}
+
+Every design is evaluated in a worker from plain data (no CasADi object crosses a process
+boundary); its result is written atomically to `designs/<id>.json`, so a re-run skips what is
+already there and valid (an interrupted study resumes, nothing is lost or done twice), and a
+failing design is recorded as failed without stopping the others.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
+from bmvsa_ocp.params import PARAMETER_NAMES
+from bmvsa_ocp.spec import LimitsSpec, ModelSpec, SpecError, _check_finite, _read_yaml
+from bmvsa_ocp.spec import _validation_error as validation_error
+from bmvsa_ocp.studies.static import static_figures
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+DESIGN_FIELDS = (*PARAMETER_NAMES, "precharge_pressure")
+
+
+class DesignSweep(BaseModel):
+    model_config = _STRICT
+    sweep: dict[str, list[float]] = Field(min_length=1)
+
+    @field_validator("sweep")
+    @classmethod
+    def _fields(cls, v):
+        for key, values in v.items():
+            if key not in DESIGN_FIELDS:
+                raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
+            if not values or any(x <= 0 for x in values):
+                raise ValueError(f"{key!r} needs a non-empty list of positive values")
+        return v
+
+
+class Requirement(BaseModel):
+    """What the task needs: a stiffness span held over a passive deflection."""
+
+    model_config = _STRICT
+    stiffness_min: float = Field(gt=0, description="N m/rad")
+    stiffness_max: float = Field(gt=0, description="N m/rad")
+    deflection: float = Field(0.0, ge=0, description="rad")
+
+
+class Heatmap(BaseModel):
+    model_config = _STRICT
+    x: str
+    y: str
+    metric: str = "stiffness_ratio"
+
+
+class StudyFile(BaseModel):
+    model_config = _STRICT
+    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    model: ModelSpec = ModelSpec()
+    limits: LimitsSpec = LimitsSpec()
+    designs: DesignSweep
+    static: dict[Literal["deflections"], list[float]] = Field(default_factory=dict)
+    requirement: Requirement | None = None
+    heatmap: Heatmap | None = None
+    curves: bool = Field(False, description="write the Figs. 5–6 curves of every design")
+
+
+def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
+    """The validated study and its designs (dicts of parameter overrides), in sweep order."""
+    path = Path(path)
+    raw = _read_yaml(path)
+    _check_finite(path, raw)
+    try:
+        spec = StudyFile.model_validate(raw)
+    except ValidationError as exc:
+        raise validation_error(path, exc, raw) from None
+    keys = list(spec.designs.sweep)
+    if spec.heatmap is not None:
+        for axis in ("x", "y"):
+            if getattr(spec.heatmap, axis) not in keys:
+                raise SpecError(path, f"heatmap.{axis}", f"expected one of the swept fields {keys}")
+    designs = [
+        dict(zip(keys, combo, strict=True))
+        for combo in itertools.product(*spec.designs.sweep.values())
+    ]
+    return spec, designs
+
+
+def design_id(design: dict) -> str:
+    """A stable name for a design: its fields and a short hash (file-system safe)."""
+    text = json.dumps(design, sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:10]
+
+
+def evaluate_design(spec_json: str, design: dict) -> dict:
+    """Score one design (runs in a worker: rebuilds everything from plain data)."""
+    spec = StudyFile.model_validate_json(spec_json)
+    overrides = dict(design)
+    base = spec.model.joint_parameters()
+    if "precharge_pressure" in overrides:
+        p0 = overrides.pop("precharge_pressure")
+        v0 = overrides.get("hpa_volume", base.hpa_volume)
+        overrides["gas_constant"] = p0 * v0
+    params = base.with_values(**overrides)
+    limits = spec.limits.limits()  # unset v_min, v_max follow each design's v0 (v0/4, v0)
+    deflections = list(spec.static.get("deflections", []))
+    if spec.requirement is not None and spec.requirement.deflection not in deflections:
+        deflections.append(spec.requirement.deflection)
+    row = static_figures(params, limits, deflections)
+    req = spec.requirement
+    if req is not None:
+        from bmvsa_ocp.models.joint import stiffness_range
+
+        lo, hi = stiffness_range(params, limits, req.deflection)
+        row["meets_requirement"] = bool(
+            np.isfinite(lo) and lo <= req.stiffness_min and hi >= req.stiffness_max
+        )
+    return {"status": "ok", "design": design, "parameters": params.as_dict(), "figures": row}
+
+
+def run_study(
+    path, out_dir: Path, executor: str = "process", workers: int | None = None, log=print
+) -> list[dict]:
+    """Evaluate every design not yet done, then write the summary and the plots."""
+    spec, designs = load_study(path)
+    out_dir = Path(out_dir)
+    (out_dir / "designs").mkdir(parents=True, exist_ok=True)
+    todo = [d for d in designs if not _done(out_dir, d)]
+    log(
+        f"{len(designs)} designs, {len(designs) - len(todo)} already done, {len(todo)} to run "
+        f"({executor})"
+    )
+    spec_json = spec.model_dump_json()
+    for design, result in _execute(todo, spec_json, executor, workers):
+        with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
+            write_json(handle, result)
+    results = [
+        json.loads((out_dir / "designs" / f"{design_id(d)}.json").read_text()) for d in designs
+    ]
+    _write_outputs(spec, results, out_dir)
+    return results
+
+
+def _done(out_dir: Path, design: dict) -> bool:
+    path = out_dir / "designs" / f"{design_id(design)}.json"
+    try:
+        return json.loads(path.read_text()).get("status") == "ok"
+    except (OSError, ValueError):
+        return False
+
+
+def _safe_evaluate(spec_json: str, design: dict) -> dict:
+    try:
+        return evaluate_design(spec_json, design)
+    except Exception as exc:  # one failing design is reported, the study goes on
+        return {"status": "failed", "design": design, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _execute(todo: list[dict], spec_json: str, executor: str, workers: int | None):
+    """Yield (design, result) as they complete, with a progress bar."""
+    from rich.progress import track
+
+    if executor == "serial" or len(todo) <= 1:
+        for d in track(todo, description="designs", disable=not todo):
+            yield d, _safe_evaluate(spec_json, d)
+        return
+    if executor != "process":
+        raise ValueError(f"executor must be 'serial' or 'process', got {executor!r}")
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_safe_evaluate, spec_json, d): d for d in todo}
+        for fut in track(as_completed(futures), total=len(futures), description="designs"):
+            yield futures[fut], fut.result()
+
+
+def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
+    rows = []
+    for res in results:
+        row = {"design": design_id(res["design"]), "status": res["status"], **res["design"]}
+        row.update(res.get("figures", {}))
+        if res["status"] != "ok":
+            row["error"] = res.get("error", "")
+        rows.append(row)
+    write_summary(out_dir / "summary.csv", rows)
+    units = {
+        "hpa_volume": "m^3",
+        "precharge_pressure": "Pa",
+        "gas_constant": "Pa m^3",
+        "piston_area": "m^2",
+        "pulley_radius": "m",
+        "polytropic_exponent": "1",
+        "actuator_stiffness_min": "N/m",
+        "actuator_stiffness_max": "N/m",
+        "joint_stiffness_min": "N m/rad",
+        "joint_stiffness_max": "N m/rad",
+        "stiffness_ratio": "1",
+        "passive_deflection_max": "rad",
+        "total_hpa_volume": "m^3",
+        "pressure_peak": "Pa",
+    }
+    meta: dict[str, Any] = {
+        "study": spec.model_dump(mode="json"),
+        "units": units,
+        "designs": len(results),
+        "failed": [r["design"] for r in results if r["status"] != "ok"],
+    }
+    with atomic_file(out_dir / "metadata.json") as handle:
+        write_json(handle, json_safe(meta))
+    from bmvsa_ocp.studies.plots import heatmap, pareto
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    if spec.curves:
+        _write_curves(spec, [r for r in results if r["status"] == "ok"], out_dir)
+    if spec.heatmap is not None and ok:
+        heatmap(ok, spec.heatmap.x, spec.heatmap.y, spec.heatmap.metric, out_dir / "heatmap.png")
+    if ok:
+        req = spec.requirement
+        pareto(ok, out_dir / "pareto.png", req.deflection if req else None)
+
+
+def _write_curves(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
+    """Figs. 5–6 for every design: curves.csv and fig5_fig6.png."""
+    from bmvsa_ocp.params import JointParameters
+    from bmvsa_ocp.studies.plots import stiffness_curves_figure
+    from bmvsa_ocp.studies.static import stiffness_curves
+
+    table: dict[str, list] = {}
+    curves = []
+    for res in results:
+        params = JointParameters(**res["parameters"])
+        c = stiffness_curves(params, spec.limits.limits())
+        curves.append((design_id(res["design"]), c))
+        n = len(c["compressed_volume"])
+        table.setdefault("design", []).extend([design_id(res["design"])] * n)
+        for key, values in c.items():
+            table.setdefault(key, []).extend(np.asarray(values).tolist())
+    rows = [dict(zip(table, vals, strict=True)) for vals in zip(*table.values(), strict=True)]
+    write_summary(out_dir / "curves.csv", rows)
+    stiffness_curves_figure(curves, out_dir / "fig5_fig6.png")

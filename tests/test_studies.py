@@ -1,0 +1,164 @@
+"""Design studies: static figures against the paper and the model, executors, resuming."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from bmvsa_ocp import cli
+from bmvsa_ocp.models import JointModel, equilibrium_state
+from bmvsa_ocp.models.joint import stiffness_range
+from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.studies import study as study_mod
+from bmvsa_ocp.studies.static import static_figures, stiffness_curves
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+
+
+def test_static_figures_are_the_papers_fig5_fig6():
+    row = static_figures(JointParameters(), Limits())
+    assert row["actuator_stiffness_min"] == pytest.approx(3802, abs=1)
+    assert row["actuator_stiffness_max"] == pytest.approx(60835, abs=1)
+    assert row["joint_stiffness_min"] == pytest.approx(17.3, abs=0.05)
+    assert row["joint_stiffness_max"] == pytest.approx(276.8, abs=0.1)
+    assert row["joint_one_actuator_min"] == pytest.approx(8.65, abs=0.01)
+    assert row["joint_one_actuator_max"] == pytest.approx(138.4, abs=0.1)
+    curves = stiffness_curves(JointParameters(), Limits())
+    assert curves["compressed_volume"][-1] == pytest.approx(0.75 * 1.5e-4)
+    assert curves["joint_stiffness_two"][-1] == pytest.approx(276.8, abs=0.1)
+    assert np.all(np.diff(curves["actuator_stiffness"]) > 0)
+
+
+@pytest.mark.parametrize("delta", [0.1, 0.3, 0.6])
+def test_deflection_range_edges_touch_the_gas_limits(delta):
+    """At the ends of the shrunk range, deflecting the joint by δ with the oil held brings one
+    chamber exactly to v_min (stiff end) or v_max (soft end), checked on the CasADi model."""
+    p, lim = JointParameters(), Limits().resolved(JointParameters())
+    lo, hi = stiffness_range(p, lim, delta)
+    model = JointModel()
+    for k, bound in ((hi, lim.gas_volume_min), (lo, lim.gas_volume_max)):
+        x = equilibrium_state(p, p.theta_mid, k)
+        x[0] += delta  # passive: same oil, joint pushed
+        y = dict(
+            zip(
+                model.output_names,
+                np.array(model.outputs(x, np.zeros(4), [0.0], p.vector())).ravel(),
+                strict=True,
+            )
+        )
+        v = np.array([y[c] for c in ("v11", "v12", "v21", "v22")])
+        assert np.min(np.abs(v - bound)) < 1e-9 * p.hpa_volume
+        assert v.min() >= lim.gas_volume_min * (1 - 1e-9)
+        assert v.max() <= lim.gas_volume_max * (1 + 1e-9)
+    assert np.isnan(stiffness_range(p, lim, 3.5)[0])  # beyond 2 S r δ > v_max − v_min
+
+
+def small_study(tmp_path: Path) -> Path:
+    doc = {
+        "name": "small",
+        "designs": {
+            "sweep": {"hpa_volume": [1.0e-4, 1.5e-4, 3.2e-4], "precharge_pressure": [1.0e6, 2.0e6]}
+        },
+        "static": {"deflections": [0.2]},
+        "requirement": {"stiffness_min": 20.0, "stiffness_max": 200.0, "deflection": 0.3},
+        "heatmap": {"x": "hpa_volume", "y": "precharge_pressure", "metric": "joint_stiffness_max"},
+    }
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def read_rows(out: Path) -> list[dict]:
+    with open(out / "summary.csv") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_process_pool_gives_the_serial_results(tmp_path):
+    path = small_study(tmp_path)
+    study_mod.run_study(path, tmp_path / "serial", "serial", log=lambda m: None)
+    study_mod.run_study(path, tmp_path / "pool", "process", workers=2, log=lambda m: None)
+    assert read_rows(tmp_path / "serial") == read_rows(tmp_path / "pool")
+    assert (tmp_path / "pool" / "heatmap.png").exists()
+    assert (tmp_path / "pool" / "pareto.png").exists()
+    meta = json.loads((tmp_path / "pool" / "metadata.json").read_text())
+    assert meta["units"]["joint_stiffness_max"] == "N m/rad"
+
+
+def test_interrupted_study_resumes_without_loss_or_duplicates(tmp_path, monkeypatch):
+    path = small_study(tmp_path)
+    out = tmp_path / "out"
+    real = study_mod._safe_evaluate
+    calls = {"n": 0}
+
+    def interrupt_after_two(spec_json, design):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise KeyboardInterrupt
+        return real(spec_json, design)
+
+    monkeypatch.setattr(study_mod, "_safe_evaluate", interrupt_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        study_mod.run_study(path, out, "serial", log=lambda m: None)
+    assert len(list((out / "designs").glob("*.json"))) == 2
+    assert not list((out / "designs").glob(".*"))  # no half-written file
+    monkeypatch.setattr(study_mod, "_safe_evaluate", real)
+    messages = []
+    study_mod.run_study(path, out, "serial", log=messages.append)
+    assert "2 already done, 4 to run" in messages[0]
+    assert len(list((out / "designs").glob("*.json"))) == 6
+    assert len(read_rows(out)) == 6
+
+
+def test_a_failing_design_is_reported_and_the_study_goes_on(tmp_path, monkeypatch, capsys):
+    path = small_study(tmp_path)
+    real = study_mod.evaluate_design
+
+    def fail_one(spec_json, design):
+        if design["hpa_volume"] == 1.5e-4 and design["precharge_pressure"] == 2.0e6:
+            raise RuntimeError("boom")
+        return real(spec_json, design)
+
+    monkeypatch.setattr(study_mod, "evaluate_design", fail_one)
+    out = tmp_path / "out"
+    assert cli.main(["study", str(path), "--out", str(out), "--executor", "serial"]) == 1
+    rows = read_rows(out)
+    assert [r["status"] for r in rows].count("failed") == 1
+    assert "boom" in next(r["error"] for r in rows if r["status"] == "failed")
+    assert sum(r["status"] == "ok" for r in rows) == 5
+
+
+def test_committed_study_files_run(tmp_path):
+    out = tmp_path / "fig"
+    assert (
+        cli.main(
+            [
+                "study",
+                str(PROBLEMS / "lugo2019_fig5_fig6.yaml"),
+                "--out",
+                str(out),
+                "--executor",
+                "serial",
+            ]
+        )
+        == 0
+    )
+    with open(out / "curves.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert float(rows[0]["actuator_stiffness"]) == pytest.approx(3802, abs=1)
+    assert float(rows[-1]["joint_stiffness_one"]) == pytest.approx(138.4, abs=0.1)
+    _spec, designs = study_mod.load_study(PROBLEMS / "hpa_sizing.yaml")
+    assert len(designs) == 45
+
+
+def test_bad_study_field_is_a_clear_error(tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text("designs: {sweep: {hpa_volum: [1.0e-4]}}\n")
+    assert cli.main(["study", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "designs.sweep" in err and "hpa_volum" in err
+    assert not (tmp_path / "o").exists()
