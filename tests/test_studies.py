@@ -162,3 +162,12 @@ def test_bad_study_field_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "designs.sweep" in err and "hpa_volum" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_dask_local_cluster_gives_the_serial_results(tmp_path):
+    """A real dask.distributed LocalCluster with two worker processes."""
+    pytest.importorskip("dask.distributed")
+    path = small_study(tmp_path)
+    study_mod.run_study(path, tmp_path / "serial", "serial", log=lambda m: None)
+    study_mod.run_study(path, tmp_path / "dask", "dask", workers=2, log=lambda m: None)
+    assert read_rows(tmp_path / "serial") == read_rows(tmp_path / "dask")

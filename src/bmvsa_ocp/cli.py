@@ -3,7 +3,8 @@
     bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
     bmvsa-ocp validate FILE                                  check a problem file, solve nothing
     bmvsa-ocp simulate FILE [--out DIR] [--no-plots]         closed-loop simulation file
-    bmvsa-ocp study FILE [--out DIR] [--executor process|serial] [--workers N]
+    bmvsa-ocp study FILE [--out DIR] [--executor process|serial|dask] [--workers N]
+                    [--scheduler tcp://HOST:PORT]
 
 Exit codes: 0 every case is a valid reference; 1 at least one case failed, violated a limit
 or could not be verified (all cases are still written, marked); 2 bad input (nothing written);
@@ -47,9 +48,14 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--out", type=Path, default=None, help="default: results/<name>/")
     study.add_argument(
         "--executor",
-        choices=("process", "serial"),
+        choices=("process", "serial", "dask"),
         default="process",
-        help="local process pool (default, all cores) or serial",
+        help="local process pool (default, all cores), serial, or a Dask cluster",
+    )
+    study.add_argument(
+        "--scheduler",
+        default=None,
+        help="tcp://HOST:PORT of an existing Dask cluster (default: start a local one)",
     )
     study.add_argument("--workers", type=int, default=None, help="process-pool size")
     validate = sub.add_parser("validate", help="check a problem file without solving")
@@ -165,7 +171,9 @@ def _cmd_study(args, out: Console, err: Console) -> int:
         _print_error(err, exc)
         return EXIT_BAD_INPUT
     out_dir = args.out or Path("results") / (spec.name or args.file.stem)
-    results = run_study(args.file, out_dir, args.executor, args.workers, log=err.print)
+    results = run_study(
+        args.file, out_dir, args.executor, args.workers, log=err.print, scheduler=args.scheduler
+    )
     failed = [r for r in results if r["status"] != "ok"]
     out.print(f"wrote {len(results)} design(s), summary.csv and plots to {out_dir}")
     if failed:

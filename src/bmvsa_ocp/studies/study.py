@@ -139,7 +139,12 @@ def evaluate_design(spec_json: str, design: dict) -> dict:
 
 
 def run_study(
-    path, out_dir: Path, executor: str = "process", workers: int | None = None, log=print
+    path,
+    out_dir: Path,
+    executor: str = "process",
+    workers: int | None = None,
+    log=print,
+    scheduler: str | None = None,
 ) -> list[dict]:
     """Evaluate every design not yet done, then write the summary and the plots."""
     spec, designs = load_study(path)
@@ -151,7 +156,7 @@ def run_study(
         f"({executor})"
     )
     spec_json = spec.model_dump_json()
-    for design, result in _execute(todo, spec_json, executor, workers):
+    for design, result in _execute(todo, spec_json, executor, workers, scheduler):
         with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
             write_json(handle, result)
     results = [
@@ -176,20 +181,47 @@ def _safe_evaluate(spec_json: str, design: dict) -> dict:
         return {"status": "failed", "design": design, "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _execute(todo: list[dict], spec_json: str, executor: str, workers: int | None):
-    """Yield (design, result) as they complete, with a progress bar."""
+def _execute(todo: list[dict], spec_json: str, executor: str, workers, scheduler=None):
+    """Yield (design, result) as they complete, with a progress bar (and its ETA)."""
     from rich.progress import track
 
+    if executor == "dask":
+        yield from _execute_dask(todo, spec_json, workers, scheduler)
+        return
     if executor == "serial" or len(todo) <= 1:
         for d in track(todo, description="designs", disable=not todo):
             yield d, _safe_evaluate(spec_json, d)
         return
     if executor != "process":
-        raise ValueError(f"executor must be 'serial' or 'process', got {executor!r}")
+        raise ValueError(f"executor must be 'serial', 'process' or 'dask', got {executor!r}")
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(_safe_evaluate, spec_json, d): d for d in todo}
         for fut in track(as_completed(futures), total=len(futures), description="designs"):
             yield futures[fut], fut.result()
+
+
+def _execute_dask(todo: list[dict], spec_json: str, workers: int | None, scheduler: str | None):
+    """On an existing Dask cluster (`scheduler` = tcp://HOST:PORT) or a local one with
+    `workers` worker processes; only plain data crosses to the workers."""
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+    from rich.progress import track
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers or 2, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+    client = Client(scheduler or cluster)
+    try:
+        futures = [client.submit(_safe_evaluate, spec_json, d, pure=False) for d in todo]
+        index = {f.key: i for i, f in enumerate(futures)}
+        for fut in track(dask_completed(futures), total=len(futures), description="designs"):
+            yield todo[index[fut.key]], fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
