@@ -183,12 +183,18 @@ def _cmd_study(args, out: Console, err: Console) -> int:
 
 
 def _cmd_validate(args, out: Console, err: Console) -> int:
-    """Problem files and simulation files (those with a `scenario` section) alike."""
+    """Problem, simulation (a `scenario` section) and study files (a `designs` section)."""
     from bmvsa_ocp.sim.scenario import load_simulations
     from bmvsa_ocp.spec import SpecError, _read_yaml
+    from bmvsa_ocp.studies.study import load_study
 
     try:
-        if "scenario" in _read_yaml(args.file):
+        raw = _read_yaml(args.file)
+        if "designs" in raw:
+            _, designs = load_study(args.file)
+            out.print(f"{args.file}: valid study, {len(designs)} design(s)")
+            return EXIT_OK
+        if "scenario" in raw:
             sims = load_simulations(args.file)
             n = len(sims[0].spec.controllers)
             out.print(f"{args.file}: valid simulation, {len(sims)} case(s), {n} controller(s)")
