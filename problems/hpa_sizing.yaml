@@ -12,3 +12,6 @@ designs:
 static: {deflections: [0.1, 0.3, 0.6]}
 requirement: {stiffness_min: 20.0, stiffness_max: 200.0, deflection: 0.3}
 heatmap: {x: hpa_volume, y: precharge_pressure, metric: "joint_stiffness_max@0.3rad"}
+# task figures: the rest-to-rest move of point_to_point_example.yaml (π/2 → 3π/4 in 0.8 s at
+# 100 N m/rad under 0.3 N m) solved for every design; per-design tables in designs/<id>/
+task: {file: point_to_point_example.yaml}

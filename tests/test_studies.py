@@ -95,11 +95,11 @@ def test_interrupted_study_resumes_without_loss_or_duplicates(tmp_path, monkeypa
     real = study_mod._safe_evaluate
     calls = {"n": 0}
 
-    def interrupt_after_two(spec_json, design):
+    def interrupt_after_two(spec_json, design, table_dir=None):
         calls["n"] += 1
         if calls["n"] > 2:
             raise KeyboardInterrupt
-        return real(spec_json, design)
+        return real(spec_json, design, table_dir)
 
     monkeypatch.setattr(study_mod, "_safe_evaluate", interrupt_after_two)
     with pytest.raises(KeyboardInterrupt):
@@ -118,10 +118,10 @@ def test_a_failing_design_is_reported_and_the_study_goes_on(tmp_path, monkeypatc
     path = small_study(tmp_path)
     real = study_mod.evaluate_design
 
-    def fail_one(spec_json, design):
+    def fail_one(spec_json, design, table_dir=None):
         if design["hpa_volume"] == 1.5e-4 and design["precharge_pressure"] == 2.0e6:
             raise RuntimeError("boom")
-        return real(spec_json, design)
+        return real(spec_json, design, table_dir)
 
     monkeypatch.setattr(study_mod, "evaluate_design", fail_one)
     out = tmp_path / "out"
@@ -171,3 +171,45 @@ def test_dask_local_cluster_gives_the_serial_results(tmp_path):
     study_mod.run_study(path, tmp_path / "serial", "serial", log=lambda m: None)
     study_mod.run_study(path, tmp_path / "dask", "dask", workers=2, log=lambda m: None)
     assert read_rows(tmp_path / "serial") == read_rows(tmp_path / "dask")
+
+
+def test_task_figures_and_per_design_tables(tmp_path):
+    """The task (an OCP problem file) is solved for each design with the design's parameters:
+    Table I does the move; tiny accumulators at a low precharge cannot reach the stiffness."""
+    task = tmp_path / "task.yaml"
+    task.write_text(
+        yaml.safe_dump(
+            {
+                "transcription": {"intervals": 80},
+                "problem": {
+                    "kind": "point_to_point",
+                    "duration": 0.5,
+                    "theta_start": 1.5707963,
+                    "theta_end": 1.8,
+                    "stiffness": 150.0,
+                    "stiffness_tolerance": 0.01,
+                },
+            }
+        )
+    )
+    path = tmp_path / "study.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "designs": {
+                    "sweep": {"hpa_volume": [1.5e-4, 6.0e-4], "precharge_pressure": [2.0e6]}
+                },
+                "task": {"file": "task.yaml"},
+            }
+        )
+    )
+    out = tmp_path / "out"
+    results = study_mod.run_study(path, out, "serial", log=lambda m: None)
+    by_v0 = {r["design"]["hpa_volume"]: r["figures"] for r in results}
+    assert by_v0[1.5e-4]["task_feasible"] and by_v0[1.5e-4]["task_targets_met"]
+    # 0.6 L at 2 MPa: joint range 4.3–69 N m/rad, so 150 is missed (but reported, valid)
+    assert not by_v0[6.0e-4]["task_targets_met"]
+    assert by_v0[6.0e-4]["task_stiffness_miss_max"] > 0.4
+    for r in results:
+        d = out / "designs" / study_mod.design_id(r["design"]) / "case"
+        assert (d / "trajectory.csv").exists() and (d / "metadata.json").exists()

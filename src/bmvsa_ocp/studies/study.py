@@ -25,6 +25,7 @@ import hashlib
 import itertools
 import json
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -72,6 +73,15 @@ class Heatmap(BaseModel):
     metric: str = "stiffness_ratio"
 
 
+class TaskSpec(BaseModel):
+    """An OCP problem file solved for every design (its own `model` section is replaced by
+    the design's parameters; limits, transcription and problem are kept)."""
+
+    model_config = _STRICT
+    file: str = Field(description="problem file, relative to the study file")
+    cases: list[str] | None = Field(None, description="case names (default: all)")
+
+
 class StudyFile(BaseModel):
     model_config = _STRICT
     name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
@@ -83,6 +93,7 @@ class StudyFile(BaseModel):
     requirement: Requirement | None = None
     heatmap: Heatmap | None = None
     curves: bool = Field(False, description="write the Figs. 5–6 curves of every design")
+    task: TaskSpec | None = None
 
 
 def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
@@ -99,6 +110,20 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
         for axis in ("x", "y"):
             if getattr(spec.heatmap, axis) not in keys:
                 raise SpecError(path, f"heatmap.{axis}", f"expected one of the swept fields {keys}")
+    if spec.task is not None:
+        task_file = (path.parent / spec.task.file).resolve()
+        from bmvsa_ocp.spec import load
+
+        batch = load(task_file)  # a bad task file is a SpecError naming it
+        names = [c.name for c in batch.cases]
+        for name in spec.task.cases or []:
+            if name not in names:
+                raise SpecError(
+                    path, "task.cases", f"no case {name!r} in {task_file.name}: {names}"
+                )
+        spec = spec.model_copy(
+            update={"task": spec.task.model_copy(update={"file": str(task_file)})}
+        )
     designs = [
         dict(zip(keys, combo, strict=True))
         for combo in itertools.product(*spec.designs.sweep.values())
@@ -112,7 +137,7 @@ def design_id(design: dict) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:10]
 
 
-def evaluate_design(spec_json: str, design: dict) -> dict:
+def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) -> dict:
     """Score one design (runs in a worker: rebuilds everything from plain data)."""
     spec = StudyFile.model_validate_json(spec_json)
     overrides = dict(design)
@@ -135,7 +160,48 @@ def evaluate_design(spec_json: str, design: dict) -> dict:
         row["meets_requirement"] = bool(
             np.isfinite(lo) and lo <= req.stiffness_min and hi >= req.stiffness_max
         )
+    if spec.task is not None:
+        row.update(_task_figures(spec.task, params, design, table_dir))
     return {"status": "ok", "design": design, "parameters": params.as_dict(), "figures": row}
+
+
+_WORKER_SOLVER = None
+
+
+def _task_figures(task: TaskSpec, params, design: dict, table_dir: str | None) -> dict:
+    """Solve the task's cases for this design; aggregate feasibility and effort."""
+    from bmvsa_ocp.ocp.problems import JointOcp
+    from bmvsa_ocp.runner import Solver, write_case
+    from bmvsa_ocp.spec import Case, load
+
+    global _WORKER_SOLVER
+    batch = load(task.file)
+    if _WORKER_SOLVER is None:  # one per process: transcriptions are built once and reused
+        _WORKER_SOLVER = Solver()
+    solver = _WORKER_SOLVER
+    results = []
+    for case in batch.cases:
+        if task.cases and case.name not in task.cases:
+            continue
+        sp = case.spec
+        ocp = JointOcp(sp.problem, params, sp.limits.limits(), sp.transcription, sp.model.gas_law)
+        mine = Case(case.name, sp, ocp, case.overrides)
+        res = solver.solve(mine, warm_start=False)  # deterministic whatever the order
+        if table_dir is not None:
+            write_case(Path(table_dir) / design_id(design), res, mine, batch, plots=False)
+        results.append(res)
+    m = [r.metrics for r in results]
+    return {
+        "task_cases": len(results),
+        "task_feasible": all(r.valid for r in results),
+        "task_targets_met": all(r.status == "optimal" for r in results),
+        "task_stiffness_miss_max": max(x["stiffness_max_rel_error"] for x in m),
+        "task_theta_rms_max": max(x["theta_rms_error"] for x in m),
+        "task_pressure_peak": max(x["pressure_peak"] for x in m),
+        "task_oil_moved": sum(x["oil_moved"] for x in m),
+        "task_flow_peak_ratio": max(x["flow_peak_ratio"] for x in m),
+        "task_solve_time": sum(x["solve_time"] for x in m),
+    }
 
 
 def run_study(
@@ -156,7 +222,8 @@ def run_study(
         f"({executor})"
     )
     spec_json = spec.model_dump_json()
-    for design, result in _execute(todo, spec_json, executor, workers, scheduler):
+    fn = partial(_safe_evaluate, table_dir=str(out_dir / "designs") if spec.task else None)
+    for design, result in _execute(fn, todo, spec_json, executor, workers, scheduler):
         with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
             write_json(handle, result)
     results = [
@@ -174,33 +241,33 @@ def _done(out_dir: Path, design: dict) -> bool:
         return False
 
 
-def _safe_evaluate(spec_json: str, design: dict) -> dict:
+def _safe_evaluate(spec_json: str, design: dict, table_dir: str | None = None) -> dict:
     try:
-        return evaluate_design(spec_json, design)
+        return evaluate_design(spec_json, design, table_dir)
     except Exception as exc:  # one failing design is reported, the study goes on
         return {"status": "failed", "design": design, "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _execute(todo: list[dict], spec_json: str, executor: str, workers, scheduler=None):
+def _execute(fn, todo: list[dict], spec_json: str, executor: str, workers, scheduler=None):
     """Yield (design, result) as they complete, with a progress bar (and its ETA)."""
     from rich.progress import track
 
     if executor == "dask":
-        yield from _execute_dask(todo, spec_json, workers, scheduler)
+        yield from _execute_dask(fn, todo, spec_json, workers, scheduler)
         return
     if executor == "serial" or len(todo) <= 1:
         for d in track(todo, description="designs", disable=not todo):
-            yield d, _safe_evaluate(spec_json, d)
+            yield d, fn(spec_json, d)
         return
     if executor != "process":
         raise ValueError(f"executor must be 'serial', 'process' or 'dask', got {executor!r}")
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_safe_evaluate, spec_json, d): d for d in todo}
+        futures = {pool.submit(fn, spec_json, d): d for d in todo}
         for fut in track(as_completed(futures), total=len(futures), description="designs"):
             yield futures[fut], fut.result()
 
 
-def _execute_dask(todo: list[dict], spec_json: str, workers: int | None, scheduler: str | None):
+def _execute_dask(fn, todo: list[dict], spec_json: str, workers, scheduler: str | None):
     """On an existing Dask cluster (`scheduler` = tcp://HOST:PORT) or a local one with
     `workers` worker processes; only plain data crosses to the workers."""
     from dask.distributed import Client, LocalCluster
@@ -214,7 +281,7 @@ def _execute_dask(todo: list[dict], spec_json: str, workers: int | None, schedul
         )
     client = Client(scheduler or cluster)
     try:
-        futures = [client.submit(_safe_evaluate, spec_json, d, pure=False) for d in todo]
+        futures = [client.submit(fn, spec_json, d, pure=False) for d in todo]
         index = {f.key: i for i, f in enumerate(futures)}
         for fut in track(dask_completed(futures), total=len(futures), description="designs"):
             yield todo[index[fut.key]], fut.result()
