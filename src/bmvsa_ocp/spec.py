@@ -134,14 +134,19 @@ class BatchSpec(BaseModel):
         return _key_paths(v)
 
 
-class ProblemFile(BaseModel):
-    """The whole file (one case; `batch` expands it into several)."""
+class FileHeader(BaseModel):
+    """What every input file has: a name, a description, the model and the limits."""
 
     model_config = _STRICT
     name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     model: ModelSpec = ModelSpec()
     limits: LimitsSpec = LimitsSpec()
+
+
+class ProblemFile(FileHeader):
+    """The whole file (one case; `batch` expands it into several)."""
+
     transcription: TranscriptionSettings = TranscriptionSettings()
     problem: ProblemKind
     batch: BatchSpec | None = None

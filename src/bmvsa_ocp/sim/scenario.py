@@ -25,8 +25,7 @@ from bmvsa_ocp.signals import Signal
 from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
 from bmvsa_ocp.spec import (
     BatchCase,
-    LimitsSpec,
-    ModelSpec,
+    FileHeader,
     OutputSpec,
     ParameterOverrides,
     SpecError,
@@ -128,13 +127,8 @@ class ControllerSpec(BaseModel):
         return 5e-3 if self.type == "nmpc" else 1e-3
 
 
-class SimulationFile(BaseModel):
-    model_config = _STRICT
-    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
-    description: str = ""
-    model: ModelSpec = ModelSpec()
+class SimulationFile(FileHeader):
     plant: PlantSpec = PlantSpec()
-    limits: LimitsSpec = LimitsSpec()
     scenario: ScenarioSpec
     sensors: SensorSpec = SensorSpec()
     controllers: list[ControllerSpec] = Field(min_length=1)

@@ -34,7 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
 from bmvsa_ocp.params import PARAMETER_NAMES
-from bmvsa_ocp.spec import LimitsSpec, ModelSpec, SpecError, _check_finite, _read_yaml
+from bmvsa_ocp.spec import FileHeader, SpecError, _check_finite, _read_yaml
 from bmvsa_ocp.spec import _validation_error as validation_error
 from bmvsa_ocp.studies.static import static_figures
 
@@ -82,12 +82,7 @@ class TaskSpec(BaseModel):
     cases: list[str] | None = Field(None, description="case names (default: all)")
 
 
-class StudyFile(BaseModel):
-    model_config = _STRICT
-    name: str | None = Field(None, pattern=r"^[A-Za-z0-9_.-]+$")
-    description: str = ""
-    model: ModelSpec = ModelSpec()
-    limits: LimitsSpec = LimitsSpec()
+class StudyFile(FileHeader):
     designs: DesignSweep
     static: dict[Literal["deflections"], list[float]] = Field(default_factory=dict)
     requirement: Requirement | None = None
