@@ -63,6 +63,19 @@ def limit_violations(table: dict, limits: Limits, params: JointParameters) -> di
     }
 
 
+def gas_volume_margin(table: dict, lim: Limits) -> float:
+    """Smallest distance of any gas volume to [v_min, v_max] over all rows [m³] (< 0: outside);
+    `lim` resolved."""
+    v = np.vstack([table[c] for c in GAS_COLUMNS])
+    return float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()))
+
+
+def stroke_margin(table: dict, lim: Limits) -> float:
+    """Smallest distance of either piston to [x_min, x_max] over all rows [m]."""
+    x = np.vstack([table["x1"], table["x2"]])
+    return float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max()))
+
+
 def limits_hold(violations: dict[str, float], limits: Limits, params, tol: Tolerances) -> bool:
     """Whether every excursion is within its tolerance."""
     lim = limits.resolved(params)

@@ -24,10 +24,12 @@ from bmvsa_ocp.verify import (
     INPUT_COLUMNS,
     STATE_COLUMNS,
     Tolerances,
+    gas_volume_margin,
     limit_violations,
     limits_hold,
     resimulation_errors,
     resimulation_ok,
+    stroke_margin,
 )
 
 VALID_STATUSES = ("optimal", "target_missed")
@@ -76,15 +78,11 @@ def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str
 def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> dict[str, float]:
     """Tracking errors, margins to every limit, effort: one summary row."""
     lim, v0 = ocp.limits, ocp.params.hpa_volume
-    v = np.vstack([table[c] for c in GAS_COLUMNS])
-    x = np.vstack([table["x1"], table["x2"]])
     q = np.vstack([table[c] for c in INPUT_COLUMNS])
     # stiffness is held along the path (tracking, point to point) or only reached (minimum time)
-    k_err = (
-        (table["K_joint"] / table["K_joint_ref"] - 1)[-1:]
-        if ocp.free_time
-        else (table["K_joint"] / table["K_joint_ref"] - 1)
-    )
+    k_err = table["K_joint"] / table["K_joint_ref"] - 1
+    if ocp.free_time:
+        k_err = k_err[-1:]
     th_err = table["theta"] - table["theta_ref"]
     h = np.diff(table["t"])
     return {
@@ -98,13 +96,9 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
         "stiffness_max_rel_error": float(np.max(np.abs(k_err))),
         "stiffness_min": float(table["K_joint"].min()),
         "stiffness_max": float(table["K_joint"].max()),
-        "gas_volume_margin_min": float(
-            min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max())
-        ),
-        "gas_volume_margin_rel": float(
-            min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()) / v0
-        ),
-        "stroke_margin_min": float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max())),
+        "gas_volume_margin_min": gas_volume_margin(table, lim),
+        "gas_volume_margin_rel": gas_volume_margin(table, lim) / v0,
+        "stroke_margin_min": stroke_margin(table, lim),
         "tension_min": float(min(table["T1"].min(), table["T2"].min())),
         "pressure_peak": float(max(table[c].max() for c in ("P11", "P12", "P21", "P22"))),
         "flow_peak_ratio": float(np.abs(q).max() / lim.flow_max),

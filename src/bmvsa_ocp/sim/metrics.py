@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bmvsa_ocp.verify import gas_volume_margin, stroke_margin
+
 #: Torque compensation counts as settled once |τ + τ_ext| stays within this fraction of the
 #: disturbance step until the next step.
 SETTLING_BAND = 0.1
@@ -43,6 +45,7 @@ def closed_loop_metrics(table: dict, sim) -> dict:
     k_err = table["K_joint"] - table["K_joint_ref"]
     loaded = np.abs(tau_ext) > 1e-12
     p = sim.plant.params
+    lim = sim.limits.resolved(p)
     spring = next(iter(sim.spec.controllers)).gains.spring_gain
     q = np.vstack([table[c] for c in ("q11", "q12", "q21", "q22")])
     h = np.append(np.diff(t), 0.0)
@@ -72,22 +75,9 @@ def closed_loop_metrics(table: dict, sim) -> dict:
         "stiffness_max_rel_error": float(np.max(np.abs(k_err / table["K_joint_ref"]))),
         "tension_min": float(min(table["T1"].min(), table["T2"].min())),
         "settling_times": settle,
-        "gas_volume_margin_min": _gas_margin(table, sim) / p.hpa_volume,
-        "stroke_margin_min": _stroke_margin(table, sim),
+        "gas_volume_margin_min": gas_volume_margin(table, lim) / p.hpa_volume,
+        "stroke_margin_min": stroke_margin(table, lim),
         "oil_moved": float(np.sum(np.abs(q) * h)),
         "flow_peak": float(np.abs(q).max()),
         "controller_time_median": float(np.median(table["controller_time"])),
     }
-
-
-def _gas_margin(table: dict, sim) -> float:
-    """Smallest distance of any gas volume to [v_min, v_max] (negative: outside) [m³]."""
-    lim = sim.limits.resolved(sim.plant.params)
-    v = np.vstack([table[c] for c in ("v11", "v12", "v21", "v22")])
-    return float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()))
-
-
-def _stroke_margin(table: dict, sim) -> float:
-    lim = sim.limits.resolved(sim.plant.params)
-    x = np.vstack([table["x1"], table["x2"]])
-    return float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max()))
