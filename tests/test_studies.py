@@ -106,6 +106,7 @@ def test_interrupted_study_resumes_without_loss_or_duplicates(tmp_path, monkeypa
         study_mod.run_study(path, out, "serial", log=lambda m: None)
     assert len(list((out / "designs").glob("*.json"))) == 2
     assert not list((out / "designs").glob(".*"))  # no half-written file
+    assert not (out / "summary.csv").exists()  # no summary that looks complete
     monkeypatch.setattr(study_mod, "_safe_evaluate", real)
     messages = []
     study_mod.run_study(path, out, "serial", log=messages.append)

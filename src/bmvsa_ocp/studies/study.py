@@ -211,6 +211,7 @@ def run_study(
     spec, designs = load_study(path)
     out_dir = Path(out_dir)
     (out_dir / "designs").mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.csv").unlink(missing_ok=True)  # no stale summary beside new designs
     todo = [d for d in designs if not _done(out_dir, d)]
     log(
         f"{len(designs)} designs, {len(designs) - len(todo)} already done, {len(todo)} to run "
