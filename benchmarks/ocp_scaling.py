@@ -51,9 +51,8 @@ from rich.console import Console
 from rich.table import Table
 
 from bmvsa_ocp import runner, spec
-from bmvsa_ocp.models.joint import JointModel
 from bmvsa_ocp.ocp.collocation import DirectCollocation
-from bmvsa_ocp.ocp.problems import JointOcp, joint_structure
+from bmvsa_ocp.ocp.problems import JointOcp
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP_FILE = ROOT / "problems" / "stiffness_sweep.yaml"
@@ -215,30 +214,14 @@ def _ratio_pair(intervals: tuple[int, ...]) -> tuple[int, int]:
 
 
 # --------------------------------------------------------------------------------- ordering
-def ordering_solver(ocp: JointOcp, order: int) -> DirectCollocation:
-    """The transcription `ocp.build()` makes, with MUMPS' pivot order set explicitly."""
-    t = ocp.transcription
-    structure = joint_structure(
-        JointModel(ocp.gas_law),
-        ocp.free_time,
-        ocp.has_terminal,
-        ocp.pressure_limited,
-        ocp.holds_stiffness,
-    )
-    ipopt = {
-        "max_iter": t.max_iter,
-        "tol": t.tol,
-        "print_level": t.print_level,
-        "mumps_pivot_order": order,
-    }
-    return DirectCollocation(structure, ocp.intervals, t.scheme, t.solver, {"ipopt": ipopt})
-
-
 def ordering_benchmark(intervals: int) -> dict[str, Any]:
     ocp = with_intervals(spec.load(TRACKING_FILE).cases[0].ocp, intervals)
     runs = {}
     for label, order in (("qamd", QAMD_ORDER), ("default", DEFAULT_ORDER)):
-        runs[label] = {"mumps_pivot_order": order, **timed_solve(ocp, ordering_solver(ocp, order))}
+        runs[label] = {
+            "mumps_pivot_order": order,
+            **timed_solve(ocp, ocp.build({"mumps_pivot_order": order})),
+        }
     lib, dflt = runs["qamd"], runs["default"]
     return {
         "intervals": intervals,

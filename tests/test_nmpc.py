@@ -167,3 +167,28 @@ def test_stagewise_fatrop_layout_solves_the_same_ocp():
     assert a.success and b.success, (a.status, b.status)
     assert b.objective == pytest.approx(a.objective, rel=1e-3)
     np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-5)
+
+
+def test_momentum_observer_recovers_the_external_moment():
+    """Only encoder and gauges: after a 0.5 N m step the estimate settles on it with the
+    observer's first-order rate K_o = 50 1/s (within 2 % after 0.1 s = 5 time constants)."""
+    from bmvsa_ocp.control.observer import MomentObserver, estimate_state
+
+    model = JointModel()
+    dt = 1e-3
+    x = equilibrium_state(P, HALF_PI, 80.0)
+    observer = MomentObserver(P, dt, gain=50.0)
+    pressures = model.output_function(("P11", "P12", "P21", "P22"))
+    estimates = []
+    for k in range(200):
+        tau = 0.5 if k * dt >= 0.02 else 0.0
+        meas = Measurement(
+            k * dt, x[0], x[1], np.array(pressures(x, np.zeros(4), [tau], P.vector())).ravel()
+        )
+        np.testing.assert_allclose(estimate_state(P, meas)[2:], x[2:], rtol=1e-9, atol=1e-15)
+        estimates.append(observer.update(meas))
+        for _ in range(10):  # RK4 is not needed here: 0.1 ms explicit Euler substeps
+            x = x + 1e-4 * np.array(model.ode(x, np.zeros(4), [tau], P.vector())).ravel()
+    assert estimates[19] == pytest.approx(0.0, abs=1e-6)
+    assert estimates[20 + 100] == pytest.approx(0.5, rel=0.02)
+    assert estimates[20 + 14] == pytest.approx(0.5 * (1 - np.exp(-50 * 0.014)), rel=0.1)

@@ -471,15 +471,21 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
     return Case(name, spec, ocp, overrides)
 
 
-def load(path: str | Path) -> Batch:
-    """Read, validate and expand a problem file. Raises `SpecError` on any problem."""
-    path = Path(path)
+def read_file(path: Path, schema: type[BaseModel]) -> tuple[dict, BaseModel]:
+    """The raw mapping and the validated model of an input file of any kind (problem,
+    simulation, study); every problem becomes a `SpecError`."""
     raw = _read_yaml(path)
     _check_finite(path, raw)
     try:
-        top = ProblemFile.model_validate(raw)
+        return raw, schema.model_validate(raw)
     except ValidationError as exc:
         raise _validation_error(path, exc, raw) from None
+
+
+def load(path: str | Path) -> Batch:
+    """Read, validate and expand a problem file. Raises `SpecError` on any problem."""
+    path = Path(path)
+    raw, top = read_file(path, ProblemFile)
     cases = []
     seen = set()
     variants = _expand(raw, top.batch)

@@ -198,7 +198,8 @@ class JointOcp:
     def intervals(self) -> int:
         return self.transcription.interval_count(self.duration, self.free_time)
 
-    def build(self) -> DirectCollocation:
+    def build(self, ipopt: dict | None = None) -> DirectCollocation:
+        """The transcription of this problem's structure; `ipopt` adds solver options."""
         t = self.transcription
         structure = joint_structure(
             JointModel(self.gas_law),
@@ -207,7 +208,14 @@ class JointOcp:
             self.pressure_limited,
             self.holds_stiffness,
         )
-        opts = {"ipopt": {"max_iter": t.max_iter, "tol": t.tol, "print_level": t.print_level}}
+        opts = {
+            "ipopt": {
+                "max_iter": t.max_iter,
+                "tol": t.tol,
+                "print_level": t.print_level,
+                **(ipopt or {}),
+            }
+        }
         return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
 
     # ---------------------------------------------------------------- signals

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
-from bmvsa_ocp.models.joint import equilibrium_state
+from bmvsa_ocp.models.joint import JointModel, equilibrium_state
 from bmvsa_ocp.ocp.kinds import InitialState
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
@@ -29,10 +29,9 @@ from bmvsa_ocp.spec import (
     OutputSpec,
     ParameterOverrides,
     SpecError,
-    _check_finite,
-    _read_yaml,
     _set_path,
     _validation_error,
+    read_file,
 )
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
@@ -207,9 +206,7 @@ def load_simulations(path: str | Path) -> list[Simulation]:
     """Read and validate a simulation file: one `Simulation` per case (just one without
     `cases`), all validated before anything runs. Raises `SpecError`."""
     path = Path(path)
-    raw = _read_yaml(path)
-    _check_finite(path, raw)
-    top = _validate(path, raw, "")
+    raw, top = read_file(path, SimulationFile)
     if not top.cases:
         return [_resolve(path, top, top.name or path.stem)]
     sims = []
@@ -285,10 +282,10 @@ def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, la
         x0 = equilibrium_state(params, theta, stiffness, preload, float(sc.tau_ext(0.0)), law)
     except (ValueError, RuntimeError) as exc:
         raise SpecError(path, "scenario.initial", f"no equilibrium state: {exc}") from None
-    lim = Limits(**spec.limits.model_dump()).resolved(params)
-    r, S, v0, x_mid = params.pulley_radius, params.piston_area, params.hpa_volume, params.mid_stroke
-    dx = r * (theta - params.theta_mid)
-    v = [v0 - x0[2] - S * dx, v0 - x0[3] + S * dx, v0 - x0[4] + S * dx, v0 - x0[5] - S * dx]
+    lim = spec.limits.limits().resolved(params)
+    y = JointModel(law).output_function(("v11", "v12", "v21", "v22", "x1", "x2"))
+    out = np.array(y(x0, np.zeros(4), [float(sc.tau_ext(0.0))], params.vector())).ravel()
+    v, x = out[:4], out[4:]
     if min(v) < lim.gas_volume_min * (1 - 1e-9) or max(v) > lim.gas_volume_max * (1 + 1e-9):
         raise SpecError(
             path,
@@ -296,6 +293,6 @@ def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, la
             f"initial gas volumes {np.round(v, 9)} m³ are "
             f"outside [{lim.gas_volume_min:.4g}, {lim.gas_volume_max:.4g}] m³",
         )
-    if not lim.stroke_min <= x_mid + abs(dx) <= lim.stroke_max:
+    if not (lim.stroke_min <= x.min() and x.max() <= lim.stroke_max):
         raise SpecError(path, "scenario.theta_ref", "the initial angle is outside the stroke")
     return x0

@@ -30,12 +30,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
 from bmvsa_ocp.params import PARAMETER_NAMES
-from bmvsa_ocp.spec import FileHeader, SpecError, _check_finite, _read_yaml
-from bmvsa_ocp.spec import _validation_error as validation_error
+from bmvsa_ocp.spec import FileHeader, SpecError, read_file
 from bmvsa_ocp.studies.static import static_figures
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
@@ -94,12 +93,7 @@ class StudyFile(FileHeader):
 def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
     """The validated study and its designs (dicts of parameter overrides), in sweep order."""
     path = Path(path)
-    raw = _read_yaml(path)
-    _check_finite(path, raw)
-    try:
-        spec = StudyFile.model_validate(raw)
-    except ValidationError as exc:
-        raise validation_error(path, exc, raw) from None
+    _, spec = read_file(path, StudyFile)
     keys = list(spec.designs.sweep)
     if spec.heatmap is not None:
         for axis in ("x", "y"):
