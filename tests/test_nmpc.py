@@ -132,7 +132,7 @@ def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
         calls["n"] += 1
         if calls["n"] % 10 == 0:
             sol.success, sol.status = False, "forced_failure"
-            sol.primal = sol.primal * np.nan
+            sol.primal = sol.primal * np.nan  # a cached array: replaced, not the raw output
         return sol
 
     monkeypatch.setattr(ctrl.dc, "solve", flaky)

@@ -25,7 +25,13 @@ import numpy as np
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.observer import MomentObserver, estimate_state
 from bmvsa_ocp.models.joint import JointModel
-from bmvsa_ocp.ocp.collocation import CollocationScheme, DirectCollocation, OcpData
+from bmvsa_ocp.ocp.collocation import (
+    CollocationScheme,
+    CollocationSolution,
+    DirectCollocation,
+    OcpData,
+    WarmStart,
+)
 from bmvsa_ocp.ocp.problems import BASE_ROWS, SOFT_WEIGHT, joint_structure, path_bounds
 from bmvsa_ocp.params import JointParameters, Limits
 
@@ -165,29 +171,37 @@ class NmpcController:
             input_ub=np.full(4, self.limits.flow_max),
             soft_weight=self.s.soft_weight,
         )
-        self._bounds = self.dc.bounds(self._data)
-        self._prev = None
+        self._bounds = self.dc.solver_bounds(self._data)
+        self._init_bounds = self._init.solver_bounds(self._data)
+        self._start: WarmStart | None = None  # the next step's warm start (solver order)
+        self._plan: CollocationSolution | None = None  # the last successful plan ...
+        self._plan_age = 0  # ... and how many samples ago it was made
         self.failures = 0
 
     # ----------------------------------------------------------------- loop
     def reset(self, measurement: Measurement) -> None:
         """Before the loop starts: the first plan, solved to convergence (not a timed step)."""
         self.observer.reset()
-        self._prev = None
+        self._start, self._plan, self._plan_age = None, None, 0
         self.failures = 0
         self._prepare(measurement)
         self._prev_t = measurement.t
-        sol = self._init.solve(self._data, self._cold_guess(self._data.x_init), bounds=self._bounds)
-        self._prev = sol if sol.success else None
-        if self._prev is not None and self._init is not self.dc:
-            # hand the plan over to the fast solver before the loop: a few real-time
-            # iterations in place give it its own (active-set) multipliers, so that the first
-            # timed step is an ordinary one
-            for _ in range(3):
-                p = self._prev
-                rti = self.dc.solve(self._data, p.primal, p.lam_x, p.lam_g, bounds=self._bounds)
-                if np.all(np.isfinite(rti.primal)) and rti.status in RTI_OK_STATUS:
-                    self._prev = rti
+        sol = self._init.solve(
+            self._data, self._cold_guess(self._data.x_init), bounds=self._init_bounds
+        )
+        if sol.success:
+            self._accept(sol, converged=True)
+
+    def _accept(self, sol: CollocationSolution, converged: bool = False) -> None:
+        """`sol` becomes the plan; its multipliers the next warm start. A converged interior-
+        point solution's multipliers are positive on every inequality: handed to an active-set
+        QP (qrqp) as they are, it starts with every constraint active and spends seconds
+        dropping them (measured: a 2 s first step). Those of inactive constraints are zeroed."""
+        self._plan, self._plan_age = sol, 0
+        start = sol.warm_start()
+        if converged and self._init is not self.dc:
+            start = self.dc.active_set_start(start, sol, self._bounds)
+        self._start = start
 
     def _cold_guess(self, x: np.ndarray) -> np.ndarray:
         N, d = self.dc.N, self.dc.scheme.degree
@@ -217,45 +231,43 @@ class NmpcController:
         return tau_hat
 
     def step(self, m: Measurement) -> ControlOutput:
-        tau_hat = self._prepare(m) if m.t > 0 or self._prev is None else self.observer.estimate
+        """One sample: estimate, shift the warm start, solve (one SQP iteration by default)."""
+        tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
         data = self._data
-        if self._prev is None:
-            sol = self._init.solve(data, self._cold_guess(data.x_init), bounds=self._bounds)
+        if self._start is None:
+            sol = self._init.solve(data, self._cold_guess(data.x_init), bounds=self._init_bounds)
+            start, converged = None, True
         else:
-            prev = self._prev
+            start = self._start
             if m.t - self._prev_t > 0.5 * self.sample_time:  # one sample on: shift the plan
-                guess = self.dc.shift_primal(prev.primal)
-                lam_x, lam_g = self.dc.shift_primal(prev.lam_x), self.dc.shift_dual(prev.lam_g)
-            else:  # the same instant as the plan (the first step after reset)
-                guess, lam_x, lam_g = prev.primal, prev.lam_x, prev.lam_g
+                start = self.dc.shift(start)
+                self._plan_age += 1
             if not self.s.warm_duals:
-                lam_x = lam_g = None
-            sol = self.dc.solve(data, guess, lam_x, lam_g, bounds=self._bounds)
+                start = WarmStart(start.x0)
+            sol = self.dc.solve(data, start, bounds=self._bounds)
+            converged = False
         self._prev_t = m.t
         rti_ok = self.s.solver == "sqp_rti" and sol.status in RTI_OK_STATUS
         ok = (sol.success or rti_ok) and bool(np.all(np.isfinite(sol.primal)))
-        fallback = not ok
-        if fallback:
+        if ok:
+            self._accept(sol, converged)
+            q = sol.inputs[:, 0]
+        else:
             self.failures += 1
             q = self._fallback_input()
-        else:
-            self._prev = sol
-            q = sol.inputs[:, 0]
+            self._start = start  # shifted again at the next sample
         signals = {
             "tau_ext_estimate": tau_hat,
             "nmpc_iterations": sol.iterations,
-            "nmpc_fallback": float(fallback),
-            "nmpc_slack_max": sol.max_slack,
+            "nmpc_fallback": float(not ok),
+            "nmpc_slack_max": sol.max_slack if ok else np.nan,
         }
         return ControlOutput(
-            np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals, failed=fallback
+            np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals, failed=not ok
         )
 
     def _fallback_input(self) -> np.ndarray:
-        """The previous plan's next input (its shift), or no flow if there is none."""
-        if self._prev is None:
+        """The last plan's input for this sample (the shifted plan), or no flow without one."""
+        if self._plan is None:
             return np.zeros(4)
-        self._prev.primal = self.dc.shift_primal(self._prev.primal)
-        a, _ = self.dc._offsets["U"]
-        us = np.asarray(self.dc.model.input_scale, dtype=float)
-        return self._prev.primal[a : a + 4] * us
+        return self._plan.inputs[:, min(self._plan_age, self.dc.N - 1)]

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import casadi as ca
@@ -116,25 +117,104 @@ class OcpData:
     duration_bounds: tuple[float, float] | None = None  # free time only: cost = T + ∫ L
 
 
+@dataclass(frozen=True)
+class WarmStart:
+    """A primal (and dual) start in the solver's own variable order, as CasADi DMs.
+
+    The receding-horizon loop passes these from one solve to the next without converting to
+    NumPy and back (each conversion of a vector of this size costs tens of microseconds);
+    `DirectCollocation.shift` moves one an interval ahead."""
+
+    x0: ca.DM
+    lam_x0: ca.DM | None = None
+    lam_g0: ca.DM | None = None
+
+
+@dataclass(frozen=True)
+class SolverBounds:
+    """lbx, ubx, lbg, ubg as CasADi DMs in the solver's own order (`DirectCollocation.
+    solver_bounds`): computed once when they do not change between solves."""
+
+    lbx: ca.DM
+    ubx: ca.DM
+    lbg: ca.DM
+    ubg: ca.DM
+
+
 @dataclass
 class CollocationSolution:
-    """A solved (or failed) transcription, in physical units."""
+    """A solved (or failed) transcription, in physical units.
 
-    times: np.ndarray  # boundary times t_0..t_N
-    states: np.ndarray  # nx × (N+1) at the boundaries
-    inputs: np.ndarray  # nu × N, piecewise constant
-    colloc_times: np.ndarray  # N × d
-    colloc_states: np.ndarray  # nx × N × d
-    duration: float
+    The solver's raw output is kept; the arrays (states, inputs, multipliers …) are computed
+    from it on first access, so that a real-time loop that reads one input pays for nothing
+    else."""
+
     success: bool
     status: str
     iterations: int
     wall_time: float
     objective: float
-    max_slack: float
-    primal: np.ndarray  # raw NLP solution, for warm starts
-    lam_x: np.ndarray
-    lam_g: np.ndarray
+    _dc: DirectCollocation = field(repr=False)
+    _raw: dict = field(repr=False)
+    _params: np.ndarray = field(repr=False)
+
+    def warm_start(self) -> WarmStart:
+        """This solution (primal and dual) as the start of another solve."""
+        return WarmStart(self._raw["x"], self._raw["lam_x"], self._raw["lam_g"])
+
+    @cached_property
+    def primal(self) -> np.ndarray:
+        """The scaled NLP solution in the block layout (X, XC, U, SL, T)."""
+        return self._dc.to_blocks(np.array(self._raw["x"]).ravel())
+
+    @cached_property
+    def lam_x(self) -> np.ndarray:
+        """Bound multipliers in the block layout."""
+        return self._dc.to_blocks(np.array(self._raw["lam_x"]).ravel())
+
+    @cached_property
+    def lam_g(self) -> np.ndarray:
+        """Constraint multipliers in the block layout of `DirectCollocation`'s g."""
+        return self._dc.to_blocks(np.array(self._raw["lam_g"]).ravel(), constraints=True)
+
+    @cached_property
+    def _trajectory(self) -> dict[str, np.ndarray]:
+        return self._dc.unpack(self.primal, self._params)
+
+    @property
+    def duration(self) -> float:
+        """Horizon length T [s]."""
+        return self._trajectory["duration"]
+
+    @property
+    def times(self) -> np.ndarray:
+        """Boundary times t_0..t_N [s]."""
+        return self._trajectory["times"]
+
+    @property
+    def states(self) -> np.ndarray:
+        """nx × (N+1) states at the boundaries, physical units."""
+        return self._trajectory["states"]
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """nu × N piecewise-constant inputs, physical units."""
+        return self._trajectory["inputs"]
+
+    @property
+    def colloc_times(self) -> np.ndarray:
+        """N × d collocation times [s]."""
+        return self._trajectory["colloc_times"]
+
+    @property
+    def colloc_states(self) -> np.ndarray:
+        """nx × N × d collocation states, physical units."""
+        return self._trajectory["colloc_states"]
+
+    @property
+    def max_slack(self) -> float:
+        """Largest soft-constraint slack (scaled), 0 without soft rows."""
+        return self._trajectory["max_slack"]
 
 
 class DirectCollocation:
@@ -162,6 +242,7 @@ class DirectCollocation:
                 "the fatrop (stage-wise) layout needs Radau points, a fixed horizon and no "
                 "terminal constraints"
             )
+        self._grid_cache: dict[float, tuple[np.ndarray, ...]] = {}
         self._build(solver, solver_options or {})
 
     # ----------------------------------------------------------------- layout
@@ -170,6 +251,9 @@ class DirectCollocation:
         self.nx, self.nu, self.nd, self.np = m.nx, m.nu, m.nd, m.np
         self.nr, self.nw = len(s.reference_names), len(s.weight_names)
         self.ng = s.path.size1_out(0)
+        # rows imposed as hard constraints; a soft row appears only in its two slack rows
+        self.hard_rows = tuple(i for i in range(self.ng) if i not in s.soft_rows)
+        self.n_hard = len(self.hard_rows)
         self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
         self.n_int = len(self.scheme.interior)
         self.n_points = N * (1 + self.n_int)  # path-constraint points: boundaries + interior
@@ -223,7 +307,7 @@ class DirectCollocation:
     def _stage_constraint_order(self) -> np.ndarray:
         """Block-layout rows of g in stage order: the initial condition, then per interval its
         defects, path and soft rows, and last its continuity (the gap to x_{k+1})."""
-        N, nx, d, ng, ns = self.N, self.nx, self.scheme.degree, self.ng, self.n_soft
+        N, nx, d, ng, ns = self.N, self.nx, self.scheme.degree, self.n_hard, self.n_soft
         defect = nx
         cont = defect + nx * d * N
         path = cont + nx * N
@@ -245,7 +329,7 @@ class DirectCollocation:
     def _equality_rows(self) -> np.ndarray:
         """True for the rows of g (block layout) that are equalities."""
         n_eq = self.nx + self.nx * self.scheme.degree * self.N + self.nx * self.N
-        n_all = n_eq + (self.ng + 2 * self.n_soft) * self.n_points
+        n_all = n_eq + (self.n_hard + 2 * self.n_soft) * self.n_points
         eq = np.zeros(n_all, dtype=bool)
         eq[:n_eq] = True
         return eq
@@ -348,7 +432,12 @@ class DirectCollocation:
             blocks.append(path_i / ca.repmat(gscale, 1, N * self.n_int))
         G = ca.horzcat(*blocks)  # ng × n_points
 
-        g = [X[:, 0] / xs - x_init / xs, ca.vec(defect), ca.vec(continuity), ca.vec(G)]
+        g = [
+            X[:, 0] / xs - x_init / xs,
+            ca.vec(defect),
+            ca.vec(continuity),
+            ca.vec(G[list(self.hard_rows), :]),
+        ]
         obj = ca.sum2(cost)
         if self.n_soft:
             rows = list(s.soft_rows)
@@ -374,7 +463,22 @@ class DirectCollocation:
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
         self.solver = ca.nlpsol("ocp", solver, nlp, opts)
-        self._trajectory = ca.Function("trajectory", [W, P], [X, U, XC, T])
+        self._n_g = int(gall.numel())
+        self._build_shift()
+
+    def _build_shift(self) -> None:
+        """The one-interval shift of primal and dual vectors as an index map (it only moves
+        and repeats entries), applied in the solver's order by one CasADi Function."""
+        idx_x = self.shift_primal(np.arange(self.n_var, dtype=float)).astype(int)
+        idx_g = self.shift_dual(np.arange(self._n_g, dtype=float)).astype(int)
+        if self.stagewise:  # conjugate with the permutations: solver order in and out
+            idx_x = self._vinv[idx_x[self._vperm]]
+            idx_g = np.argsort(self._gperm)[idx_g[self._gperm]]
+        w, lx = ca.SX.sym("w", self.n_var), ca.SX.sym("lam_x", self.n_var)
+        lg = ca.SX.sym("lam_g", self._n_g)
+        self._shift_fn = ca.Function(
+            "shift", [w, lx, lg], [w[idx_x.tolist()], lx[idx_x.tolist()], lg[idx_g.tolist()]]
+        )
 
     @staticmethod
     def _solver_options(solver: str, options: dict) -> dict:
@@ -396,56 +500,62 @@ class DirectCollocation:
 
     # ------------------------------------------------------------ numbers in
     def times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary times (N+1) and collocation times (N × d) for a horizon `duration`."""
-        h = duration / self.N
-        tb = np.linspace(0.0, duration, self.N + 1)
-        tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
-        return tb, tc
+        """Boundary times (N+1) and collocation times (N × d) for a horizon `duration`
+        (read-only arrays, computed once per duration)."""
+        return self._grids(duration)[:2]
 
     def sample_times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """Where signals are sampled: boundaries exactly (right limits, for path constraints
         there), collocation points of interval k strictly inside it — Radau's τ_d = 1 takes the
         left limit, so that a step at t_{k+1} acts from interval k+1 on, as it does physically."""
-        tb, _tc = self.times(duration)
-        h = duration / self.N
-        tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
-        return tb, tb[:-1, None] + h * tau[None, :]
+        grids = self._grids(duration)
+        return grids[0], grids[2]
+
+    def _grids(self, duration: float) -> tuple[np.ndarray, ...]:
+        """(boundary times, collocation times, collocation sample times, every sample time
+        flat: boundaries then collocation samples interval-major), cached per duration."""
+        cache = self._grid_cache
+        if duration not in cache:
+            h = duration / self.N
+            tb = np.linspace(0.0, duration, self.N + 1)
+            tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
+            tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
+            ts = tb[:-1, None] + h * tau[None, :]
+            flat = np.concatenate([tb, ts.ravel()])
+            for arr in (tb, tc, ts, flat):
+                arr.flags.writeable = False
+            if len(cache) > 64:  # free-time solves: many durations, keep it bounded
+                cache.clear()
+            cache[duration] = (tb, tc, ts, flat)
+        return cache[duration]
+
+    def _sampled(self, fun, n: int, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """A signal (n rows) at the boundaries (column-major n × N+1) and at the collocation
+        samples (the n·d × N block layout of `_build`, column-major), from one evaluation."""
+        if n == 0:
+            return np.zeros(0), np.zeros(0)
+        flat = self._grids(duration)[3]
+        vals = np.asarray(fun(flat), dtype=float).reshape(n, -1)
+        nb = self.N + 1
+        boundary = vals[:, :nb].T.ravel()
+        colloc = vals[:, nb:].T.ravel()  # [k, j] interval-major, then row: (k, j, row) order
+        return boundary, colloc
 
     def parameters(self, data: OcpData) -> np.ndarray:
         """The NLP parameter vector for `data`."""
-        tb, tc = self.sample_times(data.duration)
-        d = self.scheme.degree
-
-        def sample(fun, n, t):
-            if n == 0:
-                return np.zeros(0)
-            vals = np.asarray(fun(t.ravel()), dtype=float).reshape(n, -1)
-            return vals
-
-        Db = sample(data.disturbance, self.nd, tb)
-        Rb = sample(data.reference, self.nr, tb)
-        # collocation samples as (n·d × N) matrices, column k = interval k, block j = point j
-        Dc = sample(data.disturbance, self.nd, tc)  # nd × (N d), interval-major
-        Rc = sample(data.reference, self.nr, tc)
-
-        def colloc(vals, n):
-            if n == 0:
-                return np.zeros(0)
-            arr = vals.reshape(n, self.N, d)  # [row, k, j]
-            return arr.transpose(2, 0, 1).reshape(n * d, self.N).ravel(order="F")
-
+        Db, Dc = self._sampled(data.disturbance, self.nd, data.duration)
+        Rb, Rc = self._sampled(data.reference, self.nr, data.duration)
         parts = [
-            np.asarray(data.x_init, dtype=float),
-            np.asarray(data.params, dtype=float),
-            np.asarray(data.weights, dtype=float),
-            [data.soft_weight],
-            [data.duration],
-            Db.ravel(order="F") if self.nd else [],
-            colloc(Dc, self.nd),
-            Rb.ravel(order="F") if self.nr else [],
-            colloc(Rc, self.nr),
+            np.asarray(data.x_init, dtype=float).ravel(),
+            np.asarray(data.params, dtype=float).ravel(),
+            np.asarray(data.weights, dtype=float).ravel(),
+            np.array([data.soft_weight, data.duration], dtype=float),
+            Db,
+            Dc,
+            Rb,
+            Rc,
         ]
-        return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
+        return np.concatenate(parts)
 
     def bounds(self, data: OcpData) -> dict[str, np.ndarray]:
         """lbx, ubx, lbg, ubg for `data` (scaled)."""
@@ -465,9 +575,8 @@ class DirectCollocation:
         gscale = np.asarray(s.path_scale, dtype=float)
         plb = np.asarray(data.path_lb, dtype=float) / gscale
         pub = np.asarray(data.path_ub, dtype=float) / gscale
-        hard_lb, hard_ub = plb.copy(), pub.copy()
-        for row in s.soft_rows:
-            hard_lb[row], hard_ub[row] = -np.inf, np.inf
+        hard = list(self.hard_rows)
+        hard_lb, hard_ub = plb[hard], pub[hard]
         n0 = self.nx + self.nx * self.scheme.degree * N + self.nx * N
         lbg = [np.zeros(n0), np.tile(hard_lb, self.n_points)]
         ubg = [np.zeros(n0), np.tile(hard_ub, self.n_points)]
@@ -551,7 +660,7 @@ class DirectCollocation:
             (self.nx, 1, 0),
             (self.nx * d, 1, N),
             (self.nx, 1, N),
-            (self.ng, 1 + self.n_int, N),
+            (self.n_hard, 1 + self.n_int, N),
         ]
         blocks += [(self.n_soft, 1 + self.n_int, N)] * (2 if self.n_soft else 0)
         start = 0
@@ -563,28 +672,87 @@ class DirectCollocation:
         return out
 
     # ----------------------------------------------------------------- solve
+    def solver_bounds(self, data: OcpData) -> SolverBounds:
+        """`bounds(data)` converted once into the solver's order, for repeated solves."""
+        b = self.bounds(data)
+        if self.stagewise:
+            b = {
+                "lbx": b["lbx"][self._vperm],
+                "ubx": b["ubx"][self._vperm],
+                "lbg": b["lbg"][self._gperm],
+                "ubg": b["ubg"][self._gperm],
+            }
+        return SolverBounds(*(ca.DM(b[k]) for k in ("lbx", "ubx", "lbg", "ubg")))
+
+    def shift(self, start: WarmStart) -> WarmStart:
+        """`start` moved one interval ahead (primal and, when present, dual), in DMs."""
+        lam_x = start.lam_x0 if start.lam_x0 is not None else ca.DM.zeros(self.n_var)
+        lam_g = start.lam_g0 if start.lam_g0 is not None else ca.DM.zeros(self._n_g)
+        x0, lx, lg = self._shift_fn(start.x0, lam_x, lam_g)
+        has_duals = start.lam_x0 is not None
+        return WarmStart(x0, lx if has_duals else None, lg if start.lam_g0 is not None else None)
+
+    def active_set_start(
+        self, start: WarmStart, sol: CollocationSolution, bounds: SolverBounds, tol: float = 1e-6
+    ) -> WarmStart:
+        """`start` with the multipliers of inequalities that `sol` does not hold at a bound
+        (farther than `tol`, scaled) set to zero: an interior-point solution's duals made an
+        active-set QP's start (equality rows keep theirs)."""
+        x, g = np.array(sol._raw["x"]).ravel(), np.array(sol._raw["g"]).ravel()
+        lbx, ubx = np.array(bounds.lbx).ravel(), np.array(bounds.ubx).ravel()
+        lbg, ubg = np.array(bounds.lbg).ravel(), np.array(bounds.ubg).ravel()
+        lam_x = np.array(start.lam_x0).ravel() if start.lam_x0 is not None else np.zeros(x.size)
+        lam_g = np.array(start.lam_g0).ravel() if start.lam_g0 is not None else np.zeros(g.size)
+        active_x = (x - lbx < tol) | (ubx - x < tol)
+        active_g = (g - lbg < tol) | (ubg - g < tol)
+        lam_x[~active_x] = 0.0
+        lam_g[~active_g] = 0.0
+        return WarmStart(start.x0, ca.DM(lam_x), ca.DM(lam_g))
+
+    def to_blocks(self, vec: np.ndarray, constraints: bool = False) -> np.ndarray:
+        """A vector in the solver's order back in the block layout (identity unless the
+        stage-wise layout is used)."""
+        if not self.stagewise:
+            return vec
+        return vec[np.argsort(self._gperm)] if constraints else vec[self._vinv]
+
+    def _start(self, guess, lam_x, lam_g) -> dict:
+        """Solver arguments of a start: a `WarmStart` as it is, or block-layout arrays."""
+        if isinstance(guess, WarmStart):
+            args = {"x0": guess.x0}
+            if guess.lam_x0 is not None:
+                args["lam_x0"] = guess.lam_x0
+            if guess.lam_g0 is not None:
+                args["lam_g0"] = guess.lam_g0
+            return args
+        args = {"x0": np.asarray(guess, dtype=float)}
+        if lam_x is not None:
+            args["lam_x0"] = np.asarray(lam_x, dtype=float)
+        if lam_g is not None:
+            args["lam_g0"] = np.asarray(lam_g, dtype=float)
+        if self.stagewise:
+            for key in ("x0", "lam_x0"):
+                if key in args:
+                    args[key] = args[key][self._vperm]
+            if "lam_g0" in args:
+                args["lam_g0"] = args["lam_g0"][self._gperm]
+        return args
+
     def solve(
         self,
         data: OcpData,
-        guess: np.ndarray,
+        guess: np.ndarray | WarmStart,
         lam_x: np.ndarray | None = None,
         lam_g: np.ndarray | None = None,
-        bounds: dict | None = None,
+        bounds: SolverBounds | None = None,
     ) -> CollocationSolution:
-        """Solve for `data` from the primal guess `guess` (and optional multipliers); `bounds`
-        may be passed in precomputed (`self.bounds(data)`) when they do not change."""
-        args = dict(x0=guess, p=self.parameters(data), **(bounds or self.bounds(data)))
-        if lam_x is not None:
-            args["lam_x0"] = lam_x
-        if lam_g is not None:
-            args["lam_g0"] = lam_g
-        if self.stagewise:
-            for key in ("x0", "lbx", "ubx", "lam_x0"):
-                if key in args:
-                    args[key] = np.asarray(args[key])[self._vperm]
-            for key in ("lbg", "ubg", "lam_g0"):
-                if key in args:
-                    args[key] = np.asarray(args[key])[self._gperm]
+        """Solve for `data` from `guess`: a block-layout primal vector (and optional
+        multipliers), or a `WarmStart` from a previous solution. `bounds` may be passed in
+        precomputed (`self.solver_bounds(data)`) when they do not change."""
+        p = self.parameters(data)
+        b = bounds or self.solver_bounds(data)
+        args = self._start(guess, lam_x, lam_g)
+        args.update(p=p, lbx=b.lbx, ubx=b.ubx, lbg=b.lbg, ubg=b.ubg)
         t0 = time.perf_counter()
         res = self.solver(**args)
         wall = time.perf_counter() - t0
@@ -592,34 +760,38 @@ class DirectCollocation:
             stats = self.solver.stats()
         except RuntimeError:  # seen with sqpmethod after a failed QP: report, do not crash
             stats = {"success": False, "return_status": "stats_unavailable", "iter_count": -1}
-        return self._unpack(res, args["p"], stats, wall)
-
-    def _unpack(self, res, p, stats, wall) -> CollocationSolution:
-        W = np.array(res["x"]).ravel()
-        X, U, XC, T = (np.array(a) for a in self._trajectory(W, p))
-        lam_x, lam_g = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
-        V = W
-        if self.stagewise:  # back to the block layout
-            V, lam_x, lam_g = W[self._vinv], lam_x[self._vinv], lam_g[np.argsort(self._gperm)]
-        T = float(T.ravel()[0])
-        d = self.scheme.degree
-        xc = XC.reshape(self.nx, d, self.N, order="F").transpose(0, 2, 1)  # nx × N × d
-        tb, tc = self.times(T)
-        sl = self._slice(V, "SL")
         return CollocationSolution(
-            times=tb,
-            states=X,
-            inputs=U,
-            colloc_times=tc,
-            colloc_states=xc,
-            duration=T,
             success=bool(stats.get("success", False)),
             status=str(stats.get("return_status", "unknown")),
             iterations=int(stats.get("iter_count", -1)),
             wall_time=wall,
             objective=float(res["f"]),
-            max_slack=float(np.max(sl)) if sl.size else 0.0,
-            primal=V,
-            lam_x=lam_x,
-            lam_g=lam_g,
+            _dc=self,
+            _raw=res,
+            _params=p,
         )
+
+    def unpack(self, primal: np.ndarray, params: np.ndarray) -> dict:
+        """Physical trajectories of a block-layout primal vector (NumPy slicing, no solver
+        Function): times, states, inputs, collocation times and states, duration, max slack."""
+        N, d, nx, nu = self.N, self.scheme.degree, self.nx, self.nu
+        xs = np.asarray(self.model.state_scale, dtype=float)
+        us = np.asarray(self.model.input_scale, dtype=float)
+        states = self._slice(primal, "X").reshape(N + 1, nx).T * xs[:, None]
+        inputs = self._slice(primal, "U").reshape(N, nu).T * us[:, None]
+        xc = self._slice(primal, "XC").reshape(N, d, nx).transpose(2, 0, 1) * xs[:, None, None]
+        if self.structure.free_time:
+            T = float(self._slice(primal, "T")[0])
+        else:
+            T = float(self._slice(params, "T", self._poffsets)[0])
+        tb, tc = self.times(T)
+        sl = self._slice(primal, "SL")
+        return {
+            "times": tb,
+            "states": states,
+            "inputs": inputs,
+            "colloc_times": tc,
+            "colloc_states": xc,
+            "duration": T,
+            "max_slack": float(np.max(sl)) if sl.size else 0.0,
+        }
