@@ -59,15 +59,23 @@ class NmpcSettings:
     #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
     #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
     tension_margin: float = 5.0
+    #: gas-volume back-off inside the NMPC, a fraction of v0, off both limits (soft): room for
+    #: the real-time iteration's inexactness near v_min, where the stiffness is steepest
+    gas_volume_margin: float = 0.0
     ipopt_max_iter: int = 50
     qp_max_iter: int = 200
     #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
     #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
     warm_duals: bool = True
+    #: path rows (gas volumes, stroke, tension) at "all" state points or the "boundaries" only
+    path_points: str = "all"
+    #: JIT-compile the solver's derivative functions (C, cached per machine: `ocp/jit.py`)
+    jit: bool = False
     options: dict = field(default_factory=dict)
 
 
 def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
+    jit = {"jit": True} if s.jit else {}
     if s.solver == "ipopt":
         ipopt = {
             "max_iter": s.ipopt_max_iter,
@@ -76,10 +84,10 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "warm_start_init_point": "yes",
             "mu_init": 1e-3,
         }
-        return "ipopt", {"ipopt": ipopt, **s.options}
+        return "ipopt", {"ipopt": ipopt, **jit, **s.options}
     if s.solver == "fatrop":
         fatrop = {"print_level": 0, "max_iter": s.ipopt_max_iter, "tol": 1e-6}
-        return "fatrop", {"fatrop": fatrop, **s.options}
+        return "fatrop", {"fatrop": fatrop, **jit, **s.options}
     if s.solver == "sqp_rti":
         # the QP's iterations are capped so that no step can run away (it then falls back)
         qp_opts = {
@@ -107,7 +115,7 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "convexify_margin": 1e-7,
             "max_iter_ls": 0,
         }
-        return "sqpmethod", {**opts, **s.options}
+        return "sqpmethod", {**opts, **jit, **s.options}
     raise ValueError(f"NMPC solver must be 'ipopt', 'fatrop' or 'sqp_rti', got {s.solver!r}")
 
 
@@ -141,23 +149,27 @@ class NmpcController:
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
-        self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts)
-        # the first step (and any step without a previous plan) is solved to convergence
+        self.dc = DirectCollocation(
+            structure, self.s.horizon, scheme, solver, opts, path_points=self.s.path_points
+        )
+        # the first step (and any step without a previous plan) is solved to convergence by
+        # IPOPT on the same transcription (not timed, not JIT-compiled)
+        init_setup = _solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200, jit=False))
         self._init = (
             self.dc
             if solver in ("ipopt", "fatrop")
             else DirectCollocation(
-                structure,
-                self.s.horizon,
-                scheme,
-                *_solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200)),
+                structure, self.s.horizon, scheme, *init_setup, path_points=self.s.path_points
             )
         )
         self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
+        backoff = self.s.gas_volume_margin * self.params.hpa_volume
         for i, row in enumerate(structure.path_names):
             if row in ("T1", "T2"):
                 lb[i] += self.s.tension_margin
+            if row in ("v11", "v12", "v21", "v22"):
+                lb[i], ub[i] = lb[i] + backoff, ub[i] - backoff
         self._data = OcpData(
             x_init=np.zeros(6),
             params=self.params.vector(),

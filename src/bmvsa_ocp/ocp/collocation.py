@@ -25,6 +25,8 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from bmvsa_ocp.ocp import jit
+
 SCHEMES = ("radau", "legendre")
 
 
@@ -227,6 +229,7 @@ class DirectCollocation:
         scheme: CollocationScheme | None = None,
         solver: str = "ipopt",
         solver_options: dict | None = None,
+        path_points: Literal["all", "boundaries"] = "all",
     ) -> None:
         if intervals < 1:
             raise ValueError(f"intervals must be ≥ 1, got {intervals}")
@@ -234,7 +237,13 @@ class DirectCollocation:
         self.model = structure.model
         self.N = intervals
         self.scheme = scheme or CollocationScheme()
-        self.stagewise = solver == "fatrop"
+        options = solver_options or {}
+        self.stagewise = solver == "fatrop"  # stage-wise order for fatrop's structure detection
+        if path_points not in ("all", "boundaries"):
+            raise ValueError(f"path_points must be 'all' or 'boundaries', got {path_points!r}")
+        # where path rows are imposed: every distinct state point, or the boundaries only
+        # (the shooting nodes, as receding-horizon codes do: half the rows at degree 2)
+        self.path_points = path_points
         if self.stagewise and (
             self.scheme.points != "radau" or structure.free_time or structure.terminal is not None
         ):
@@ -243,7 +252,7 @@ class DirectCollocation:
                 "terminal constraints"
             )
         self._grid_cache: dict[float, tuple[np.ndarray, ...]] = {}
-        self._build(solver, solver_options or {})
+        self._build(solver, options)
 
     # ----------------------------------------------------------------- layout
     def _layout(self) -> None:
@@ -255,7 +264,8 @@ class DirectCollocation:
         self.hard_rows = tuple(i for i in range(self.ng) if i not in s.soft_rows)
         self.n_hard = len(self.hard_rows)
         self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
-        self.n_int = len(self.scheme.interior)
+        self.path_interior = self.scheme.interior if self.path_points == "all" else []
+        self.n_int = len(self.path_interior)
         self.n_points = N * (1 + self.n_int)  # path-constraint points: boundaries + interior
         self.n_soft = len(s.soft_rows)
         sizes = {
@@ -423,7 +433,7 @@ class DirectCollocation:
         blocks = [path_b]
         # ... and at interior collocation points
         if self.n_int:
-            idx = self.scheme.interior
+            idx = self.path_interior
             XCi = ca.horzcat(*[XC[(j - 1) * nx : j * nx, :] for j in idx])  # nx × (n_int N)
             Dci = ca.horzcat(*[Dc[(j - 1) * nd : j * nd, :] for j in idx])
             Rci = ca.horzcat(*[Rc[(j - 1) * nr : j * nr, :] for j in idx])
@@ -462,7 +472,7 @@ class DirectCollocation:
             opts["structure_detection"] = "auto"
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
-        self.solver = ca.nlpsol("ocp", solver, nlp, opts)
+        self.solver = jit.nlpsol("ocp", solver, nlp, opts)
         self._n_g = int(gall.numel())
         self._build_shift()
 
@@ -496,7 +506,7 @@ class DirectCollocation:
             ipopt.update(options.pop("ipopt", {}))
             opts["ipopt"] = ipopt
         opts.update(options)
-        return opts
+        return jit.jit_options(opts) if opts.get("jit") else opts
 
     # ------------------------------------------------------------ numbers in
     def times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,102 @@
+"""JIT-compiled NLP solvers, compiled once per machine and loaded from a cache afterwards.
+
+CasADi's `jit` option generates C for the solver's derivative functions (Jacobian of the
+constraints, Hessian of the Lagrangian, …) and compiles it with the system C compiler. That
+pays in a real-time loop (measured in `benchmarks/nmpc_step.py`) but costs a compilation of
+~15 s per solver. With ``jit_serialize: embed`` the compiled code travels inside CasADi's
+serialisation of the solver, so the solver is saved once, under a key made of everything that
+defines it (the NLP graph, the solver and its options, the CasADi version, the machine), and
+later builds load it in milliseconds.
+
+The cache lives in ``$BMVSA_OCP_CACHE`` (default ``~/.cache/bmvsa-ocp``), under ``jit/``.
+Without a C compiler the solver is built without JIT and a warning says so.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import platform
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+log = logging.getLogger(__name__)
+
+#: compiler flags: -O1 compiles about as fast as -O0 for these sizes and runs as fast as -O2
+#: (measured, benchmarks/README.md)
+JIT_FLAGS = ("-O1",)
+
+
+def cache_directory() -> Path:
+    """Where compiled solvers are kept: ``$BMVSA_OCP_CACHE/jit`` or ``~/.cache/bmvsa-ocp/jit``."""
+    root = os.environ.get("BMVSA_OCP_CACHE") or Path.home() / ".cache" / "bmvsa-ocp"
+    return Path(root) / "jit"
+
+
+def compiler_available() -> bool:
+    """True if the C compiler CasADi's shell JIT calls (gcc) is on the PATH."""
+    return shutil.which("gcc") is not None
+
+
+def jit_options(options: dict) -> dict:
+    """`options` with CasADi's JIT switched on: shell compiler, `JIT_FLAGS`, embedded
+    serialisation (so that the compiled code can be cached)."""
+    opts = dict(options)
+    opts.update(
+        jit=True,
+        compiler="shell",
+        jit_options={"flags": list(JIT_FLAGS), "verbose": False},
+        jit_serialize="embed",
+        jit_temp_suffix=True,
+    )
+    return opts
+
+
+def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
+    graph = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).serialize()
+    meta = json.dumps(
+        {
+            "name": name,
+            "solver": solver,
+            "options": opts,
+            "casadi": ca.__version__,
+            "machine": platform.machine(),
+            "system": platform.system(),
+        },
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256((meta + graph).encode()).hexdigest()[:32]
+
+
+def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
+    """`casadi.nlpsol(name, solver, nlp, opts)`, JIT-compiled when ``opts["jit"]`` is true:
+    loaded from the cache if this exact solver was compiled before, else compiled and saved.
+    Without ``jit`` (or without a compiler) it is the plain CasADi call."""
+    if not opts.get("jit"):
+        return ca.nlpsol(name, solver, nlp, opts)
+    if not compiler_available():
+        log.warning("no C compiler (gcc) on the PATH: %s is built without JIT", name)
+        plain = {k: v for k, v in opts.items() if not k.startswith(("jit", "compiler"))}
+        return ca.nlpsol(name, solver, nlp, plain)
+    path = cache_directory() / f"{name}-{_key(name, solver, nlp, opts)}.casadi"
+    if path.exists():
+        try:
+            return ca.Function.load(str(path))
+        except RuntimeError as exc:  # a truncated or foreign file: rebuild it
+            log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
+    function = ca.nlpsol(name, solver, nlp, opts)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
+        tmp_path = Path(tmp.name)
+    try:
+        function.save(str(tmp_path))
+        tmp_path.replace(path)  # atomic: a concurrent reader sees the old or the whole file
+    finally:
+        tmp_path.unlink(missing_ok=True)
+    return function
