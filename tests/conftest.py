@@ -1,12 +1,19 @@
-"""Shared fixtures: the Table I parameters and the models, built once per session."""
+"""Shared fixtures: the Table I parameters, the models and the stiffness sweep, built once per
+session."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bmvsa_ocp.models import ActuatorModel, JointModel
 from bmvsa_ocp.params import JointParameters
+from bmvsa_ocp.runner import run_batch
+from bmvsa_ocp.spec import load
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -32,3 +39,14 @@ def actuator() -> ActuatorModel:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(scope="session")
+def sweep_dir(tmp_path_factory) -> Path:
+    """problems/stiffness_sweep.yaml solved exactly as `bmvsa-ocp solve` does (every case in
+    order, warm-started from its neighbour), tables only, in a temporary directory. Shared by
+    the sweep verification and the results/ drift test, so the suite solves it once."""
+    out = tmp_path_factory.mktemp("sweep")
+    report = run_batch(load(ROOT / "problems" / "stiffness_sweep.yaml"), out, plots=False)
+    assert len(report.rows) == 28
+    return out

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import json
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -19,19 +18,8 @@ import pytest
 from bmvsa_ocp.export import read_table
 from bmvsa_ocp.models import JointModel
 from bmvsa_ocp.params import JointParameters
-from bmvsa_ocp.runner import run_batch
-from bmvsa_ocp.spec import load
 
-SWEEP = Path(__file__).resolve().parents[1] / "problems" / "stiffness_sweep.yaml"
-pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def sweep_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("sweep")
-    report = run_batch(load(SWEEP), out, plots=False)
-    assert len(report.rows) == 28
-    return out
+pytestmark = pytest.mark.slow  # `sweep_dir` (conftest.py) solves the whole sweep once
 
 
 def cvodes_resimulation(table: dict, params: JointParameters) -> np.ndarray:
