@@ -277,7 +277,7 @@ def _discussion(sim, cases) -> list[str]:
         f"springs balance it with an angle error τ_ext/(2 K_E r²) = "
         f"{tau_max / k_spring:.3g} rad; the measured loaded − unloaded offset is "
         + ", ".join(
-            f"{c.metrics['theta_offset_loaded_minus_unloaded']:.3g} rad ({c.name})" for c in cases
+            f"{_fmt(c.metrics['theta_offset_loaded_minus_unloaded'])} rad ({c.name})" for c in cases
         )
         + ".",
         "- **Stiffness is obtained (Figs. 9, 12) — agrees**, within the maximum relative errors "
