@@ -100,6 +100,7 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
 
 
 def write_json(handle, data: dict) -> None:
+    """Pretty-printed JSON of `data`, made JSON-safe (arrays as lists, non-finite as null)."""
     json.dump(json_safe(data), handle, indent=2, sort_keys=False)
     handle.write("\n")
 

@@ -50,6 +50,7 @@ class JointParameters:
         return replace(self, **values)
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters as a plain dict (field name → SI value)."""
         return asdict(self)
 
     @property
@@ -116,6 +117,7 @@ class Limits:
         return errors
 
     def as_dict(self) -> dict[str, float | None]:
+        """The limits as a plain dict (None where a default applies)."""
         return asdict(self)
 
 

@@ -57,6 +57,7 @@ class BatchReport:
 
     @property
     def all_valid(self) -> bool:
+        """Whether every case is a valid reference."""
         return not self.failures
 
 
@@ -70,6 +71,7 @@ class Solver:
         self.build_time = 0.0
 
     def transcription(self, case: Case):
+        """The built transcription for the case's structure (built on first use) and its key."""
         key = case.ocp.structure_key()
         if key not in self._built:
             t0 = time.perf_counter()
@@ -78,11 +80,14 @@ class Solver:
         return key, self._built[key]
 
     def model(self, gas_law: str) -> JointModel:
+        """The joint model for a gas law (built once)."""
         if gas_law not in self._models:
             self._models[gas_law] = JointModel(gas_law)
         return self._models[gas_law]
 
     def solve(self, case: Case, warm_start: bool = True) -> OcpResult:
+        """Solve one case, warm-started from the last solution of the same structure (again from the
+        guess if that fails), and evaluate it."""
         key, dc = self.transcription(case)
         warm = self._last.get(key) if warm_start else None
         sol, data = case.ocp.solve(dc, warm)
@@ -97,6 +102,8 @@ class Solver:
 
 
 def summary_row(result: OcpResult, case: Case) -> dict:
+    """The case's row of summary.csv: status, swept values, figures of merit, limits, re-simulation
+    errors."""
     row = {"case": result.name, "status": result.status, "valid": result.valid}
     row.update(case.overrides)
     row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
@@ -159,6 +166,8 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
 
 
 def write_case(out_dir: Path, result: OcpResult, case: Case, batch: Batch, plots: bool) -> None:
+    """Write one case directory atomically: trajectory.csv, metadata.json and, optionally,
+    plots.png."""
     with atomic_directory(out_dir / result.name) as tmp:
         with atomic_file(tmp / "trajectory.csv") as handle:
             write_table(handle, result.table)

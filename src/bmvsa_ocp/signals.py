@@ -51,36 +51,47 @@ class _Signal(BaseModel):
 
 
 class Constant(_Signal):
+    """A constant value."""
+
     type: Literal["constant"] = "constant"
     value: float
 
     def evaluate(self, t):
+        """The value at every time of `t`."""
         return np.full_like(np.asarray(t, dtype=float), self.value)
 
     @property
     def minimum(self) -> float:
+        """The value."""
         return self.value
 
     @property
     def is_constant(self) -> bool:
+        """True."""
         return True
 
 
 class Step(_Signal):
+    """`before` until `time`, `after` from then on."""
+
     type: Literal["step"]
     time: float
     before: float = 0.0
     after: float
 
     def evaluate(self, t):
+        """The signal at times `t`."""
         return np.where(np.asarray(t) < self.time, self.before, self.after)
 
     @property
     def minimum(self) -> float:
+        """The smaller of the two levels."""
         return min(self.before, self.after)
 
 
 class Ramp(_Signal):
+    """Linear from `start` at `start_time` to `end` at `end_time`, held outside."""
+
     type: Literal["ramp"]
     start_time: float
     end_time: float
@@ -94,15 +105,19 @@ class Ramp(_Signal):
         return self
 
     def evaluate(self, t):
+        """The signal at times `t`."""
         s = np.clip((np.asarray(t) - self.start_time) / (self.end_time - self.start_time), 0, 1)
         return self.start + (self.end - self.start) * s
 
     @property
     def minimum(self) -> float:
+        """The smaller end value."""
         return min(self.start, self.end)
 
 
 class Sine(_Signal):
+    """offset + amplitude sin(2π frequency t + phase)."""
+
     type: Literal["sine"]
     offset: float = 0.0
     amplitude: float
@@ -110,14 +125,18 @@ class Sine(_Signal):
     phase: float = Field(0.0, description="rad")
 
     def evaluate(self, t):
+        """The signal at times `t`."""
         return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency * t + self.phase)
 
     @property
     def minimum(self) -> float:
+        """offset − |amplitude|."""
         return self.offset - abs(self.amplitude)
 
 
 class Square(_Signal):
+    """A square wave: baseline + amplitude for the first `duty` of each period, else baseline."""
+
     type: Literal["square"]
     baseline: float = 0.0
     amplitude: float
@@ -126,15 +145,19 @@ class Square(_Signal):
     phase: float = Field(0.0, description="fraction of a period by which the wave is delayed")
 
     def evaluate(self, t):
+        """The signal at times `t`."""
         frac = np.mod(np.asarray(t) * self.frequency - self.phase, 1.0)
         return np.where(frac < self.duty, self.baseline + self.amplitude, self.baseline)
 
     @property
     def minimum(self) -> float:
+        """The lower of the two levels."""
         return min(self.baseline, self.baseline + self.amplitude)
 
 
 class Table(_Signal):
+    """Piecewise linear through (times, values), held outside."""
+
     type: Literal["table"]
     times: list[float] = Field(min_length=1)
     values: list[float] = Field(min_length=1)
@@ -155,14 +178,17 @@ class Table(_Signal):
         return self
 
     def evaluate(self, t):
+        """The signal at times `t`."""
         return np.interp(t, self.times, self.values)
 
     @property
     def minimum(self) -> float:
+        """The smallest value."""
         return min(self.values)
 
     @property
     def is_constant(self) -> bool:
+        """Whether every value is the same."""
         return len(set(self.values)) == 1
 
 

@@ -61,6 +61,8 @@ class ParameterOverrides(BaseModel):
 
 
 class ModelSpec(BaseModel):
+    """The model section: a named parameter set, overrides, gas law."""
+
     model_config = _STRICT
     parameters: str = Field("lugo2019", description="a named parameter set")
     overrides: ParameterOverrides = ParameterOverrides()
@@ -74,11 +76,15 @@ class ModelSpec(BaseModel):
         return v
 
     def joint_parameters(self) -> JointParameters:
+        """The parameter set with the overrides applied."""
         base = PARAMETER_SETS[self.parameters]
         return base.with_values(**self.overrides.model_dump(exclude_none=True))
 
 
 class LimitsSpec(BaseModel):
+    """The limits section (DESIGN.md §1); unset gas-volume and pressure limits follow from the
+    parameters."""
+
     model_config = _STRICT
     gas_volume_min: float | None = Field(None, gt=0, description="m³, default v0/4")
     gas_volume_max: float | None = Field(None, gt=0, description="m³, default v0")
@@ -89,10 +95,13 @@ class LimitsSpec(BaseModel):
     pressure_max: float | None = Field(None, gt=0, description="Pa, default implied by v_min")
 
     def limits(self) -> Limits:
+        """These limits as a `Limits` object (defaults unresolved)."""
         return Limits(**self.model_dump())
 
 
 class OutputSpec(BaseModel):
+    """What is written besides the tables."""
+
     model_config = _STRICT
     plots: bool = True
 
@@ -110,6 +119,8 @@ def _key_paths(v: dict) -> dict:
 
 
 class BatchCase(BaseModel):
+    """One explicit case of a batch: a name and dotted-path overrides."""
+
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$", min_length=1)
     set: dict[str, Any] = Field(default_factory=dict, description="dotted key path -> value")
@@ -121,6 +132,8 @@ class BatchCase(BaseModel):
 
 
 class BatchSpec(BaseModel):
+    """How a file expands into cases: a cartesian sweep and/or explicit cases."""
+
     model_config = _STRICT
     sweep: dict[str, list[Any]] = Field(default_factory=dict)
     cases: list[BatchCase] = Field(default_factory=list)

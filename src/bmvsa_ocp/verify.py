@@ -193,6 +193,7 @@ def resimulation_errors(model, table, params, disturbance) -> dict[str, float]:
 
 
 def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tolerances) -> bool:
+    """Whether the re-simulation errors are within the tolerances."""
     return (
         errors["resim_theta_error"] <= tol.resim_theta
         and errors["resim_omega_error"] <= tol.resim_omega

@@ -217,6 +217,9 @@ class NmpcController:
         return tau_hat
 
     def step(self, m: Measurement) -> ControlOutput:
+        """One NMPC sample: update the moment estimate, solve the horizon warm-started from the
+        shifted previous plan (falling back to it if the solve fails) and apply the first
+        interval's flows."""
         tau_hat = self._prepare(m) if m.t > 0 or self._prev is None else self.observer.estimate
         data = self._data
         if self._prev is None:

@@ -40,11 +40,14 @@ class MomentObserver:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the history: the next `update` starts a new estimate from zero."""
         self._p0: float | None = None
         self._integral = 0.0
         self.estimate = 0.0
 
     def update(self, m: Measurement) -> float:
+        """Advance the generalised-momentum observer by one sample and return the estimated external
+        moment τ_ext [N m]."""
         p = self.p
         r, S = p.pulley_radius, p.piston_area
         P = m.pressures

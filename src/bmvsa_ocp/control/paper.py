@@ -175,6 +175,8 @@ class PaperController:
         return [x, xd, va1, va2, us, usd, p_ref, pd_ref, abs(g.gamma), abs(g.lam)]
 
     def step(self, m: Measurement) -> ControlOutput:
+        """One sample of the paper's controller: the RJC's piston and stiffness references, then the
+        position and mean-pressure loops (eq. 5–15) give the four flows."""
         p = self.params
         r, x0, th0, S = p.pulley_radius, p.mid_stroke, p.theta_mid, p.piston_area
         x_ref, _, k_ref, kd_ref, f_ref, fd_ref = self._rjc(m)

@@ -30,18 +30,22 @@ class OdeModel:
 
     @property
     def nx(self) -> int:
+        """Number of states."""
         return len(self.state_names)
 
     @property
     def nu(self) -> int:
+        """Number of inputs."""
         return len(self.input_names)
 
     @property
     def nd(self) -> int:
+        """Number of disturbance inputs."""
         return len(self.disturbance_names)
 
     @property
     def np(self) -> int:
+        """Length of the parameter vector."""
         return len(self.parameter_names)
 
     def output_index(self, name: str) -> int:

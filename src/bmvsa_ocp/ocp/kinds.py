@@ -48,6 +48,8 @@ class _Kind(BaseModel):
 
 
 class Tracking(_Kind):
+    """Track θ_ref(t) and K_joint_ref(t) over a fixed horizon by weighted least squares."""
+
     kind: Literal["tracking"]
     duration: float = Field(gt=0, description="s")
     theta_ref: Signal
@@ -59,6 +61,9 @@ class Tracking(_Kind):
 
 
 class PointToPoint(_Kind):
+    """Rest-to-rest move θ_start → θ_end in a fixed time, holding a stiffness target within a
+    relative band."""
+
     kind: Literal["point_to_point"]
     duration: float = Field(gt=0, description="s")
     theta_start: float = Field(description="rad")
@@ -69,6 +74,9 @@ class PointToPoint(_Kind):
 
 
 class MinimumTime(_Kind):
+    """Rest-to-rest move and/or stiffness change in the least time, limited by the valve flow
+    (constant τ_ext)."""
+
     kind: Literal["minimum_time"]
     theta_start: float = Field(description="rad")
     theta_end: float = Field(description="rad")

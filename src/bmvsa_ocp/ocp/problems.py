@@ -72,6 +72,7 @@ class TranscriptionSettings(BaseModel):
 
     @property
     def scheme(self) -> CollocationScheme:
+        """The collocation scheme (points and degree) of these settings."""
         return CollocationScheme(self.points, self.degree)
 
     def interval_count(self, duration: float, free_time: bool) -> int:
@@ -160,10 +161,12 @@ class JointOcp:
     # --------------------------------------------------------------- structure
     @property
     def free_time(self) -> bool:
+        """Whether the final time is a decision variable (minimum time)."""
         return isinstance(self.kind, MinimumTime)
 
     @property
     def has_terminal(self) -> bool:
+        """Whether the problem ends at rest on a target (all kinds but tracking)."""
         return not isinstance(self.kind, Tracking)
 
     def structure_key(self) -> tuple:
@@ -192,10 +195,12 @@ class JointOcp:
 
     @property
     def holds_stiffness(self) -> bool:
+        """Whether a stiffness band is held along the path."""
         return self.stiffness_tolerance() is not None
 
     @property
     def intervals(self) -> int:
+        """N, the number of collocation intervals."""
         return self.transcription.interval_count(self.duration, self.free_time)
 
     def build(self, ipopt: dict | None = None) -> DirectCollocation:
@@ -221,9 +226,12 @@ class JointOcp:
     # ---------------------------------------------------------------- signals
     @property
     def duration(self) -> float:
+        """The horizon [s] (the initial guess of it for minimum time)."""
         return self.kind.duration_guess if self.free_time else self.kind.duration
 
     def theta_reference(self, t: np.ndarray) -> np.ndarray:
+        """θ_ref(t) [rad]: the tracked signal, a minimum-jerk move for point to point, θ_end for
+        minimum time."""
         k = self.kind
         if isinstance(k, Tracking):
             return k.theta_ref(t)
@@ -232,6 +240,7 @@ class JointOcp:
         return np.full_like(np.asarray(t, dtype=float), k.theta_end)
 
     def stiffness_reference(self, t: np.ndarray) -> np.ndarray:
+        """K_joint_ref(t) [N m/rad]: the tracked or held stiffness, K_end for minimum time."""
         k = self.kind
         if isinstance(k, Tracking):
             return k.stiffness_ref(t)
@@ -240,10 +249,12 @@ class JointOcp:
         return np.full_like(np.asarray(t, dtype=float), k.stiffness_end)
 
     def reference(self, t) -> np.ndarray:
+        """The references [θ_ref; K_joint_ref] at times `t`, one column per time."""
         t = np.asarray(t, dtype=float)
         return np.vstack([self.theta_reference(t), self.stiffness_reference(t)])
 
     def disturbance(self, t) -> np.ndarray:
+        """τ_ext at times `t` [N m], as a 1 × len(t) array."""
         return np.atleast_2d(self.kind.tau_ext(np.asarray(t, dtype=float)))
 
     # ----------------------------------------------------------- initial state
@@ -260,6 +271,7 @@ class JointOcp:
         return max(0.0, need + self.limits.tension_min + 1.0)
 
     def initial_theta(self) -> float:
+        """The initial angle [rad]: given, or the first reference."""
         k = self.kind
         if k.initial.theta is not None:
             return k.initial.theta
@@ -277,6 +289,7 @@ class JointOcp:
         return float(np.clip(target, lo + margin, hi - margin))
 
     def initial_state(self) -> np.ndarray:
+        """The initial static equilibrium [θ, θ̇, va11, va12, va21, va22] (pre-loaded)."""
         return equilibrium_state(
             self.params,
             self.initial_theta(),
@@ -288,6 +301,8 @@ class JointOcp:
 
     # ------------------------------------------------------------------- data
     def stiffness_tolerance(self) -> float | None:
+        """The relative stiffness band held along the path, or None (minimum time, or tracking
+        without one)."""
         k = self.kind
         return None if isinstance(k, MinimumTime) else k.stiffness_tolerance
 
@@ -300,6 +315,8 @@ class JointOcp:
         )
 
     def data(self) -> OcpData:
+        """The numbers of this problem for the built transcription: initial state, parameters,
+        weights, references, bounds."""
         lim, v0 = self.limits, self.params.hpa_volume
         tol = self.stiffness_tolerance()
         band = (-tol, tol) if tol is not None else (-np.inf, np.inf)

@@ -146,6 +146,7 @@ class OcpResult:
 
     @property
     def valid(self) -> bool:
+        """Whether the table is a valid reference (`optimal` or `target_missed`)."""
         return self.status in VALID_STATUSES
 
 

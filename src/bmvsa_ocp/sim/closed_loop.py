@@ -80,6 +80,8 @@ class Plant:
         return x
 
     def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:
+        """The plant's outputs (pressures among them) at state `x` under moment `tau`, for the
+        sensors."""
         return np.array(self._outputs(x, np.zeros(4), [tau], self._p)).ravel()
 
 
@@ -93,6 +95,8 @@ class Sensors:
         self._last_theta: float | None = None
 
     def measure(self, t: float, x: np.ndarray, pressures: np.ndarray) -> Measurement:
+        """What the controller sees at time `t`: quantised angle, rate (exact or differenced) and
+        noisy gauge pressures."""
         s = self.settings
         theta = x[0]
         if s.encoder_resolution:

@@ -40,6 +40,8 @@ def settling_times(t, tau, tau_ext, band: float = SETTLING_BAND) -> list[float |
 
 
 def closed_loop_metrics(table: dict, sim) -> dict:
+    """Figures of merit of one closed-loop log: tracking errors (loaded and unloaded), settling,
+    margins, oil moved, controller timing."""
     t, tau_ext = table["t"], table["tau_ext"]
     err = table["theta"] - table["theta_ref"]
     k_err = table["K_joint"] - table["K_joint_ref"]

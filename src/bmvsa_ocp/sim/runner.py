@@ -38,6 +38,8 @@ class ClosedLoopCase:
 
 
 def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
+    """Simulate one controller in closed loop and check it: limit monitor, independent re-
+    simulation, figures of merit."""
     sc = sim.spec.scenario
     res = simulate(
         controller,
@@ -98,6 +100,7 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
 
 
 def write_controller_case(out_dir: Path, sim: Simulation, case: ClosedLoopCase) -> None:
+    """Write one controller's run atomically: trajectory.csv and metadata.json."""
     with atomic_directory(out_dir / case.name) as tmp:
         with atomic_file(tmp / "trajectory.csv") as handle:
             write_table(handle, case.result.table)

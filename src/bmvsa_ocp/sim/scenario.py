@@ -62,6 +62,8 @@ class PlantSpec(BaseModel):
 
 
 class ScenarioSpec(BaseModel):
+    """What the joint is asked to do: references, external moment, initial state, duration."""
+
     model_config = _STRICT
     duration: float = Field(gt=0, le=3600, description="s")
     theta_ref: Signal
@@ -71,6 +73,8 @@ class ScenarioSpec(BaseModel):
 
 
 class SensorSpec(BaseModel):
+    """What the controllers measure: encoder resolution, gauge noise, rate source, seed."""
+
     model_config = _STRICT
     encoder_resolution: float | None = Field(None, gt=0, description="rad per count")
     pressure_noise: float | None = Field(None, ge=0, description="σ of the gauges [Pa]")
@@ -79,6 +83,8 @@ class SensorSpec(BaseModel):
 
 
 class GainsSpec(BaseModel):
+    """The gains of the paper's controller (Table I)."""
+
     model_config = _STRICT
     spring_gain: float = Field(2500.0, gt=0, description="K_E [N/m]")
     gamma: float = Field(-70.0, description="1/s; |γ| is used (Table I prints −70)")
@@ -86,6 +92,8 @@ class GainsSpec(BaseModel):
 
 
 class NmpcWeights(BaseModel):
+    """Weights of the NMPC's running cost."""
+
     model_config = _STRICT
     theta: float = Field(100.0, ge=0)
     stiffness: float = Field(100.0, ge=0)
@@ -109,6 +117,8 @@ class NmpcSpec(BaseModel):
 
 
 class ControllerSpec(BaseModel):
+    """One controller of a simulation file: its type, sample time and settings."""
+
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$")
     type: Literal["paper", "exact", "nmpc"]
@@ -121,12 +131,15 @@ class ControllerSpec(BaseModel):
 
     @property
     def dt(self) -> float:
+        """The sample time [s]: given, or 1 ms (paper, exact) / 5 ms (nmpc)."""
         if self.sample_time is not None:
             return self.sample_time
         return 5e-3 if self.type == "nmpc" else 1e-3
 
 
 class SimulationFile(FileHeader):
+    """A closed-loop simulation file (see the module docstring)."""
+
     plant: PlantSpec = PlantSpec()
     scenario: ScenarioSpec
     sensors: SensorSpec = SensorSpec()
@@ -158,6 +171,7 @@ class Simulation:
     x_init: np.ndarray
 
     def reference(self, t) -> np.ndarray:
+        """The references [θ_ref; K_joint_ref] at times `t`."""
         s = self.spec.scenario
         t = np.asarray(t, dtype=float)
         return np.vstack([s.theta_ref(t), s.stiffness_ref(t)])
@@ -167,6 +181,7 @@ class Simulation:
         return [self.controller(c) for c in self.spec.controllers]
 
     def controller(self, c: ControllerSpec):
+        """Build one controller of the file (an NMPC builds its solver here)."""
         s = self.spec.scenario
         ref = JointReference(s.theta_ref, s.stiffness_ref)
         if c.type == "nmpc":

@@ -42,6 +42,8 @@ DESIGN_FIELDS = (*PARAMETER_NAMES, "precharge_pressure")
 
 
 class DesignSweep(BaseModel):
+    """The designs of a study: a cartesian product over design fields."""
+
     model_config = _STRICT
     sweep: dict[str, list[float]] = Field(min_length=1)
 
@@ -66,6 +68,8 @@ class Requirement(BaseModel):
 
 
 class Heatmap(BaseModel):
+    """Which figure to draw over which two swept fields."""
+
     model_config = _STRICT
     x: str
     y: str
@@ -82,6 +86,8 @@ class TaskSpec(BaseModel):
 
 
 class StudyFile(FileHeader):
+    """A design-study file (see the module docstring)."""
+
     designs: DesignSweep
     static: dict[Literal["deflections"], list[float]] = Field(default_factory=dict)
     requirement: Requirement | None = None
