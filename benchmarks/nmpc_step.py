@@ -5,12 +5,17 @@ and K_joint_ref sines at 0.1 Hz, a 0.5 N m square-wave moment switching on at 5 
 is the simulator's CVODES model from the equilibrium at θ = π/2, K_joint = 50 N m/rad) once per
 controller option:
 
-    ipopt_d1      NMPC, IPOPT to convergence each step, Radau degree 1
-    ipopt_d3      NMPC, IPOPT, degree 3
-    rti_qrqp_d1   NMPC, SQP real-time iteration with qrqp, degree 1 (the library default)
-    rti_qrqp_d2   NMPC, SQP-RTI with qrqp, degree 2
-    rti_osqp_d1   NMPC, SQP-RTI with OSQP, degree 1
-    paper         the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
+    ipopt_d2        NMPC, IPOPT to convergence each step, on the default's transcription
+                    (Radau degree 2, limits at the interval boundaries): the baseline
+    default         the library default (`NmpcSettings()`): SQP real-time iterations with
+                    qrqp, Radau degree 2, JIT-compiled (cached) functions
+    default_nojit   the default without JIT
+    rti_1iter       one SQP iteration per sample instead of the default's
+    rti_all_points  limits at every collocation point, not only the boundaries
+    rti_d1, rti_d3  the default at Radau degree 1 (implicit Euler) and 3
+    ipopt_d3        IPOPT, degree 3 (the issue's reference OCP class)
+    fatrop_d2       fatrop on the stage-wise layout, degree 2
+    paper           the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
 observer, no preview). Per option:
@@ -22,7 +27,7 @@ observer, no preview). Per option:
 * median / p90 / p99 / max wall time of a controller step (the simulator's ``controller_time``
   column), when the slowest step happened, and the steps longer than the sample time;
 * real-time: p99 below the controller's sample time;
-* the median step time relative to ``ipopt_d1``'s, measured in the same run;
+* the median step time relative to the baseline's (``ipopt_d2``), measured in the same run;
 * mean solver iterations per step (``nmpc_iterations``; NMPC only) and fallbacks (failed steps,
   ``SimulationResult.failures``);
 * RMS tracking errors of θ [rad] and K_joint [N m/rad] over the whole run;
@@ -35,7 +40,7 @@ Usage (from the repository root)::
     python benchmarks/nmpc_step.py --duration 20     # another duration
     python benchmarks/nmpc_step.py --json out.json   # also write every figure as JSON
     python benchmarks/nmpc_step.py --quick           # smoke test: 1 s (no disturbance step),
-                                                     # ipopt_d1, rti_qrqp_d1, rti_osqp_d1, paper
+                                                     # ipopt_d2, default, rti_d1, paper
 
 The solver plugins (IPOPT, qrqp, OSQP, CVODES) are loaded once first on a tiny problem, untimed,
 so that loading them falls on no build time. Each figure comes from a single run; step times on
@@ -60,42 +65,37 @@ from rich.table import Table
 
 from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
-from bmvsa_ocp.models import equilibrium_state
-from bmvsa_ocp.params import JointParameters, Limits
-from bmvsa_ocp.signals import make_signal
-from bmvsa_ocp.sim.closed_loop import PlantSettings, SimulationResult, simulate
+from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.monitor import limit_report
+from bmvsa_ocp.sim.scenario import load_simulations
 
+ROOT = Path(__file__).resolve().parents[1]
 NMPC_SAMPLE_TIME = 5e-3
 PAPER_SAMPLE_TIME = 1e-3
 HORIZON = 20
 DURATION_FULL = 10.0
 DURATION_QUICK = 1.0
-BASELINE = "ipopt_d1"
+BASELINE = "ipopt_d2"
 UNCOUNTED_LIMITS = ("flow_max",)
-SCENARIO: dict[str, dict[str, Any]] = {
-    "theta_ref": {"type": "sine", "offset": np.pi / 2, "amplitude": np.pi / 4, "frequency": 0.1},
-    "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.1},
-    "tau_ext": {
-        "type": "square",
-        "baseline": 0.0,
-        "amplitude": 0.5,
-        "frequency": 0.1,
-        "phase": 0.5,
-    },
-}
-#: option name → NmpcSettings fields (None: the paper's controller)
+#: the scenarios are the cases of this problem file (its plant, limits, signals, initial state)
+PROBLEM = ROOT / "problems" / "nmpc_vs_paper.yaml"
+SCENARIOS = ("paper", "stress", "robust")
+#: option name → NmpcSettings fields over the library default (None: the paper's controller).
+#: "default" is `NmpcSettings()` as shipped; the others change one or two things about it.
 OPTIONS: dict[str, dict[str, Any] | None] = {
-    "ipopt_d1": {"solver": "ipopt", "degree": 1},
-    "ipopt_d3": {"solver": "ipopt", "degree": 3},
-    "rti_qrqp_d1": {"solver": "sqp_rti", "qpsol": "qrqp", "degree": 1},
-    "rti_qrqp_d2": {"solver": "sqp_rti", "qpsol": "qrqp", "degree": 2},
-    "rti_osqp_d1": {"solver": "sqp_rti", "qpsol": "osqp", "degree": 1},
+    "ipopt_d2": {"solver": "ipopt", "jit": False},
+    "default": {},
+    "default_nojit": {"jit": False},
+    "rti_1iter": {"sqp_iterations": 1},
+    "rti_all_points": {"path_points": "all"},
+    "rti_d1": {"degree": 1},
+    "rti_d3": {"degree": 3},
+    "ipopt_d3": {"solver": "ipopt", "degree": 3, "jit": False},
+    "fatrop_d2": {"solver": "fatrop", "jit": False},
     "paper": None,
 }
-QUICK_OPTIONS = ("ipopt_d1", "rti_qrqp_d1", "rti_osqp_d1", "paper")
+QUICK_OPTIONS = ("ipopt_d2", "default", "rti_d1", "paper")
 
-PARAMS = JointParameters()
 console = Console()
 if not console.is_terminal:  # piped or redirected: wide enough for the tables
     console = Console(width=160)
@@ -103,19 +103,22 @@ if not console.is_terminal:  # piped or redirected: wide enough for the tables
 
 # --------------------------------------------------------------------------------- scenario
 class Scenario:
-    """The paper scenario's signals, the reference function and the initial state."""
+    """One case of `PROBLEM`: its signals, plant, limits, sensors and initial state."""
 
-    def __init__(self) -> None:
-        self.theta = make_signal(SCENARIO["theta_ref"])
-        self.stiffness = make_signal(SCENARIO["stiffness_ref"])
-        self.tau_ext = make_signal(SCENARIO["tau_ext"])
-        self.x_init = equilibrium_state(PARAMS, float(self.theta(0.0)), float(self.stiffness(0.0)))
+    def __init__(self, case: str = "paper") -> None:
+        sims = {sim.name: sim for sim in load_simulations(PROBLEM)}
+        self.case = case
+        self.sim = sims[case]
+        spec = self.sim.spec.scenario
+        self.theta, self.stiffness, self.tau_ext = spec.theta_ref, spec.stiffness_ref, spec.tau_ext
+        self.x_init = self.sim.x_init
+        self.params = self.sim.model_params
 
     def joint_reference(self) -> JointReference:
         return JointReference(self.theta, self.stiffness)
 
     def reference(self, t: np.ndarray) -> np.ndarray:
-        return np.vstack([self.theta(t), self.stiffness(t)])
+        return self.sim.reference(t)
 
 
 def nmpc_settings(fields: dict[str, Any]) -> NmpcSettings:
@@ -130,9 +133,12 @@ def build_controller(name: str, scenario: Scenario) -> NmpcController | PaperCon
     ref = scenario.joint_reference()
     if fields is None:
         return PaperController(
-            ref, PARAMS, variant="paper", sample_time=PAPER_SAMPLE_TIME, name=name
+            ref, scenario.params, variant="paper", sample_time=PAPER_SAMPLE_TIME, name=name
         )
-    return NmpcController(ref, PARAMS, Limits(), nmpc_settings(fields), scenario.tau_ext, name)
+    settings = nmpc_settings(fields)
+    return NmpcController(
+        ref, scenario.params, scenario.sim.limits, settings, scenario.tau_ext, name
+    )
 
 
 def warm_up() -> float:
@@ -181,14 +187,16 @@ def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]
     controller = build_controller(name, scenario)
     build_time = time.perf_counter() - t0
     timed = TimedReset(controller)
+    sim = scenario.sim
     result = simulate(
         timed,
-        PlantSettings(),
+        sim.plant,
         scenario.x_init,
         duration,
         scenario.tau_ext,
         scenario.reference,
-        Limits(),
+        sim.limits,
+        sim.sensors,
     )
     figures = {
         "option": name,
@@ -197,7 +205,7 @@ def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]
         "build_time": build_time,
         "reset_time": timed.reset_time,
         "loop_wall_time": result.wall_time,
-        **summarize(result),
+        **summarize(result, scenario),
     }
     console.log(
         f"{name}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
@@ -206,10 +214,10 @@ def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]
     return figures
 
 
-def summarize(result: SimulationResult) -> dict[str, Any]:
+def summarize(result: SimulationResult, scenario: Scenario) -> dict[str, Any]:
     """Step-time statistics, iterations, fallbacks, tracking and limits of one run."""
     table = result.table
-    limits = limit_report(table, Limits(), PARAMS)
+    limits = limit_report(table, scenario.sim.limits, scenario.sim.plant.params)
     counted = {k: v["time_outside"] for k, v in limits.items() if k not in UNCOUNTED_LIMITS}
     p99 = float(np.percentile(table["controller_time"], 99))
     return {
@@ -266,7 +274,7 @@ def rms(value: np.ndarray, reference: np.ndarray) -> float:
 
 
 def add_ratios(runs: list[dict[str, Any]]) -> None:
-    """Median step time over the baseline's (`ipopt_d1`, same run), when it was run."""
+    """Median step time over the baseline's (`BASELINE`, same run), when it was run."""
     base = next((r for r in runs if r["option"] == BASELINE), None)
     for r in runs:
         ratio = None
@@ -364,6 +372,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--json", type=Path, metavar="FILE", help="write all figures as JSON")
     parser.add_argument(
+        "--scenario",
+        choices=SCENARIOS,
+        default="paper",
+        help=f"case of {PROBLEM.relative_to(ROOT)} (default paper)",
+    )
+    parser.add_argument(
+        "--options", nargs="+", choices=tuple(OPTIONS), metavar="NAME", help="run only these"
+    )
+    parser.add_argument(
         "--quick",
         action="store_true",
         help=f"smoke test: {DURATION_QUICK:g} s, options {', '.join(QUICK_OPTIONS)}",
@@ -377,17 +394,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     duration = args.duration or (DURATION_QUICK if args.quick else DURATION_FULL)
-    options = QUICK_OPTIONS if args.quick else tuple(OPTIONS)
+    options = args.options or (QUICK_OPTIONS if args.quick else tuple(OPTIONS))
     out: dict[str, Any] = {
         "quick": args.quick,
         "duration": duration,
-        "scenario": SCENARIO,
+        "scenario": args.scenario,
         "horizon": HORIZON,
         "environment": environment(),
     }
     t0 = time.perf_counter()
     out["environment"]["warm_up_time"] = warm_up()
-    scenario = Scenario()
+    scenario = Scenario(args.scenario)
     runs = [run_option(name, scenario, duration) for name in options]
     add_ratios(runs)
     out["runs"] = runs

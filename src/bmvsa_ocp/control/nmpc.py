@@ -63,6 +63,8 @@ class NmpcSettings:
     #: the real-time iteration's inexactness near v_min, where the stiffness is steepest
     gas_volume_margin: float = 0.0
     ipopt_max_iter: int = 50
+    #: SQP iterations per sample for `sqp_rti` (1: the classic real-time iteration)
+    sqp_iterations: int = 1
     qp_max_iter: int = 200
     #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
     #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
@@ -106,7 +108,7 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
         opts = {
             "qpsol": s.qpsol,
             "qpsol_options": qp_opts,
-            "max_iter": 1,
+            "max_iter": s.sqp_iterations,
             "print_header": False,
             "print_iteration": False,
             "print_status": False,

@@ -35,6 +35,7 @@ from bmvsa_ocp.spec import (
 )
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+_NMPC = NmpcSettings()  # the defaults of the file's nmpc section
 
 
 class PlantSpec(BaseModel):
@@ -95,25 +96,51 @@ class NmpcWeights(BaseModel):
     """Weights of the NMPC's running cost."""
 
     model_config = _STRICT
-    theta: float = Field(100.0, ge=0)
-    stiffness: float = Field(100.0, ge=0)
-    flow: float = Field(1e-5, ge=0)
+    theta: float = Field(_NMPC.weights[0], ge=0, description="on (θ − θ_ref)² [1/rad²]")
+    stiffness: float = Field(_NMPC.weights[1], ge=0, description="on (K_joint / K_joint_ref − 1)²")
+    flow: float = Field(_NMPC.weights[2], ge=0, description="on Σ (q / 1e-5 m³/s)²")
 
 
 class NmpcSpec(BaseModel):
-    """The NMPC's horizon, transcription, weights and solver (control/nmpc.py)."""
+    """The NMPC's horizon, transcription, weights and solver (control/nmpc.py); every default
+    is `NmpcSettings`'s."""
 
     model_config = _STRICT
-    horizon: int = Field(20, ge=2, le=400)
-    degree: int = Field(1, ge=1, le=5)
-    points: Literal["radau", "legendre"] = "radau"
+    horizon: int = Field(_NMPC.horizon, ge=2, le=400)
+    degree: int = Field(_NMPC.degree, ge=1, le=5)
+    points: Literal["radau", "legendre"] = _NMPC.points
+    path_points: Literal["all", "boundaries"] = Field(
+        _NMPC.path_points, description="where gas-volume, stroke and tension rows are imposed"
+    )
     weights: NmpcWeights = NmpcWeights()
-    soft_weight: float = Field(1e4, gt=0, description="exact-penalty weight on slacks")
-    solver: Literal["ipopt", "fatrop", "sqp_rti"] = "sqp_rti"
-    qpsol: Literal["qrqp", "osqp", "highs", "qpoases", "proxqp", "daqp"] = "qrqp"
-    disturbance: Literal["estimate", "preview"] = "estimate"
-    observer_gain: float = Field(50.0, gt=0, description="1/s")
-    tension_margin: float = Field(5.0, ge=0, description="N kept above T_min (soft)")
+    soft_weight: float = Field(
+        _NMPC.soft_weight, gt=0, description="exact-penalty weight on slacks"
+    )
+    solver: Literal["ipopt", "fatrop", "sqp_rti"] = _NMPC.solver
+    qpsol: Literal["qrqp", "osqp", "highs", "qpoases", "proxqp", "daqp"] = _NMPC.qpsol
+    sqp_iterations: int = Field(
+        _NMPC.sqp_iterations, ge=1, le=50, description="SQP iterations per sample (sqp_rti)"
+    )
+    jit: bool = Field(_NMPC.jit, description="JIT-compile the solver (C, cached per machine)")
+    disturbance: Literal["estimate", "preview"] = _NMPC.disturbance
+    observer_gain: float = Field(_NMPC.observer_gain, gt=0, description="1/s")
+    tension_margin: float = Field(
+        _NMPC.tension_margin, ge=0, description="N kept above T_min (soft)"
+    )
+    gas_volume_margin: float = Field(
+        _NMPC.gas_volume_margin,
+        ge=0,
+        lt=0.25,
+        description="back-off off both gas-volume limits, fraction of v0",
+    )
+
+    def settings(self, sample_time: float) -> NmpcSettings:
+        """These fields as the controller's `NmpcSettings`."""
+        fields = self.model_dump(exclude={"weights"})
+        w = self.weights
+        return NmpcSettings(
+            sample_time=sample_time, weights=(w.theta, w.stiffness, w.flow), **fields
+        )
 
 
 class ControllerSpec(BaseModel):
@@ -185,19 +212,7 @@ class Simulation:
         s = self.spec.scenario
         ref = JointReference(s.theta_ref, s.stiffness_ref)
         if c.type == "nmpc":
-            n = c.nmpc
-            settings = NmpcSettings(
-                sample_time=c.dt,
-                horizon=n.horizon,
-                degree=n.degree,
-                points=n.points,
-                weights=(n.weights.theta, n.weights.stiffness, n.weights.flow),
-                soft_weight=n.soft_weight,
-                solver=n.solver,
-                qpsol=n.qpsol,
-                disturbance=n.disturbance,
-                observer_gain=n.observer_gain,
-            )
+            settings = c.nmpc.settings(c.dt)
             return NmpcController(ref, self.model_params, self.limits, settings, s.tau_ext, c.name)
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
         return PaperController(
