@@ -55,6 +55,16 @@ def _checkout_files() -> dict[str, int]:
     return files
 
 
+def test_the_four_uses_have_notebooks():
+    expected = {
+        "01_model.ipynb",
+        "02_offline_ocps.ipynb",
+        "03_paper_vs_nmpc.ipynb",
+        "04_hpa_sizing.ipynb",
+    }
+    assert expected <= {p.name for p in NOTEBOOKS}
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_is_committed_without_outputs(path: Path):
     nb = nbformat.read(path, as_version=4)
