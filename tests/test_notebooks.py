@@ -26,7 +26,7 @@ KERNEL_NAME = "bmvsa-ocp-test"
 #: Longest a single cell may run [s]; a whole notebook is meant to take well under a minute.
 CELL_TIMEOUT = 240
 #: Folders whose contents running a notebook may legitimately change.
-IGNORED = {".git", "__pycache__", ".pytest_cache", ".ruff_cache", ".ipynb_checkpoints"}
+IGNORED = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", ".ipynb_checkpoints"}
 
 
 @pytest.fixture(scope="module")
