@@ -79,7 +79,7 @@ def test_notebook_is_committed_without_outputs(path: Path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_runs_top_to_bottom(path: Path, kernel_dir: Path):
+def test_notebook_runs_top_to_bottom(path: Path, kernel_dir: Path, tmp_path: Path):
     nb = nbformat.read(path, as_version=4)
     manager = KernelManager(
         kernel_name=KERNEL_NAME,
@@ -93,7 +93,9 @@ def test_notebook_runs_top_to_bottom(path: Path, kernel_dir: Path):
         resources={"metadata": {"path": str(path.parent)}},
     )
     before = _checkout_files()
-    client.execute()  # raises CellExecutionError, naming the cell and its traceback
+    # the notebooks' temporary directories land in tmp_path (pytest prunes old ones)
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    client.execute(env=env)  # raises CellExecutionError, naming the cell and its traceback
     after = _checkout_files()
     changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
     assert not changed, f"{path.name} wrote into the checkout: {changed}"
