@@ -214,3 +214,19 @@ def test_task_figures_and_per_design_tables(tmp_path):
     for r in results:
         d = out / "designs" / study_mod.design_id(r["design"]) / "case"
         assert (d / "trajectory.csv").exists() and (d / "metadata.json").exists()
+
+
+def test_heatmap_axes_are_the_design_grid(tmp_path, monkeypatch):
+    """The design fields reach the plots as given, not recomputed (C/v0 carries round-off,
+    which once made the heatmap show 9 precharge rows for a grid of 3)."""
+    import bmvsa_ocp.studies.plots as plots_mod
+
+    seen = {}
+    monkeypatch.setattr(plots_mod, "heatmap", lambda rows, x, y, *a: seen.update(rows=rows))
+    doc = yaml.safe_load(small_study(tmp_path).read_text())
+    doc["designs"]["sweep"]["precharge_pressure"] = [1.1e6, 2.3e6, 3.7e6]
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    study_mod.run_study(path, tmp_path / "out", "serial", log=lambda m: None)
+    assert {r["precharge_pressure"] for r in seen["rows"]} == {1.1e6, 2.3e6, 3.7e6}
+    assert {r["hpa_volume"] for r in seen["rows"]} == {1.0e-4, 1.5e-4, 3.2e-4}

@@ -291,7 +291,9 @@ def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
     rows = []
     for res in results:
         row = {"design": design_id(res["design"]), "status": res["status"], **res["design"]}
-        row.update(res.get("figures", {}))
+        # a design field given exactly wins over the same quantity recomputed among the
+        # figures (C/v0 carries round-off: the heatmap would see spurious extra levels)
+        row.update({k: v for k, v in res.get("figures", {}).items() if k not in res["design"]})
         if res["status"] != "ok":
             row["error"] = res.get("error", "")
         rows.append(row)
