@@ -13,6 +13,15 @@ Everything numeric — initial state, parameters, weights, references, disturban
 horizon length — is a call-time argument, so a solver is built once per structure and reused
 (batches, sweeps, receding horizon). Variables and constraints are scaled by the model's and
 the problem's typical magnitudes; the NLP sees numbers of order one.
+
+Design parameters as decision variables (co-design): an `OcpStructure` may carry a
+`DesignSpace`: a few decision variables z (bounds and guess at call time) from which the
+model's parameter vector is computed, p_model = map(z, p), and a cost term added to the
+objective. The initial state may then be left free, constrained instead by `initial` rows
+g0(x(0), u_0, d(0), r(0), p_model) ∈ [lb, ub] (e.g. an equilibrium of the design) and by the
+path rows, imposed at X_0 as well (the last column of the path block). Without either, the NLP
+is exactly the fixed-parameter one (x(0) = x_init). The receding-horizon shifts assume a fixed
+initial state.
 """
 
 from __future__ import annotations
@@ -75,6 +84,25 @@ class CollocationScheme:
 
 
 @dataclass(frozen=True)
+class DesignSpace:
+    """Design parameters that are decision variables of the NLP (co-design).
+
+    `parameters` maps (z, p) — the design variables (physical units) and the call-time
+    parameter vector — to the model's parameter vector; `cost` (z, p) -> 1 is added to the
+    objective, times the call-time `OcpData.design_weight`.
+    """
+
+    names: tuple[str, ...]
+    scale: np.ndarray  # typical magnitudes of z: the NLP sees z / scale
+    parameters: ca.Function  # (z, p) -> p_model
+    cost: ca.Function  # (z, p) -> 1
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
 class OcpStructure:
     """What the solver is built from: the model and the symbolic shape of cost and constraints.
 
@@ -94,6 +122,10 @@ class OcpStructure:
     terminal_names: tuple[str, ...] = ()
     terminal_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     free_time: bool = False
+    design: DesignSpace | None = None
+    initial: ca.Function | None = None  # (x, u, d, r, p) -> n0 at t = 0, replaces x(0) = x_init
+    initial_names: tuple[str, ...] = ()
+    initial_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
 
 
 @dataclass
@@ -114,6 +146,12 @@ class OcpData:
     terminal_ub: np.ndarray | None = None
     soft_weight: float = 1e3
     duration_bounds: tuple[float, float] | None = None  # free time only: cost = T + ∫ L
+    initial_lb: np.ndarray | None = None  # bounds of the `initial` rows (structure has them)
+    initial_ub: np.ndarray | None = None
+    design_lb: np.ndarray | None = None  # bounds and guess of the design variables z
+    design_ub: np.ndarray | None = None
+    design_guess: np.ndarray | None = None
+    design_weight: float = 1.0
 
 
 @dataclass
@@ -135,6 +173,8 @@ class CollocationSolution:
     primal: np.ndarray  # raw NLP solution, for warm starts
     lam_x: np.ndarray
     lam_g: np.ndarray
+    design: np.ndarray = field(default_factory=lambda: np.zeros(0))  # z (physical units)
+    parameters: np.ndarray = field(default_factory=lambda: np.zeros(0))  # model's p used
 
 
 class DirectCollocation:
@@ -156,11 +196,15 @@ class DirectCollocation:
         self.scheme = scheme or CollocationScheme()
         self.stagewise = solver == "fatrop"
         if self.stagewise and (
-            self.scheme.points != "radau" or structure.free_time or structure.terminal is not None
+            self.scheme.points != "radau"
+            or structure.free_time
+            or structure.terminal is not None
+            or structure.design is not None
+            or structure.initial is not None
         ):
             raise ValueError(
-                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon and no "
-                "terminal constraints"
+                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon, no "
+                "terminal constraints and no design variables"
             )
         self._build(solver, solver_options or {})
 
@@ -171,8 +215,12 @@ class DirectCollocation:
         self.nr, self.nw = len(s.reference_names), len(s.weight_names)
         self.ng = s.path.size1_out(0)
         self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
+        self.n_init = s.initial.size1_out(0) if s.initial is not None else self.nx
+        self.nz = s.design.size if s.design is not None else 0
         self.n_int = len(self.scheme.interior)
-        self.n_points = N * (1 + self.n_int)  # path-constraint points: boundaries + interior
+        # path-constraint points: boundaries + interior, and X_0 when the initial state is free
+        self.free_initial = s.initial is not None
+        self.n_points = N * (1 + self.n_int) + (1 if self.free_initial else 0)
         self.n_soft = len(s.soft_rows)
         sizes = {
             "X": self.nx * (N + 1),
@@ -180,6 +228,7 @@ class DirectCollocation:
             "U": self.nu * N,
             "SL": self.n_soft * self.n_points,
             "T": N if s.free_time else 0,  # one horizon copy per interval, chained: sparse KKT
+            "Z": self.nz,
         }
         self._offsets = {}
         start = 0
@@ -197,6 +246,7 @@ class DirectCollocation:
             "Dc": self.nd * d * N,
             "Rb": self.nr * (N + 1),
             "Rc": self.nr * d * N,
+            "wz": 1 if self.nz else 0,
         }
         self._poffsets = {}
         start = 0
@@ -303,6 +353,10 @@ class DirectCollocation:
         SL = ca.reshape(self._slice(V, "SL"), self.n_soft, self.n_points)
         pp = lambda k: self._slice(P, k, self._poffsets)  # noqa: E731
         x_init, p, w = pp("x_init"), pp("p"), pp("w")
+        z = None
+        if s.design is not None:  # the model's parameters follow the design variables
+            z = self._slice(V, "Z") * ca.DM(np.asarray(s.design.scale, dtype=float))
+            p_call, p = p, s.design.parameters(z, p)
         if s.free_time:
             TT = self._slice(V, "T")
             T, h = TT[0], TT.T / N  # h: 1 × N, equal by the chain constraints below
@@ -346,15 +400,26 @@ class DirectCollocation:
             Ui = ca.repmat(U, 1, self.n_int)
             path_i = s.path.map(N * self.n_int)(XCi, Ui, Dci, Rci, p)
             blocks.append(path_i / ca.repmat(gscale, 1, N * self.n_int))
+        if self.free_initial:  # a decision now, not data checked beforehand: limits hold there too
+            blocks.append(s.path(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p) / gscale)
         G = ca.horzcat(*blocks)  # ng × n_points
 
-        g = [X[:, 0] / xs - x_init / xs, ca.vec(defect), ca.vec(continuity), ca.vec(G)]
+        if s.initial is not None:  # a free initial state, constrained by the `initial` rows
+            iscale = ca.DM(np.asarray(s.initial_scale, dtype=float))
+            g0 = s.initial(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p) / iscale
+        else:
+            g0 = X[:, 0] / xs - x_init / xs
+        g = [g0, ca.vec(defect), ca.vec(continuity), ca.vec(G)]
         obj = ca.sum2(cost)
+        if z is not None:
+            obj += pp("wz")[0] * s.design.cost(z, p_call)
         if self.n_soft:
             rows = list(s.soft_rows)
             Gs = G[rows, :]
             g += [ca.vec(Gs + SL), ca.vec(Gs - SL)]  # Gs + s ≥ lb,  Gs − s ≤ ub
             hp = ca.repmat(h if s.free_time else ca.repmat(h, 1, N), self.n_soft, 1 + self.n_int)
+            if self.free_initial:  # X_0's slack weighs like one boundary point
+                hp = ca.horzcat(hp, ca.repmat(h[0] if s.free_time else h, self.n_soft, 1))
             obj += pp("soft")[0] / (1 + self.n_int) * ca.sum1(ca.sum2(SL * hp))
         if self.nT:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
@@ -374,7 +439,8 @@ class DirectCollocation:
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
         self.solver = ca.nlpsol("ocp", solver, nlp, opts)
-        self._trajectory = ca.Function("trajectory", [W, P], [X, U, XC, T])
+        zout = z if z is not None else ca.DM.zeros(0, 1)
+        self._trajectory = ca.Function("trajectory", [W, P], [X, U, XC, T, zout, p])
 
     @staticmethod
     def _solver_options(solver: str, options: dict) -> dict:
@@ -444,6 +510,7 @@ class DirectCollocation:
             colloc(Dc, self.nd),
             Rb.ravel(order="F") if self.nr else [],
             colloc(Rc, self.nr),
+            [data.design_weight] if self.nz else [],
         ]
         return np.concatenate([np.asarray(a, dtype=float).ravel() for a in parts])
 
@@ -468,9 +535,20 @@ class DirectCollocation:
         hard_lb, hard_ub = plb.copy(), pub.copy()
         for row in s.soft_rows:
             hard_lb[row], hard_ub[row] = -np.inf, np.inf
-        n0 = self.nx + self.nx * self.scheme.degree * N + self.nx * N
-        lbg = [np.zeros(n0), np.tile(hard_lb, self.n_points)]
-        ubg = [np.zeros(n0), np.tile(hard_ub, self.n_points)]
+        if self.nz:
+            a, b = self._offsets["Z"]
+            zs = np.asarray(s.design.scale, dtype=float)
+            lbx[a:b] = np.asarray(data.design_lb, dtype=float) / zs
+            ubx[a:b] = np.asarray(data.design_ub, dtype=float) / zs
+        if s.initial is not None:
+            i_scale = np.asarray(s.initial_scale, dtype=float)
+            lb0 = np.asarray(data.initial_lb, dtype=float) / i_scale
+            ub0 = np.asarray(data.initial_ub, dtype=float) / i_scale
+        else:
+            lb0 = ub0 = np.zeros(self.nx)
+        n0 = self.nx * self.scheme.degree * N + self.nx * N
+        lbg = [lb0, np.zeros(n0), np.tile(hard_lb, self.n_points)]
+        ubg = [ub0, np.zeros(n0), np.tile(hard_ub, self.n_points)]
         if self.n_soft:
             rows = list(s.soft_rows)
             lbg += [
@@ -492,9 +570,9 @@ class DirectCollocation:
             "ubg": np.concatenate(ubg),
         }
 
-    def pack_guess(self, states_b, states_c, inputs, duration: float) -> np.ndarray:
+    def pack_guess(self, states_b, states_c, inputs, duration: float, design=None) -> np.ndarray:
         """A scaled primal vector from physical boundary states (nx × N+1), collocation states
-        (nx × N × d) and inputs (nu × N)."""
+        (nx × N × d), inputs (nu × N) and, with a design space, the design variables z."""
         xs = np.asarray(self.model.state_scale, dtype=float)
         us = np.asarray(self.model.input_scale, dtype=float)
         V = np.zeros(self.n_var)
@@ -512,6 +590,11 @@ class DirectCollocation:
         if self.structure.free_time:
             a, b = self._offsets["T"]
             V[a:b] = duration
+        if self.nz:
+            if design is None:
+                raise ValueError("this transcription has design variables: pass their guess")
+            a, b = self._offsets["Z"]
+            V[a:b] = np.asarray(design, dtype=float) / np.asarray(self.structure.design.scale)
         return V
 
     # ------------------------------------------------------- receding horizon
@@ -548,7 +631,7 @@ class DirectCollocation:
         N, d = self.N, self.scheme.degree
         out = np.array(lam_g, dtype=float).copy()
         blocks = [
-            (self.nx, 1, 0),
+            (self.n_init, 1, 0),
             (self.nx * d, 1, N),
             (self.nx, 1, N),
             (self.ng, 1 + self.n_int, N),
@@ -596,7 +679,7 @@ class DirectCollocation:
 
     def _unpack(self, res, p, stats, wall) -> CollocationSolution:
         W = np.array(res["x"]).ravel()
-        X, U, XC, T = (np.array(a) for a in self._trajectory(W, p))
+        X, U, XC, T, Z, PM = (np.array(a) for a in self._trajectory(W, p))
         lam_x, lam_g = np.array(res["lam_x"]).ravel(), np.array(res["lam_g"]).ravel()
         V = W
         if self.stagewise:  # back to the block layout
@@ -622,4 +705,6 @@ class DirectCollocation:
             primal=V,
             lam_x=lam_x,
             lam_g=lam_g,
+            design=Z.ravel(),
+            parameters=PM.ravel(),
         )

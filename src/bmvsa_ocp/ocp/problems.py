@@ -12,11 +12,14 @@ path rows (every state point)        scale     bounds
 Rows that could never bind are left out of the NLP (they would only enlarge the KKT system).
 terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
 references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow]
+
+Co-design (`JointOcp.codesign`, see `codesign.py`): the same structure plus design variables
+(v0, optionally P0), a hard stiffness band and a free initial equilibrium of the design.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import casadi as ca
@@ -25,6 +28,15 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from bmvsa_ocp.models.actuator import FLOW_SCALE
 from bmvsa_ocp.models.joint import JointModel, equilibrium_state, stiffness_range
+from bmvsa_ocp.ocp.codesign import (
+    INITIAL_ROWS,
+    INITIAL_SCALE,
+    CodesignSettings,
+    design_parameters,
+    design_space,
+    initial_bounds,
+    initial_rows,
+)
 from bmvsa_ocp.ocp.collocation import (
     CollocationScheme,
     CollocationSolution,
@@ -88,10 +100,12 @@ def joint_structure(
     pressure_rows: bool = False,
     stiffness_row: bool = True,
     soft: tuple[str, ...] = (),
+    codesign: CodesignSettings | None = None,
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
-    are exact-penalty (L1) soft constraints, as the stiffness band always is (the NMPC softens
-    the state limits so that no disturbance makes a step infeasible)."""
+    are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
+    state limits so that no disturbance makes a step infeasible) — except under `codesign`,
+    where the band is hard and the design variables and free initial equilibrium are added."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
@@ -120,11 +134,17 @@ def joint_structure(
         path=ca.Function("path", args, [ca.vertcat(*path)]),
         path_names=names,
         path_scale=np.array([ROW_SCALE[n] for n in names]),
-        soft_rows=tuple(i for i, n in enumerate(names) if n in soft or n == STIFFNESS_ROW),
+        soft_rows=tuple(
+            i for i, n in enumerate(names) if n in soft or (n == STIFFNESS_ROW and codesign is None)
+        ),
         terminal=ca.Function("terminal", args, [term]) if terminal else None,
         terminal_names=TERMINAL_ROWS if terminal else (),
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
         free_time=free_time,
+        design=design_space(codesign) if codesign is not None else None,
+        initial=initial_rows(model) if codesign is not None else None,
+        initial_names=INITIAL_ROWS if codesign is not None else (),
+        initial_scale=INITIAL_SCALE if codesign is not None else np.ones(0),
     )
 
 
@@ -146,15 +166,20 @@ def path_bounds(lim: Limits, v0: float, rows, band=(-np.inf, np.inf)):
 
 @dataclass
 class JointOcp:
-    """One problem of a kind, with its parameters, limits and transcription settings."""
+    """One problem of a kind, with its parameters, limits and transcription settings; with
+    `codesign`, the design fields named there are decision variables (`params` then give the
+    fixed fields and, for `fixed_pressure`, the precharge P0 = C/v0)."""
 
     kind: ProblemKind
     params: JointParameters = field(default_factory=JointParameters)
     limits: Limits = field(default_factory=Limits)
     transcription: TranscriptionSettings = field(default_factory=TranscriptionSettings)
     gas_law: str = "isothermal"
+    codesign: CodesignSettings | None = None
+    given_limits: Limits = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self.given_limits = self.limits  # defaults still open: they follow a design's v0
         self.limits = self.limits.resolved(self.params)
 
     # --------------------------------------------------------------- structure
@@ -182,11 +207,15 @@ class JointOcp:
             t.max_iter,
             t.tol,
             t.print_level,
+            None if self.codesign is None else (self.codesign.mode, self.codesign.volume_weight),
         )
 
     @property
     def pressure_limited(self) -> bool:
-        """Whether P_max is tighter than the pressure that v_min implies (else redundant)."""
+        """Whether P_max is tighter than the pressure that v_min implies (else redundant); under
+        co-design, whether a P_max is given at all (the implied one varies with the design)."""
+        if self.codesign is not None:
+            return self.given_limits.pressure_max is not None
         implied = Limits(gas_volume_min=self.limits.gas_volume_min).resolved(self.params)
         return self.limits.pressure_max < implied.pressure_max * (1 - 1e-12)
 
@@ -207,6 +236,7 @@ class JointOcp:
             self.has_terminal,
             self.pressure_limited,
             self.holds_stiffness,
+            codesign=self.codesign,
         )
         opts = {
             "ipopt": {
@@ -272,6 +302,8 @@ class JointOcp:
         if k.initial.stiffness is not None:
             return k.initial.stiffness
         target = k.stiffness_start if self.free_time else float(self.stiffness_reference(0.0))
+        if self.codesign is not None:  # the design is chosen to reach it
+            return target
         lo, hi = stiffness_range(self.params, self.limits)
         margin = 1e-4 * (hi - lo)
         return float(np.clip(target, lo + margin, hi - margin))
@@ -299,6 +331,34 @@ class JointOcp:
             + ((STIFFNESS_ROW,) if self.holds_stiffness else ())
         )
 
+    # --------------------------------------------------------------- co-design
+    def at_design(self, z) -> JointOcp:
+        """The fixed-parameter problem of the design z (its limits resolved for that v0)."""
+        params = design_parameters(self.params, self.codesign, z)
+        return JointOcp(self.kind, params, self.given_limits, self.transcription, self.gas_law)
+
+    def at_solution(self, sol: CollocationSolution) -> JointOcp:
+        """This problem with the parameters a solution used (itself without co-design)."""
+        if self.codesign is None:
+            return self
+        return self.at_design(sol.design)
+
+    def _codesign_data(self, data: OcpData) -> OcpData:
+        """The design's bounds and guess, and the free initial equilibrium's bounds."""
+        cd = self.codesign
+        lb, ub = initial_bounds(self.initial_theta())
+        start = self.at_design(cd.guess())
+        return replace(
+            data,
+            x_init=start.initial_state(),  # unused by the NLP (the state is free): for reports
+            initial_lb=lb,
+            initial_ub=ub,
+            design_lb=cd.lower(),
+            design_ub=cd.upper(),
+            design_guess=cd.guess(),
+        )
+
+    # ------------------------------------------------------------------- data
     def data(self) -> OcpData:
         lim, v0 = self.limits, self.params.hpa_volume
         tol = self.stiffness_tolerance()
@@ -311,8 +371,8 @@ class JointOcp:
             term_ub = np.array([0.0, 0.0, 0.0, k_free])
         w = self.kind.weights
         q = lim.flow_max
-        return OcpData(
-            x_init=self.initial_state(),
+        data = OcpData(
+            x_init=self.initial_state() if self.codesign is None else np.zeros(6),
             params=self.params.vector(),
             weights=np.array([w.theta, w.stiffness, w.flow]),
             duration=self.duration,
@@ -327,10 +387,16 @@ class JointOcp:
             soft_weight=SOFT_WEIGHT,
             duration_bounds=(1e-3, self.kind.duration_max) if self.free_time else None,
         )
+        return data if self.codesign is None else self._codesign_data(data)
 
     def guess(self, dc: DirectCollocation, data: OcpData) -> np.ndarray:
         """A primal guess from a forward simulation of the model under a simple flow law that
-        follows the references' static equilibria (feasible dynamics by construction)."""
+        follows the references' static equilibria (feasible dynamics by construction); under
+        co-design, that of the design guess."""
+        if self.codesign is not None:
+            start = self.at_design(data.design_guess)
+            states_b, states_c, inputs = forward_guess(start, dc, start.data())
+            return dc.pack_guess(states_b, states_c, inputs, data.duration, data.design_guess)
         states_b, states_c, inputs = forward_guess(self, dc, data)
         return dc.pack_guess(states_b, states_c, inputs, data.duration)
 

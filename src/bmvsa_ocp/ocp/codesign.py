@@ -1,0 +1,190 @@
+"""Co-design of the joint: the HPA gas volume v0 (and optionally the precharge) as decision
+variables of the OCP, together with the trajectory (issue 5, part 2).
+
+The design variables z enter the generic transcription as a `DesignSpace` (see
+`collocation.py`); this module says which they are and how they set the model's parameters:
+
+precharge              design z                  model parameters
+  fixed_pressure       [v0]                      v0 = z0, C = P0 v0, P0 = C/v0 of `model` kept
+  fixed_gas_constant   [v0]                      v0 = z0, C of `model` kept (P0 = C/v0 falls)
+  {min, max}           [v0, P0]                  v0 = z0, C = z1 z0
+
+Cost: `volume_weight` · (total HPA volume 4 v0) / 1 L, plus the problem's own running cost
+(its `weights`, at least the flow effort) as a small trajectory regularisation.
+
+The gas-volume limits follow the design (v_min = v0/4, v_max = v0: the path rows are v/v0,
+bounded by the ratios), so absolute `limits.gas_volume_min/max` are refused for co-design.
+The stiffness band is a hard constraint (the task is "hold the stiffness"; a design that
+cannot is infeasible, not a miss), and the initial state is free: an equilibrium of the
+design, constrained by the rows `INITIAL_ROWS` below instead of x(0) = x_init.
+
+Closed form (static hold, isothermal, no load): the softest state has all four gas volumes
+at v_max = v0, K_joint = 2 r² · 2 C S² / v0² (eq. 4, 19). Holding K ≤ K_target (1 + tol)
+then needs, with C = P0 v0, v0 ≥ 4 r² P0 S² / (K_target (1 + tol)), and with C fixed,
+v0 ≥ sqrt(4 r² C S² / (K_target (1 + tol))) — `static_minimum_volume`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from bmvsa_ocp.ocp.collocation import DesignSpace
+from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa.
+DESIGN_SCALE = {"hpa_volume": 1e-4, "precharge_pressure": 1e6}
+#: The volume cost is the total HPA volume (four accumulators) in litres.
+TOTAL_VOLUME_UNIT = 1e-3
+#: Rows of the free initial equilibrium: θ = θ0, θ̇ = 0, θ̈ = 0 (static under τ_ext(0) and
+#: gravity). Every path row (gas volumes, stroke, tensions, pressures, the stiffness band) holds
+#: at t = 0 too, so the pre-load and the two actuators' stiffness split are the design's choice.
+INITIAL_ROWS = ("theta", "omega", "omega_dot")
+INITIAL_SCALE = np.array([1.0, 1.0, 10.0])
+
+
+class DesignBounds(BaseModel):
+    """Bounds (and an optional guess) of one design variable, SI units."""
+
+    model_config = _STRICT
+    min: float = Field(gt=0)
+    max: float = Field(gt=0)
+    guess: float | None = Field(None, gt=0, description="default: max (the most capable)")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.min >= self.max:
+            raise ValueError(f"min ({self.min}) must be < max ({self.max})")
+        if self.guess is not None and not self.min <= self.guess <= self.max:
+            raise ValueError(f"guess ({self.guess}) must lie within [min, max]")
+        return self
+
+    @property
+    def start(self) -> float:
+        return self.max if self.guess is None else self.guess
+
+
+class CodesignSettings(BaseModel):
+    """The `codesign:` section of a problem file: which design fields are decision variables."""
+
+    model_config = _STRICT
+    hpa_volume: DesignBounds = Field(description="v0, gas volume at precharge [m³]")
+    precharge: Literal["fixed_pressure", "fixed_gas_constant"] | DesignBounds = Field(
+        "fixed_pressure",
+        description="keep P0 (C = P0 v0), keep C, or bounds of P0 [Pa] as a decision variable",
+    )
+    volume_weight: float = Field(
+        1.0,
+        gt=0,
+        description="on the total HPA volume 4 v0 in litres (the trajectory's own "
+        "cost is the regularisation)",
+    )
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        free = isinstance(self.precharge, DesignBounds)
+        return ("hpa_volume", "precharge_pressure") if free else ("hpa_volume",)
+
+    @property
+    def mode(self) -> str:
+        return "free_pressure" if isinstance(self.precharge, DesignBounds) else self.precharge
+
+    def _bounds(self) -> list[DesignBounds]:
+        return [self.hpa_volume] + ([self.precharge] if self.mode == "free_pressure" else [])
+
+    def lower(self) -> np.ndarray:
+        return np.array([b.min for b in self._bounds()])
+
+    def upper(self) -> np.ndarray:
+        return np.array([b.max for b in self._bounds()])
+
+    def guess(self) -> np.ndarray:
+        return np.array([b.start for b in self._bounds()])
+
+
+def design_space(settings: CodesignSettings) -> DesignSpace:
+    """The symbolic design map and cost for the transcription (module docstring table)."""
+    names = settings.names
+    z = ca.SX.sym("z", len(names))
+    p = ca.SX.sym("p", len(PARAMETER_NAMES))
+    i_v0, i_c = PARAMETER_NAMES.index("hpa_volume"), PARAMETER_NAMES.index("gas_constant")
+    v0 = z[0]
+    if settings.mode == "fixed_pressure":
+        gas_constant = p[i_c] / p[i_v0] * v0  # P0 of the call-time parameters, kept
+    elif settings.mode == "fixed_gas_constant":
+        gas_constant = p[i_c]
+    else:
+        gas_constant = z[1] * v0
+    rows = [p[i] for i in range(len(PARAMETER_NAMES))]
+    rows[i_v0], rows[i_c] = v0, gas_constant
+    cost = settings.volume_weight * 4 * v0 / TOTAL_VOLUME_UNIT
+    return DesignSpace(
+        names=names,
+        scale=np.array([DESIGN_SCALE[n] for n in names]),
+        parameters=ca.Function("design_parameters", [z, p], [ca.vertcat(*rows)]),
+        cost=ca.Function("design_cost", [z, p], [cost]),
+    )
+
+
+def design_parameters(params: JointParameters, settings: CodesignSettings, z) -> JointParameters:
+    """The joint's parameters for the design z (the same map as the NLP's)."""
+    vec = np.array(design_space(settings).parameters(z, params.vector())).ravel()
+    return params.with_values(**dict(zip(PARAMETER_NAMES, vec.tolist(), strict=True)))
+
+
+def initial_rows(model) -> ca.Function:
+    """(x, u, d, r, p) -> the `INITIAL_ROWS` of a free initial equilibrium."""
+    x, u, d = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("d", model.nd)
+    r, p = ca.SX.sym("r", 2), ca.SX.sym("p", model.np)
+    y = model.outputs(x, u, d, p)
+    out = {name: y[i] for i, name in enumerate(model.output_names)}
+    rows = ca.vertcat(x[0], x[1], out["omega_dot"])
+    return ca.Function("initial_rows", [x, u, d, r, p], [rows])
+
+
+def initial_bounds(theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the `INITIAL_ROWS`: a static equilibrium at θ."""
+    b = np.array([theta, 0.0, 0.0])
+    return b, b.copy()
+
+
+def static_minimum_volume(
+    params: JointParameters, stiffness: float, mode: str, band: float = 0.0
+) -> float:
+    """The smallest v0 that holds `stiffness` (1 + band) at rest, isothermal, no load (module
+    docstring); `mode` "fixed_pressure" keeps P0 = C/v0 of `params`, else C is kept."""
+    r, S, C = params.pulley_radius, params.piston_area, params.gas_constant
+    k = stiffness * (1 + band)
+    if mode == "fixed_pressure":
+        return 4 * r**2 * params.precharge_pressure * S**2 / k
+    if mode == "fixed_gas_constant":
+        return float(np.sqrt(4 * r**2 * C * S**2 / k))
+    raise ValueError(f"no closed form for precharge mode {mode!r}")
+
+
+def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
+    """The optimal design as exported: v0, P0, C, total HPA volume, which bounds bind."""
+    z = [params.hpa_volume] + (
+        [params.precharge_pressure] if settings.mode == "free_pressure" else []
+    )
+    lo, hi = settings.lower(), settings.upper()
+    at = [
+        f"{n}_{side}"
+        for n, zi, a, b in zip(settings.names, z, lo, hi, strict=True)
+        for side, hit in (("min", zi <= a * (1 + 1e-6)), ("max", zi >= b * (1 - 1e-6)))
+        if hit
+    ]
+    return {
+        "variables": list(settings.names),
+        "precharge": settings.mode,
+        "hpa_volume": params.hpa_volume,
+        "precharge_pressure": params.precharge_pressure,
+        "gas_constant": params.gas_constant,
+        "total_hpa_volume": 4 * params.hpa_volume,
+        "bounds": {n: [float(a), float(b)] for n, a, b in zip(settings.names, lo, hi, strict=True)},
+        "at_bounds": at,
+    }
