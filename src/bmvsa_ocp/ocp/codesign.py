@@ -21,7 +21,12 @@ design, constrained by the rows `INITIAL_ROWS` below instead of x(0) = x_init.
 Closed form (static hold, isothermal, no load): the softest state has all four gas volumes
 at v_max = v0, K_joint = 2 r² · 2 C S² / v0² (eq. 4, 19). Holding K ≤ K_target (1 + tol)
 then needs, with C = P0 v0, v0 ≥ 4 r² P0 S² / (K_target (1 + tol)), and with C fixed,
-v0 ≥ sqrt(4 r² C S² / (K_target (1 + tol))) — `static_minimum_volume`.
+v0 ≥ sqrt(4 r² C S² / (K_target (1 + tol))). Under a static moment τ (external and gravity)
+the actuators must differ in force, F1 − F2 = −τ/r; an actuator with force F is softest with
+its low-pressure chamber at v0 and the other at 1/v = 1/v0 + |F|/(S C), so
+K_joint,min = r² C S² Σ_j [1/v0² + (1/v0 + |F_j|/(S C))²], least for F1 = −F2 unless a cable
+would go slack (T_pre + F_j ≥ T_min), and v0_min solves K_joint,min(v0) = K_target (1 + tol):
+`static_minimum_volume`.
 """
 
 from __future__ import annotations
@@ -152,18 +157,38 @@ def initial_bounds(theta: float) -> tuple[np.ndarray, np.ndarray]:
     return b, b.copy()
 
 
+def static_forces(params: JointParameters, theta: float, tau_ext: float, tension_min: float):
+    """The actuator forces (F1, F2) [N] of the softest static hold at θ: F1 − F2 = −τ/r, equal
+    magnitudes unless the slack cable's tension T_pre + F ≥ T_min binds."""
+    tau_g = -params.link_mass * params.gravity * params.link_com_distance * np.cos(theta)
+    diff = -(tau_ext + tau_g) / params.pulley_radius
+    low = max(-abs(diff) / 2, tension_min - params.cable_pretension)
+    high = low + abs(diff)
+    return (high, low) if diff >= 0 else (low, high)
+
+
 def static_minimum_volume(
-    params: JointParameters, stiffness: float, mode: str, band: float = 0.0
+    params: JointParameters,
+    stiffness: float,
+    mode: str,
+    band: float = 0.0,
+    forces: tuple[float, float] = (0.0, 0.0),
 ) -> float:
-    """The smallest v0 that holds `stiffness` (1 + band) at rest, isothermal, no load (module
-    docstring); `mode` "fixed_pressure" keeps P0 = C/v0 of `params`, else C is kept."""
-    r, S, C = params.pulley_radius, params.piston_area, params.gas_constant
-    k = stiffness * (1 + band)
-    if mode == "fixed_pressure":
-        return 4 * r**2 * params.precharge_pressure * S**2 / k
-    if mode == "fixed_gas_constant":
-        return float(np.sqrt(4 * r**2 * C * S**2 / k))
-    raise ValueError(f"no closed form for precharge mode {mode!r}")
+    """The smallest v0 that holds `stiffness` (1 + band) at rest with actuator `forces`,
+    isothermal (module docstring); `mode` "fixed_pressure" keeps P0 = C/v0 of `params`,
+    "fixed_gas_constant" keeps C."""
+    from scipy.optimize import brentq
+
+    if mode not in ("fixed_pressure", "fixed_gas_constant"):
+        raise ValueError(f"no closed form for precharge mode {mode!r}")
+    r, S = params.pulley_radius, params.piston_area
+
+    def softest(v0: float) -> float:
+        C = params.precharge_pressure * v0 if mode == "fixed_pressure" else params.gas_constant
+        return r**2 * C * S**2 * sum(1 / v0**2 + (1 / v0 + abs(f) / (S * C)) ** 2 for f in forces)
+
+    target = stiffness * (1 + band)
+    return float(brentq(lambda v: np.log(softest(v) / target), 1e-9, 10.0, xtol=1e-16, rtol=1e-14))
 
 
 def design_report(settings: CodesignSettings, params: JointParameters) -> dict:

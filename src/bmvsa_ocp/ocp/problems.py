@@ -405,6 +405,21 @@ class JointOcp:
         data = self.data()
         if warm is not None and warm.primal.size == dc.n_var:
             sol = dc.solve(data, warm.primal)
+        elif self.codesign is not None:
+            sol = self._solve_design_free(dc, data)
         else:
             sol = dc.solve(data, self.guess(dc, data))
         return sol, data
+
+    def _solve_design_free(self, dc: DirectCollocation, data: OcpData) -> CollocationSolution:
+        """Co-design in two stages: the trajectory with the design held at its guess (an
+        ordinary solve), then the design released from there; if the first stage fails, the
+        design is released from the forward guess directly. A first long step in v0 away from
+        an unconverged trajectory otherwise lands IPOPT in infeasible regions."""
+        guess = self.guess(dc, data)
+        held = replace(data, design_lb=data.design_guess, design_ub=data.design_guess)
+        first = dc.solve(held, guess)
+        sol = dc.solve(data, first.primal if first.success else guess)
+        sol.wall_time += first.wall_time
+        sol.iterations += max(first.iterations, 0)
+        return sol
