@@ -71,9 +71,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def _summary_table(report) -> Table:
     table = Table(title=f"{len(report.rows)} cases, {report.wall_time:.1f} s")
+    codesign = any("design_hpa_volume" in row for row in report.rows)
     for col in (
         "case",
         "status",
+        *(("v0 [L]", "P0 [MPa]") if codesign else ()),
         "K miss [%]",
         "gas margin/v0",
         "peak |q|/q_max",
@@ -84,9 +86,18 @@ def _summary_table(report) -> Table:
         table.add_column(col)
     for row in report.rows:
         style = None if row["valid"] else "red"
+        design = (
+            (
+                f"{1e3 * row['design_hpa_volume']:.5g}",
+                f"{1e-6 * row['design_precharge_pressure']:.4g}",
+            )
+            if codesign
+            else ()
+        )
         table.add_row(
             row["case"],
             row["status"],
+            *design,
             f"{100 * row['stiffness_max_rel_error']:.3g}",
             f"{row['gas_volume_margin_rel']:.3g}",
             f"{row['flow_peak_ratio']:.2f}",

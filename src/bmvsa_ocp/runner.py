@@ -3,13 +3,15 @@
 Cases with the same structure share one built solver; each is warm-started from the previous
 case of that structure (its neighbour in the batch) and, should the warm start fail, solved
 again from the forward-simulation guess. Every case is written — valid or not, marked so — and
-the summary comes last.
+the summary comes last. A co-design case (a `codesign` section) is verified at the design it
+found: the table, the limits (v_min = v0/4 of that v0, …) and the re-simulation all use the
+optimal parameters, and its summary row and metadata carry the design.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from rich.console import Console
@@ -18,6 +20,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
 from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.ocp.codesign import design_report
 from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
 from bmvsa_ocp.spec import Batch, Case
 
@@ -41,6 +44,14 @@ SUMMARY_METRICS = (
     "objective",
     "iterations",
     "solve_time",
+)
+#: Co-design columns of the summary (prefixed `design_`).
+DESIGN_COLUMNS = (
+    "hpa_volume",
+    "precharge_pressure",
+    "gas_constant",
+    "total_hpa_volume",
+    "at_bounds",
 )
 
 
@@ -93,12 +104,20 @@ class Solver:
         if sol.success:
             self._last[key] = sol
         model = self.model(case.ocp.gas_law)
-        return evaluate(case.name, case.ocp, model, sol, data, warm_started=used_warm)
+        ocp = case.ocp.at_solution(sol)  # itself, or the fixed problem of the design found
+        if case.ocp.codesign is not None:
+            data = replace(data, x_init=sol.states[:, 0])  # the initial state it chose
+        result = evaluate(case.name, ocp, model, sol, data, warm_started=used_warm)
+        if case.ocp.codesign is not None:
+            result.design = design_report(case.ocp.codesign, ocp.params)
+        return result
 
 
 def summary_row(result: OcpResult, case: Case) -> dict:
     row = {"case": result.name, "status": result.status, "valid": result.valid}
     row.update(case.overrides)
+    if result.design is not None:
+        row.update({f"design_{k}": result.design[k] for k in DESIGN_COLUMNS})
     row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
     row["active_limits"] = result.active
     row.update({f"violation_{k}": v for k, v in result.violations.items()})
@@ -146,6 +165,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
             "objective": sol.objective,
             "warm_started": result.warm_started,
         },
+        **({"design": result.design} if result.design is not None else {}),
         "metrics": result.metrics,
         "active_limits": result.active,
         "limit_violations": result.violations,

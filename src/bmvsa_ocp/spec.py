@@ -1,7 +1,8 @@
 """Problem files: schema (pydantic), safe YAML loading, batch expansion, and clear errors.
 
 A problem file has the sections `model`, `limits`, `transcription`, `problem` and optionally
-`batch` (see README, "Problem files"). Every error — unreadable or malformed YAML, an unknown
+`batch` and `codesign` (design fields as decision variables, `ocp/codesign.py`; see README,
+"Problem files"). Every error — unreadable or malformed YAML, an unknown
 key, a wrong type, a missing field, an impossible value, an initial state outside the limits —
 becomes one `SpecError` naming the file, the key path and what was expected. All cases of a
 batch are validated before anything is solved or written.
@@ -23,7 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
-from bmvsa_ocp.ocp.kinds import KIND_NAMES, ProblemKind, Tracking
+from bmvsa_ocp.ocp.codesign import CodesignSettings
+from bmvsa_ocp.ocp.kinds import KIND_NAMES, MinimumTime, ProblemKind, Tracking
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
 
@@ -150,6 +152,7 @@ class ProblemFile(FileHeader):
     transcription: TranscriptionSettings = TranscriptionSettings()
     problem: ProblemKind
     batch: BatchSpec | None = None
+    codesign: CodesignSettings | None = None
     output: OutputSpec = OutputSpec()
 
 
@@ -432,6 +435,34 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
             )
 
 
+def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
+    """What co-design cannot take: a free horizon, absolute gas-volume limits, a fixed initial
+    stiffness or pre-load (the design chooses its initial equilibrium)."""
+    if isinstance(spec.problem, MinimumTime):
+        raise SpecError(
+            file,
+            f"{prefix}problem.kind",
+            "co-design needs a fixed horizon: expected 'tracking' or 'point_to_point', "
+            "got 'minimum_time'",
+        )
+    for key in ("gas_volume_min", "gas_volume_max"):
+        if getattr(spec.limits, key) is not None:
+            raise SpecError(
+                file,
+                f"{prefix}limits.{key}",
+                "under co-design the gas-volume limits follow the designed v0 (v0/4 and v0); "
+                "expected it unset",
+            )
+    for key in ("stiffness", "preload_force"):
+        if getattr(spec.problem.initial, key) is not None:
+            raise SpecError(
+                file,
+                f"{prefix}problem.initial.{key}",
+                "under co-design the initial equilibrium is a decision (within all limits and "
+                "the stiffness band); expected it unset",
+            )
+
+
 def _initial_outputs(ocp: JointOcp, x0) -> dict[str, float]:
     from bmvsa_ocp.models.joint import JointModel
 
@@ -455,11 +486,20 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
         raise SpecError(
             file, f"{prefix}model.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic"
         )
+    if spec.codesign is not None:
+        _check_codesign(file, prefix, spec)
     try:
         ocp = JointOcp(
-            spec.problem, params, spec.limits.limits(), spec.transcription, spec.model.gas_law
+            spec.problem,
+            params,
+            spec.limits.limits(),
+            spec.transcription,
+            spec.model.gas_law,
+            spec.codesign,
         )
-        _check_physics(file, prefix, spec, ocp)
+        # under co-design: the design guess, from which the solve starts, must be usable
+        start = ocp if spec.codesign is None else ocp.at_design(ocp.design_guess())
+        _check_physics(file, prefix, spec, start)
     except ArithmeticError as exc:  # overflow or division by zero: extreme magnitudes
         given = spec.model.overrides.model_dump(exclude_none=True)
         raise SpecError(

@@ -58,7 +58,9 @@ class DesignBounds(BaseModel):
     model_config = _STRICT
     min: float = Field(gt=0)
     max: float = Field(gt=0)
-    guess: float | None = Field(None, gt=0, description="default: max (the most capable)")
+    guess: float | None = Field(
+        None, gt=0, description="default: see `CodesignSettings.guess`, within [min, max]"
+    )
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -67,10 +69,6 @@ class DesignBounds(BaseModel):
         if self.guess is not None and not self.min <= self.guess <= self.max:
             raise ValueError(f"guess ({self.guess}) must lie within [min, max]")
         return self
-
-    @property
-    def start(self) -> float:
-        return self.max if self.guess is None else self.guess
 
 
 class CodesignSettings(BaseModel):
@@ -107,8 +105,21 @@ class CodesignSettings(BaseModel):
     def upper(self) -> np.ndarray:
         return np.array([b.max for b in self._bounds()])
 
-    def guess(self) -> np.ndarray:
-        return np.array([b.start for b in self._bounds()])
+    def guess(self, params: JointParameters, stiffness: tuple[float, float]) -> np.ndarray:
+        """The design the solve starts from: the given guesses; else P0 in the geometric middle
+        of its bounds, and v0 in the geometric middle of the range that holds the task's lowest
+        and highest stiffness targets at rest (`static_volume_range`), clipped to its bounds."""
+        z = []
+        for b in self._bounds()[1:]:
+            z.append(np.sqrt(b.min * b.max) if b.guess is None else b.guess)
+        if self.hpa_volume.guess is not None:
+            return np.array([self.hpa_volume.guess, *z])
+        mode = "fixed_gas_constant" if self.mode == "fixed_gas_constant" else "fixed_pressure"
+        if z:  # the precharge guess sets C = P0 v0
+            params = params.with_values(gas_constant=z[0] * params.hpa_volume)
+        soft, stiff = static_volume_range(params, stiffness, mode)
+        v0 = np.sqrt(soft * stiff) if stiff > soft else soft
+        return np.array([float(np.clip(v0, self.hpa_volume.min, self.hpa_volume.max)), *z])
 
 
 def design_space(settings: CodesignSettings) -> DesignSpace:
@@ -189,6 +200,19 @@ def static_minimum_volume(
 
     target = stiffness * (1 + band)
     return float(brentq(lambda v: np.log(softest(v) / target), 1e-9, 10.0, xtol=1e-16, rtol=1e-14))
+
+
+def static_volume_range(
+    params: JointParameters, stiffness: tuple[float, float], mode: str
+) -> tuple[float, float]:
+    """v0 from which the softest state holds the lowest target (all gas volumes at v0) to the
+    v0 up to which the stiffest holds the highest (all at v0/4: 16 times as stiff), at rest,
+    unloaded, isothermal; the first exceeds the second when no v0 spans both."""
+    low, high = stiffness
+    return (
+        static_minimum_volume(params, low, mode),
+        static_minimum_volume(params, high / 16, mode),
+    )
 
 
 def design_report(settings: CodesignSettings, params: JointParameters) -> dict:

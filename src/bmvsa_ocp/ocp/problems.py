@@ -347,7 +347,8 @@ class JointOcp:
         """The design's bounds and guess, and the free initial equilibrium's bounds."""
         cd = self.codesign
         lb, ub = initial_bounds(self.initial_theta())
-        start = self.at_design(cd.guess())
+        guess = self.design_guess()
+        start = self.at_design(guess)
         return replace(
             data,
             x_init=start.initial_state(),  # unused by the NLP (the state is free): for reports
@@ -355,8 +356,13 @@ class JointOcp:
             initial_ub=ub,
             design_lb=cd.lower(),
             design_ub=cd.upper(),
-            design_guess=cd.guess(),
+            design_guess=guess,
         )
+
+    def design_guess(self) -> np.ndarray:
+        """Where the co-design starts (`CodesignSettings.guess` for this task's targets)."""
+        k = self.stiffness_reference(np.linspace(0.0, self.duration, 2001))
+        return self.codesign.guess(self.params, (float(k.min()), float(k.max())))
 
     # ------------------------------------------------------------------- data
     def data(self) -> OcpData:

@@ -143,6 +143,7 @@ class OcpResult:
     reason: str
     tolerances: Tolerances = field(default_factory=Tolerances)
     warm_started: bool = False
+    design: dict | None = None  # co-design only: the optimal design (`codesign.design_report`)
 
     @property
     def valid(self) -> bool:
