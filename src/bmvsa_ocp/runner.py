@@ -105,7 +105,7 @@ class Solver:
             self._last[key] = sol
         model = self.model(case.ocp.gas_law)
         ocp = case.ocp.at_solution(sol)  # itself, or the fixed problem of the design found
-        if case.ocp.codesign is not None:
+        if case.ocp.free_initial:
             data = replace(data, x_init=sol.states[:, 0])  # the initial state it chose
         result = evaluate(case.name, ocp, model, sol, data, warm_started=used_warm)
         if case.ocp.codesign is not None:

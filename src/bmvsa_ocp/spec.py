@@ -375,6 +375,8 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
             f"expected at least the gas pressure at gas_volume_max, {p_floor:.4g} Pa "
             f"(no state can respect a lower limit), got {resolved.pressure_max:.4g}",
         )
+    if ocp.free_initial or spec.codesign is not None:
+        return  # the solver chooses the initial equilibrium; if none exists, the solve says so
     try:
         x0 = ocp.initial_state()
     except (ValueError, RuntimeError) as exc:

@@ -35,12 +35,13 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from bmvsa_ocp.ocp.collocation import DesignSpace
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+PRECHARGE_MODES = ("fixed_pressure", "fixed_gas_constant")
 #: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa.
 DESIGN_SCALE = {"hpa_volume": 1e-4, "precharge_pressure": 1e6}
 #: The volume cost is the total HPA volume (four accumulators) in litres.
@@ -86,6 +87,26 @@ class CodesignSettings(BaseModel):
         description="on the total HPA volume 4 v0 in litres (the trajectory's own "
         "cost is the regularisation)",
     )
+
+    @field_validator("precharge", mode="before")
+    @classmethod
+    def _one_precharge(cls, v):
+        """One message for either form (not pydantic's one per union member)."""
+        if isinstance(v, dict):
+            try:
+                return DesignBounds.model_validate(v)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                where = ".".join(str(p) for p in err["loc"])
+                raise ValueError(
+                    f"bounds of P0 [Pa]: {where + ': ' if where else ''}{err['msg']}"
+                ) from None
+        if v not in PRECHARGE_MODES:
+            raise ValueError(
+                f"expected one of {', '.join(map(repr, PRECHARGE_MODES))} or bounds "
+                "{min, max} of P0 [Pa] as a decision variable"
+            )
+        return v
 
     @property
     def names(self) -> tuple[str, ...]:

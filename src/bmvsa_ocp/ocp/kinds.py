@@ -29,9 +29,12 @@ class Weights(BaseModel):
 
 
 class InitialState(BaseModel):
-    """A static equilibrium to start from; `stiffness` defaults to the problem's first target."""
+    """A static equilibrium to start from; `stiffness` defaults to the problem's first target.
+    With `free`, any static equilibrium at θ within all limits (and the stiffness band) is
+    allowed, its pre-load and oil split chosen by the solver (always so under co-design)."""
 
     model_config = _STRICT
+    free: bool = Field(False, description="let the solver choose the initial equilibrium")
     theta: float | None = Field(None, description="rad; default: the reference at t = 0")
     stiffness: float | None = Field(None, gt=0, description="N m/rad")
     preload_force: float | None = Field(
@@ -39,6 +42,13 @@ class InitialState(BaseModel):
         ge=0,
         description="co-contraction (F1 + F2)/2 [N]; default: enough for the largest τ_ext",
     )
+
+    @model_validator(mode="after")
+    def _free_is_free(self):
+        for key in ("stiffness", "preload_force"):
+            if self.free and getattr(self, key) is not None:
+                raise ValueError(f"a free initial equilibrium takes no {key}")
+        return self
 
 
 class _Kind(BaseModel):

@@ -101,11 +101,14 @@ def joint_structure(
     stiffness_row: bool = True,
     soft: tuple[str, ...] = (),
     codesign: CodesignSettings | None = None,
+    free_initial: bool = False,
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
     state limits so that no disturbance makes a step infeasible) — except under `codesign`,
-    where the band is hard and the design variables and free initial equilibrium are added."""
+    where the band is hard and the design variables are added. `free_initial` (implied by
+    `codesign`) replaces x(0) = x_init by the equilibrium rows of `codesign.initial_rows`."""
+    free_initial = free_initial or codesign is not None
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
@@ -142,9 +145,9 @@ def joint_structure(
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
         free_time=free_time,
         design=design_space(codesign) if codesign is not None else None,
-        initial=initial_rows(model) if codesign is not None else None,
-        initial_names=INITIAL_ROWS if codesign is not None else (),
-        initial_scale=INITIAL_SCALE if codesign is not None else np.ones(0),
+        initial=initial_rows(model) if free_initial else None,
+        initial_names=INITIAL_ROWS if free_initial else (),
+        initial_scale=INITIAL_SCALE if free_initial else np.ones(0),
     )
 
 
@@ -208,7 +211,13 @@ class JointOcp:
             t.tol,
             t.print_level,
             None if self.codesign is None else (self.codesign.mode, self.codesign.volume_weight),
+            self.free_initial,
         )
+
+    @property
+    def free_initial(self) -> bool:
+        """Whether the solver chooses the initial equilibrium (always under co-design)."""
+        return self.codesign is not None or self.kind.initial.free
 
     @property
     def pressure_limited(self) -> bool:
@@ -237,6 +246,7 @@ class JointOcp:
             self.pressure_limited,
             self.holds_stiffness,
             codesign=self.codesign,
+            free_initial=self.free_initial,
         )
         opts = {
             "ipopt": {
@@ -344,16 +354,13 @@ class JointOcp:
         return self.at_design(sol.design)
 
     def _codesign_data(self, data: OcpData) -> OcpData:
-        """The design's bounds and guess, and the free initial equilibrium's bounds."""
+        """The design's bounds and guess."""
         cd = self.codesign
-        lb, ub = initial_bounds(self.initial_theta())
         guess = self.design_guess()
         start = self.at_design(guess)
         return replace(
             data,
             x_init=start.initial_state(),  # unused by the NLP (the state is free): for reports
-            initial_lb=lb,
-            initial_ub=ub,
             design_lb=cd.lower(),
             design_ub=cd.upper(),
             design_guess=guess,
@@ -393,6 +400,8 @@ class JointOcp:
             soft_weight=SOFT_WEIGHT,
             duration_bounds=(1e-3, self.kind.duration_max) if self.free_time else None,
         )
+        if self.free_initial:
+            data.initial_lb, data.initial_ub = initial_bounds(self.initial_theta())
         return data if self.codesign is None else self._codesign_data(data)
 
     def guess(self, dc: DirectCollocation, data: OcpData) -> np.ndarray:

@@ -74,7 +74,9 @@ class Heatmap(BaseModel):
 
 class TaskSpec(BaseModel):
     """An OCP problem file solved for every design (its own `model` section is replaced by
-    the design's parameters; limits, transcription and problem are kept)."""
+    the design's parameters; limits, transcription and problem are kept). A co-design file's
+    task is solved as posed there, at each fixed design: from a free initial equilibrium (so
+    that the sweep and the co-design answer the same question)."""
 
     model_config = _STRICT
     file: str = Field(description="problem file, relative to the study file")
@@ -173,7 +175,11 @@ def _task_figures(task: TaskSpec, params, design: dict, table_dir: str | None) -
         if task.cases and case.name not in task.cases:
             continue
         sp = case.spec
-        ocp = JointOcp(sp.problem, params, sp.limits.limits(), sp.transcription, sp.model.gas_law)
+        kind = sp.problem
+        if sp.codesign is not None:
+            initial = kind.initial.model_copy(update={"free": True})
+            kind = kind.model_copy(update={"initial": initial})
+        ocp = JointOcp(kind, params, sp.limits.limits(), sp.transcription, sp.model.gas_law)
         mine = Case(case.name, sp, ocp, case.overrides)
         res = solver.solve(mine, warm_start=False)  # deterministic whatever the order
         if table_dir is not None:
