@@ -254,7 +254,19 @@ def test_bad_codesign_input_is_a_clear_spec_error(tmp_path, changes, where, says
     assert not out.exists()
 
 
-def test_problem_file_validates():
+def test_a_free_initial_equilibrium_takes_no_fixed_stiffness(tmp_path):
+    data = copy.deepcopy(TASK)
+    del data["codesign"]
+    data["problem"]["initial"] = {"free": True, "preload_force": 2.0}
+    with pytest.raises(SpecError) as info:
+        load(_write(tmp_path / "bad.yaml", data))
+    assert info.value.path == "problem.initial"
+    assert "takes no preload_force" in info.value.message
+
+
+def test_problem_file_validates(capsys):
+    assert cli.main(["validate", str(PROBLEMS / "hpa_codesign.yaml")]) == cli.EXIT_OK
+    assert "co-design of hpa_volume" in capsys.readouterr().out
     batch = load(PROBLEMS / "hpa_codesign.yaml")
     assert [c.ocp.codesign.mode for c in batch.cases][-2:] == [
         "fixed_gas_constant",

@@ -216,7 +216,11 @@ def _cmd_validate(args, out: Console, err: Console) -> int:
     batch = _load(args.file, err)
     if batch is None:
         return EXIT_BAD_INPUT
-    out.print(f"{args.file}: valid, {len(batch.cases)} case(s) of kind {batch.spec.problem.kind}")
+    cd = batch.spec.codesign
+    design = f", co-design of {' and '.join(cd.names)}" if cd is not None else ""
+    out.print(
+        f"{args.file}: valid, {len(batch.cases)} case(s) of kind {batch.spec.problem.kind}{design}"
+    )
     return EXIT_OK
 
 
