@@ -24,7 +24,8 @@ problem:
 codesign:
   hpa_volume: {min: 5.0e-5, max: 1.0e-3}   # m³ (0.05 to 1 L); the solve starts at max
   precharge: fixed_pressure                # C = P0 v0, P0 = 2 MPa of Table I
-  volume_weight: 1.0                       # on 4 v0 in litres
+  volume_weight: 100.0                     # on 4 v0 in litres: the flow-effort regularisation
+                                           # then moves v0* by ~2e-6 of it
 batch:
   sweep:
     problem.stiffness: [8.0, 10.0, 15.0]

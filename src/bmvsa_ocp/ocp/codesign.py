@@ -10,7 +10,11 @@ precharge              design z                  model parameters
   {min, max}           [v0, P0]                  v0 = z0, C = z1 z0
 
 Cost: `volume_weight` · (total HPA volume 4 v0) / 1 L, plus the problem's own running cost
-(its `weights`, at least the flow effort) as a small trajectory regularisation.
+(its `weights`, at least the flow effort) as a small trajectory regularisation. The goal "the
+smallest v0 that performs the task" is lexicographic; the regularisation still pulls v0 up
+where a larger accumulator needs less flow, by about its gradient over `volume_weight`. On
+problems/hpa_codesign.yaml (10 N m/rad) v0* was 0.258287 L at weight 1, 0.258136 L at 10,
+0.2581310 L at 100 (the default), 0.2581305 L at 1e3 and 1e4: at 100 the pull is 2e-6 of v0.
 
 The gas-volume limits follow the design (v_min = v0/4, v_max = v0: the path rows are v/v0,
 bounded by the ratios), so absolute `limits.gas_volume_min/max` are refused for co-design.
@@ -82,7 +86,7 @@ class CodesignSettings(BaseModel):
         description="keep P0 (C = P0 v0), keep C, or bounds of P0 [Pa] as a decision variable",
     )
     volume_weight: float = Field(
-        1.0,
+        100.0,
         gt=0,
         description="on the total HPA volume 4 v0 in litres (the trajectory's own "
         "cost is the regularisation)",
