@@ -78,21 +78,36 @@ def test_codesign_equals_the_smallest_feasible_design_of_a_sweep(codesign_case, 
     v_opt = result.design["hpa_volume"]
     v_static = static_minimum_volume(JointParameters(), 10.0, "fixed_pressure", 0.01)
     grid = [float(v_static * f) for f in (0.98, 0.995, 1.002, 1.006, 1.01, 1.02)]
-    study = {
-        "name": "codesign_sweep",
-        "designs": {"sweep": {"hpa_volume": grid, "precharge_pressure": [P0]}},
-        "task": {"file": str(task)},
-    }
-    rows = run_study(
-        _write(tmp_path / "study.yaml", study), tmp_path / "study", "serial", log=lambda *_: None
-    )
-    met = {r["design"]["hpa_volume"]: r["figures"]["task_targets_met"] for r in rows}
+    met = _sweep(task, grid, tmp_path)
     feasible = [v for v in grid if met[v]]
     infeasible = [v for v in grid if not met[v]]
     assert feasible and infeasible, met
     assert max(infeasible) < min(feasible), f"feasibility is not monotone in v0: {met}"
     assert max(infeasible) < v_opt <= min(feasible), (v_opt, met)
     assert v_opt > v_static  # the move and the load cost more than holding still, unloaded
+
+
+def _sweep(task: Path, grid: list[float], out: Path) -> dict[float, bool]:
+    study = {
+        "name": "codesign_sweep",
+        "designs": {"sweep": {"hpa_volume": grid, "precharge_pressure": [P0]}},
+        "task": {"file": str(task)},
+    }
+    rows = run_study(
+        _write(out / "study.yaml", study), out / "study", "serial", log=lambda *_: None
+    )
+    return {r["design"]["hpa_volume"]: r["figures"]["task_targets_met"] for r in rows}
+
+
+def test_codesign_is_the_minimum_to_two_parts_in_ten_thousand(codesign_case, tmp_path):
+    """(a, tight) The same task at v0* (1 − 5e-4), v0* (1 − 2e-4) cannot hold the band; at
+    v0* (1 + 2e-4), v0* (1 + 5e-4) it can: the co-design answer is the smallest feasible v0
+    to 2e-4, far finer than any catalogue (the regularisation's pull is ~2e-6, codesign.py)."""
+    result, _, task = codesign_case
+    v_opt = result.design["hpa_volume"]
+    grid = [float(v_opt * (1 + f)) for f in (-5e-4, -2e-4, 2e-4, 5e-4)]
+    met = _sweep(task, grid, tmp_path)
+    assert [met[v] for v in grid] == [False, False, True, True], met
 
 
 def test_codesign_trajectory_holds_all_limits_when_resimulated(codesign_case):
