@@ -120,6 +120,10 @@ def test_codesign_trajectory_holds_all_limits_when_resimulated(codesign_case):
     assert meta["valid"] and meta["design"]["hpa_volume"] == pytest.approx(
         result.design["hpa_volume"], rel=1e-12
     )
+    assert meta["initial_equilibrium"].startswith("free")
+    assert meta["preload_force"] == pytest.approx(
+        (result.table["F1"][0] + result.table["F2"][0]) / 2, rel=1e-12
+    )
     params = JointParameters(**meta["parameters"])
     assert params.hpa_volume == pytest.approx(result.design["hpa_volume"], rel=1e-12)
     assert params.precharge_pressure == pytest.approx(P0, rel=1e-12)

@@ -151,7 +151,12 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
                 strict=True,
             )
         ),
-        "preload_force": ocp.preload_force(),
+        "initial_equilibrium": "free (chosen by the solver)" if case.ocp.free_initial else "given",
+        "preload_force": (
+            float(result.table["F1"][0] + result.table["F2"][0]) / 2
+            if case.ocp.free_initial
+            else ocp.preload_force()
+        ),
         "transcription": {
             **ocp.transcription.model_dump(),
             "controls": "piecewise constant: row k holds q on [t_k, t_k+1); the last row repeats",
