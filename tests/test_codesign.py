@@ -196,12 +196,13 @@ def test_free_precharge_goes_to_its_lower_bound():
 
 def test_a_design_box_too_small_is_reported_failed_not_exported_valid(tmp_path, capsys):
     """No v0 up to 0.1 L holds 10 N m/rad (that needs 0.257 L): the solve fails, the case is
-    written marked invalid, and the CLI exits 1."""
+    written marked invalid (table, metadata, summary, figures), and the CLI exits 1."""
     data = copy.deepcopy(TASK)
     data["codesign"]["hpa_volume"] = {"min": 5e-5, "max": 1e-4}
     task = _write(tmp_path / "small.yaml", data)
-    code = cli.main(["solve", str(task), "--out", str(tmp_path / "out"), "--no-plots"])
+    code = cli.main(["solve", str(task), "--out", str(tmp_path / "out")])
     assert code == cli.EXIT_FAILED_CASES
+    assert (tmp_path / "out" / "codesign.png").stat().st_size > 0  # the failure marked there
     meta = json.loads((tmp_path / "out" / "case" / "metadata.json").read_text())
     assert meta["status"] == "solver_failed" and meta["valid"] is False
     with open(tmp_path / "out" / "summary.csv", newline="") as handle:

@@ -111,3 +111,48 @@ def plot_sweep_summary(
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def plot_codesign_summary(
+    points: list[dict], curves: dict[str, tuple], path: Path, title: str = ""
+) -> None:
+    """Co-design answers against the stiffness target: v0* [L] per precharge mode (points; a
+    cross where the case is not valid) and the static closed forms (dashed lines)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    modes = sorted({p["mode"] for p in points} | set(curves))
+    colors = dict(zip(modes, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
+    for mode, (k, v0) in curves.items():
+        ax.plot(
+            k,
+            1e3 * np.asarray(v0),
+            "--",
+            lw=1,
+            color=colors[mode],
+            label=f"static hold, no load ({mode})",
+        )
+    for mode in modes:
+        sel = [p for p in points if p["mode"] == mode]
+        if not sel:
+            continue
+        k = np.array([p["stiffness"] for p in sel])
+        v = 1e3 * np.array([p["hpa_volume"] for p in sel])
+        ax.plot(k, v, "o", color=colors[mode], label=f"co-design ({mode})")
+        bad = np.array([not p["valid"] for p in sel])
+        if bad.any():
+            ax.plot(k[bad], v[bad], "kx", ms=10, mew=2)
+        for p, ki, vi in zip(sel, k, v, strict=True):
+            ax.annotate(
+                f"{vi:.4g} L, {p['precharge_pressure'] / 1e6:.3g} MPa",
+                (ki, vi),
+                textcoords="offset points",
+                xytext=(6, 4),
+                fontsize=7,
+            )
+    ax.set_xlabel("held joint stiffness target [N m/rad]")
+    ax.set_ylabel("smallest HPA gas volume v0 [L]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -239,7 +239,9 @@ def run_batch(
                 failures.append(case.name)
             progress.advance(task)
     write_summary(out_dir / "summary.csv", rows)
-    if plots and batch.spec.batch is not None and batch.spec.batch.sweep:
+    if plots and any(r.design is not None for r in results):
+        _codesign_plot(batch, results, out_dir)
+    elif plots and batch.spec.batch is not None and batch.spec.batch.sweep:
         _sweep_plot(batch, rows, out_dir)
     return BatchReport(
         out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
@@ -259,3 +261,36 @@ def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:
     tmp = out_dir / ".summary.png.tmp.png"
     plot_sweep_summary(rows, x_key, group, tmp, title=f"{batch.name}: {len(rows)} cases")
     tmp.replace(path)
+
+
+def _codesign_plot(batch: Batch, results: list[OcpResult], out_dir: Path) -> None:
+    """codesign.png: each case's v0* against its lowest stiffness target, and the static
+    closed form of every fixed-precharge mode over that range (`static_minimum_volume`)."""
+    import numpy as np
+
+    from bmvsa_ocp.ocp.codesign import static_minimum_volume
+    from bmvsa_ocp.plots import plot_codesign_summary
+
+    points, curves = [], {}
+    k_all = [float(np.min(r.table["K_joint_ref"])) for r in results]
+    k = np.linspace(0.8 * min(k_all), 1.25 * max(k_all), 100)
+    for case, res in zip(batch.cases, results, strict=True):
+        if res.design is None:  # a case of the batch that set `codesign: null`
+            continue
+        mode = res.design["precharge"]
+        points.append(
+            {
+                "mode": mode,
+                "stiffness": float(np.min(res.table["K_joint_ref"])),
+                "hpa_volume": res.design["hpa_volume"],
+                "precharge_pressure": res.design["precharge_pressure"],
+                "valid": res.valid,
+            }
+        )
+        if mode != "free_pressure" and mode not in curves:
+            tol = case.ocp.stiffness_tolerance() or 0.0
+            v0 = [static_minimum_volume(case.ocp.params, ki, mode, tol) for ki in k]
+            curves[mode] = (k, v0)
+    tmp = out_dir / ".codesign.png.tmp.png"
+    plot_codesign_summary(points, curves, tmp, title=f"{batch.name}: {len(results)} cases")
+    tmp.replace(out_dir / "codesign.png")
