@@ -3,13 +3,15 @@
 Cases with the same structure share one built solver; each is warm-started from the previous
 case of that structure (its neighbour in the batch) and, should the warm start fail, solved
 again from the forward-simulation guess. Every case is written — valid or not, marked so — and
-the summary comes last.
+the summary comes last. A co-design case (a `codesign` section) is verified at the design it
+found: the table, the limits (v_min = v0/4 of that v0, …) and the re-simulation all use the
+optimal parameters, and its summary row and metadata carry the design.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from rich.console import Console
@@ -18,6 +20,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
 from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.ocp.codesign import design_report
 from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
 from bmvsa_ocp.spec import Batch, Case
 
@@ -41,6 +44,14 @@ SUMMARY_METRICS = (
     "objective",
     "iterations",
     "solve_time",
+)
+#: Co-design columns of the summary (prefixed `design_`).
+DESIGN_COLUMNS = (
+    "hpa_volume",
+    "precharge_pressure",
+    "gas_constant",
+    "total_hpa_volume",
+    "at_bounds",
 )
 
 
@@ -98,7 +109,13 @@ class Solver:
         if sol.success:
             self._last[key] = sol
         model = self.model(case.ocp.gas_law)
-        return evaluate(case.name, case.ocp, model, sol, data, warm_started=used_warm)
+        ocp = case.ocp.at_solution(sol)  # itself, or the fixed problem of the design found
+        if case.ocp.free_initial:
+            data = replace(data, x_init=sol.states[:, 0])  # the initial state it chose
+        result = evaluate(case.name, ocp, model, sol, data, warm_started=used_warm)
+        if case.ocp.codesign is not None:
+            result.design = design_report(case.ocp.codesign, ocp.params)
+        return result
 
 
 def summary_row(result: OcpResult, case: Case) -> dict:
@@ -106,6 +123,8 @@ def summary_row(result: OcpResult, case: Case) -> dict:
     errors."""
     row = {"case": result.name, "status": result.status, "valid": result.valid}
     row.update(case.overrides)
+    if result.design is not None:
+        row.update({f"design_{k}": result.design[k] for k in DESIGN_COLUMNS})
     row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
     row["active_limits"] = result.active
     row.update({f"violation_{k}": v for k, v in result.violations.items()})
@@ -139,7 +158,12 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
                 strict=True,
             )
         ),
-        "preload_force": ocp.preload_force(),
+        "initial_equilibrium": "free (chosen by the solver)" if case.ocp.free_initial else "given",
+        "preload_force": (
+            float(result.table["F1"][0] + result.table["F2"][0]) / 2
+            if case.ocp.free_initial
+            else ocp.preload_force()
+        ),
         "transcription": {
             **ocp.transcription.model_dump(),
             "controls": "piecewise constant: row k holds q on [t_k, t_k+1); the last row repeats",
@@ -153,6 +177,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
             "objective": sol.objective,
             "warm_started": result.warm_started,
         },
+        **({"design": result.design} if result.design is not None else {}),
         "metrics": result.metrics,
         "active_limits": result.active,
         "limit_violations": result.violations,
@@ -223,7 +248,9 @@ def run_batch(
                 failures.append(case.name)
             progress.advance(task)
     write_summary(out_dir / "summary.csv", rows)
-    if plots and batch.spec.batch is not None and batch.spec.batch.sweep:
+    if plots and any(r.design is not None for r in results):
+        _codesign_plot(batch, results, out_dir)
+    elif plots and batch.spec.batch is not None and batch.spec.batch.sweep:
         _sweep_plot(batch, rows, out_dir)
     return BatchReport(
         out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
@@ -243,3 +270,36 @@ def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:
     tmp = out_dir / ".summary.png.tmp.png"
     plot_sweep_summary(rows, x_key, group, tmp, title=f"{batch.name}: {len(rows)} cases")
     tmp.replace(path)
+
+
+def _codesign_plot(batch: Batch, results: list[OcpResult], out_dir: Path) -> None:
+    """codesign.png: each case's v0* against its lowest stiffness target, and the static
+    closed form of every fixed-precharge mode over that range (`static_minimum_volume`)."""
+    import numpy as np
+
+    from bmvsa_ocp.ocp.codesign import static_minimum_volume
+    from bmvsa_ocp.plots import plot_codesign_summary
+
+    points, curves = [], {}
+    k_all = [float(np.min(r.table["K_joint_ref"])) for r in results]
+    k = np.linspace(0.8 * min(k_all), 1.25 * max(k_all), 100)
+    for case, res in zip(batch.cases, results, strict=True):
+        if res.design is None:  # a case of the batch that set `codesign: null`
+            continue
+        mode = res.design["precharge"]
+        points.append(
+            {
+                "mode": mode,
+                "stiffness": float(np.min(res.table["K_joint_ref"])),
+                "hpa_volume": res.design["hpa_volume"],
+                "precharge_pressure": res.design["precharge_pressure"],
+                "valid": res.valid,
+            }
+        )
+        if mode != "free_pressure" and mode not in curves:
+            tol = case.ocp.stiffness_tolerance() or 0.0
+            v0 = [static_minimum_volume(case.ocp.params, ki, mode, tol) for ki in k]
+            curves[mode] = (k, v0)
+    tmp = out_dir / ".codesign.png.tmp.png"
+    plot_codesign_summary(points, curves, tmp, title=f"{batch.name}: {len(results)} cases")
+    tmp.replace(out_dir / "codesign.png")

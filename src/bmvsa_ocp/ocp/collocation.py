@@ -13,6 +13,15 @@ Everything numeric — initial state, parameters, weights, references, disturban
 horizon length — is a call-time argument, so a solver is built once per structure and reused
 (batches, sweeps, receding horizon). Variables and constraints are scaled by the model's and
 the problem's typical magnitudes; the NLP sees numbers of order one.
+
+Design parameters as decision variables (co-design): an `OcpStructure` may carry a
+`DesignSpace`: a few decision variables z (bounds and guess at call time) from which the
+model's parameter vector is computed, p_model = map(z, p), and a cost term added to the
+objective. The initial state may then be left free, constrained instead by `initial` rows
+g0(x(0), u_0, d(0), r(0), p_model) ∈ [lb, ub] (e.g. an equilibrium of the design) and by the
+path rows, imposed at X_0 as well (the last column of the path block). Without either, the NLP
+is exactly the fixed-parameter one (x(0) = x_init). The receding-horizon shifts assume a fixed
+initial state.
 """
 
 from __future__ import annotations
@@ -78,6 +87,25 @@ class CollocationScheme:
 
 
 @dataclass(frozen=True)
+class DesignSpace:
+    """Design parameters that are decision variables of the NLP (co-design).
+
+    `parameters` maps (z, p) — the design variables (physical units) and the call-time
+    parameter vector — to the model's parameter vector; `cost` (z, p) -> 1 is added to the
+    objective, times the call-time `OcpData.design_weight`.
+    """
+
+    names: tuple[str, ...]
+    scale: np.ndarray  # typical magnitudes of z: the NLP sees z / scale
+    parameters: ca.Function  # (z, p) -> p_model
+    cost: ca.Function  # (z, p) -> 1
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
 class OcpStructure:
     """What the solver is built from: the model and the symbolic shape of cost and constraints.
 
@@ -97,6 +125,10 @@ class OcpStructure:
     terminal_names: tuple[str, ...] = ()
     terminal_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
     free_time: bool = False
+    design: DesignSpace | None = None
+    initial: ca.Function | None = None  # (x, u, d, r, p) -> n0 at t = 0, replaces x(0) = x_init
+    initial_names: tuple[str, ...] = ()
+    initial_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
 
 
 @dataclass
@@ -117,6 +149,12 @@ class OcpData:
     terminal_ub: np.ndarray | None = None
     soft_weight: float = 1e3
     duration_bounds: tuple[float, float] | None = None  # free time only: cost = T + ∫ L
+    initial_lb: np.ndarray | None = None  # bounds of the `initial` rows (structure has them)
+    initial_ub: np.ndarray | None = None
+    design_lb: np.ndarray | None = None  # bounds and guess of the design variables z
+    design_ub: np.ndarray | None = None
+    design_guess: np.ndarray | None = None
+    design_weight: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -213,6 +251,20 @@ class CollocationSolution:
         """nx × N × d collocation states, physical units."""
         return self._trajectory["colloc_states"]
 
+    @cached_property
+    def _design_and_parameters(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._dc.model_parameters(self.primal, self._params)
+
+    @property
+    def design(self) -> np.ndarray:
+        """The design variables z (physical units); empty without a design space."""
+        return self._design_and_parameters[0]
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The model's parameter vector used (the design's, under co-design)."""
+        return self._design_and_parameters[1]
+
     @property
     def max_slack(self) -> float:
         """Largest soft-constraint slack (scaled), 0 without soft rows."""
@@ -245,11 +297,15 @@ class DirectCollocation:
         # (the shooting nodes, as receding-horizon codes do: half the rows at degree 2)
         self.path_points = path_points
         if self.stagewise and (
-            self.scheme.points != "radau" or structure.free_time or structure.terminal is not None
+            self.scheme.points != "radau"
+            or structure.free_time
+            or structure.terminal is not None
+            or structure.design is not None
+            or structure.initial is not None
         ):
             raise ValueError(
-                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon and no "
-                "terminal constraints"
+                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon, no "
+                "terminal constraints and no design variables"
             )
         self._grid_cache: dict[float, tuple[np.ndarray, ...]] = {}
         self._build(solver, options)
@@ -264,9 +320,13 @@ class DirectCollocation:
         self.hard_rows = tuple(i for i in range(self.ng) if i not in s.soft_rows)
         self.n_hard = len(self.hard_rows)
         self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
+        self.n_init = s.initial.size1_out(0) if s.initial is not None else self.nx
+        self.nz = s.design.size if s.design is not None else 0
         self.path_interior = self.scheme.interior if self.path_points == "all" else []
         self.n_int = len(self.path_interior)
-        self.n_points = N * (1 + self.n_int)  # path-constraint points: boundaries + interior
+        # path-constraint points: boundaries + interior, and X_0 when the initial state is free
+        self.free_initial = s.initial is not None
+        self.n_points = N * (1 + self.n_int) + (1 if self.free_initial else 0)
         self.n_soft = len(s.soft_rows)
         sizes = {
             "X": self.nx * (N + 1),
@@ -274,6 +334,7 @@ class DirectCollocation:
             "U": self.nu * N,
             "SL": self.n_soft * self.n_points,
             "T": N if s.free_time else 0,  # one horizon copy per interval, chained: sparse KKT
+            "Z": self.nz,
         }
         self._offsets = {}
         start = 0
@@ -291,6 +352,7 @@ class DirectCollocation:
             "Dc": self.nd * d * N,
             "Rb": self.nr * (N + 1),
             "Rc": self.nr * d * N,
+            "wz": 1 if self.nz else 0,
         }
         self._poffsets = {}
         start = 0
@@ -397,6 +459,10 @@ class DirectCollocation:
         SL = ca.reshape(self._slice(V, "SL"), self.n_soft, self.n_points)
         pp = lambda k: self._slice(P, k, self._poffsets)  # noqa: E731
         x_init, p, w = pp("x_init"), pp("p"), pp("w")
+        z = None
+        if s.design is not None:  # the model's parameters follow the design variables
+            z = self._slice(V, "Z") * ca.DM(np.asarray(s.design.scale, dtype=float))
+            p_call, p = p, s.design.parameters(z, p)
         if s.free_time:
             TT = self._slice(V, "T")
             T, h = TT[0], TT.T / N  # h: 1 × N, equal by the chain constraints below
@@ -440,20 +506,32 @@ class DirectCollocation:
             Ui = ca.repmat(U, 1, self.n_int)
             path_i = s.path.map(N * self.n_int)(XCi, Ui, Dci, Rci, p)
             blocks.append(path_i / ca.repmat(gscale, 1, N * self.n_int))
+        if self.free_initial:  # a decision now, not data checked beforehand: limits hold there too
+            blocks.append(s.path(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p) / gscale)
         G = ca.horzcat(*blocks)  # ng × n_points
 
+        if s.initial is not None:  # a free initial state, constrained by the `initial` rows
+            iscale = ca.DM(np.asarray(s.initial_scale, dtype=float))
+            g0 = s.initial(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p) / iscale
+        else:
+            g0 = X[:, 0] / xs - x_init / xs
+
         g = [
-            X[:, 0] / xs - x_init / xs,
+            g0,
             ca.vec(defect),
             ca.vec(continuity),
             ca.vec(G[list(self.hard_rows), :]),
         ]
         obj = ca.sum2(cost)
+        if z is not None:
+            obj += pp("wz")[0] * s.design.cost(z, p_call)
         if self.n_soft:
             rows = list(s.soft_rows)
             Gs = G[rows, :]
             g += [ca.vec(Gs + SL), ca.vec(Gs - SL)]  # Gs + s ≥ lb,  Gs − s ≤ ub
             hp = ca.repmat(h if s.free_time else ca.repmat(h, 1, N), self.n_soft, 1 + self.n_int)
+            if self.free_initial:  # X_0's slack weighs like one boundary point
+                hp = ca.horzcat(hp, ca.repmat(h[0] if s.free_time else h, self.n_soft, 1))
             obj += pp("soft")[0] / (1 + self.n_int) * ca.sum1(ca.sum2(SL * hp))
         if self.nT:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
@@ -474,7 +552,10 @@ class DirectCollocation:
         self.solver_name = solver
         self.solver = jit.nlpsol("ocp", solver, nlp, opts)
         self._n_g = int(gall.numel())
-        self._build_shift()
+        zout = z if z is not None else ca.DM.zeros(0, 1)
+        self._model_parameters = ca.Function("model_parameters", [W, P], [zout, p])
+        if not self.free_initial:  # the receding-horizon shift assumes a fixed initial state
+            self._build_shift()
 
     def _build_shift(self) -> None:
         """The one-interval shift of primal and dual vectors as an index map (it only moves
@@ -564,6 +645,7 @@ class DirectCollocation:
             Dc,
             Rb,
             Rc,
+            np.array([data.design_weight] if self.nz else [], dtype=float),
         ]
         return np.concatenate(parts)
 
@@ -587,9 +669,20 @@ class DirectCollocation:
         pub = np.asarray(data.path_ub, dtype=float) / gscale
         hard = list(self.hard_rows)
         hard_lb, hard_ub = plb[hard], pub[hard]
-        n0 = self.nx + self.nx * self.scheme.degree * N + self.nx * N
-        lbg = [np.zeros(n0), np.tile(hard_lb, self.n_points)]
-        ubg = [np.zeros(n0), np.tile(hard_ub, self.n_points)]
+        if self.nz:
+            a, b = self._offsets["Z"]
+            zs = np.asarray(s.design.scale, dtype=float)
+            lbx[a:b] = np.asarray(data.design_lb, dtype=float) / zs
+            ubx[a:b] = np.asarray(data.design_ub, dtype=float) / zs
+        if s.initial is not None:
+            i_scale = np.asarray(s.initial_scale, dtype=float)
+            lb0 = np.asarray(data.initial_lb, dtype=float) / i_scale
+            ub0 = np.asarray(data.initial_ub, dtype=float) / i_scale
+        else:
+            lb0 = ub0 = np.zeros(self.nx)
+        n0 = self.nx * self.scheme.degree * N + self.nx * N
+        lbg = [lb0, np.zeros(n0), np.tile(hard_lb, self.n_points)]
+        ubg = [ub0, np.zeros(n0), np.tile(hard_ub, self.n_points)]
         if self.n_soft:
             rows = list(s.soft_rows)
             lbg += [
@@ -611,9 +704,9 @@ class DirectCollocation:
             "ubg": np.concatenate(ubg),
         }
 
-    def pack_guess(self, states_b, states_c, inputs, duration: float) -> np.ndarray:
+    def pack_guess(self, states_b, states_c, inputs, duration: float, design=None) -> np.ndarray:
         """A scaled primal vector from physical boundary states (nx × N+1), collocation states
-        (nx × N × d) and inputs (nu × N)."""
+        (nx × N × d), inputs (nu × N) and, with a design space, the design variables z."""
         xs = np.asarray(self.model.state_scale, dtype=float)
         us = np.asarray(self.model.input_scale, dtype=float)
         V = np.zeros(self.n_var)
@@ -631,6 +724,11 @@ class DirectCollocation:
         if self.structure.free_time:
             a, b = self._offsets["T"]
             V[a:b] = duration
+        if self.nz:
+            if design is None:
+                raise ValueError("this transcription has design variables: pass their guess")
+            a, b = self._offsets["Z"]
+            V[a:b] = np.asarray(design, dtype=float) / np.asarray(self.structure.design.scale)
         return V
 
     # ------------------------------------------------------- receding horizon
@@ -667,7 +765,7 @@ class DirectCollocation:
         N, d = self.N, self.scheme.degree
         out = np.array(lam_g, dtype=float).copy()
         blocks = [
-            (self.nx, 1, 0),
+            (self.n_init, 1, 0),
             (self.nx * d, 1, N),
             (self.nx, 1, N),
             (self.n_hard, 1 + self.n_int, N),
@@ -780,6 +878,15 @@ class DirectCollocation:
             _raw=res,
             _params=p,
         )
+
+    def model_parameters(
+        self, primal: np.ndarray, params: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The design variables z (physical units, empty without a design space) and the
+        model's parameter vector of a block-layout primal vector."""
+        w = primal[self._vperm] if self.stagewise else primal
+        z, p_model = self._model_parameters(w, params)
+        return np.array(z).ravel(), np.array(p_model).ravel()
 
     def unpack(self, primal: np.ndarray, params: np.ndarray) -> dict:
         """Physical trajectories of a block-layout primal vector (NumPy slicing, no solver

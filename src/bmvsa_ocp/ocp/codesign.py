@@ -1,0 +1,264 @@
+"""Co-design of the joint: the HPA gas volume v0 (and optionally the precharge) as decision
+variables of the OCP, together with the trajectory (issue 5, part 2).
+
+The design variables z enter the generic transcription as a `DesignSpace` (see
+`collocation.py`); this module says which they are and how they set the model's parameters:
+
+precharge              design z                  model parameters
+  fixed_pressure       [v0]                      v0 = z0, C = P0 v0, P0 = C/v0 of `model` kept
+  fixed_gas_constant   [v0]                      v0 = z0, C of `model` kept (P0 = C/v0 falls)
+  {min, max}           [v0, P0]                  v0 = z0, C = z1 z0
+
+Cost: `volume_weight` · (total HPA volume 4 v0) / 1 L, plus the problem's own running cost
+(its `weights`, at least the flow effort) as a small trajectory regularisation. The goal "the
+smallest v0 that performs the task" is lexicographic; the regularisation still pulls v0 up
+where a larger accumulator needs less flow, by about its gradient over `volume_weight`. On
+problems/hpa_codesign.yaml (10 N m/rad) v0* was 0.258287 L at weight 1, 0.258136 L at 10,
+0.2581310 L at 100 (the default), 0.2581305 L at 1e3 and 1e4: at 100 the pull is 2e-6 of v0.
+
+The gas-volume limits follow the design (v_min = v0/4, v_max = v0: the path rows are v/v0,
+bounded by the ratios), so absolute `limits.gas_volume_min/max` are refused for co-design.
+The stiffness band is a hard constraint (the task is "hold the stiffness"; a design that
+cannot is infeasible, not a miss), and the initial state is free: an equilibrium of the
+design, constrained by the rows `INITIAL_ROWS` below instead of x(0) = x_init.
+
+Closed form (static hold, isothermal, no load): the softest state has all four gas volumes
+at v_max = v0, K_joint = 2 r² · 2 C S² / v0² (eq. 4, 19). Holding K ≤ K_target (1 + tol)
+then needs, with C = P0 v0, v0 ≥ 4 r² P0 S² / (K_target (1 + tol)), and with C fixed,
+v0 ≥ sqrt(4 r² C S² / (K_target (1 + tol))). Under a static moment τ (external and gravity)
+the actuators must differ in force, F1 − F2 = −τ/r; an actuator with force F is softest with
+its low-pressure chamber at v0 and the other at 1/v = 1/v0 + |F|/(S C), so
+K_joint,min = r² C S² Σ_j [1/v0² + (1/v0 + |F_j|/(S C))²], least for F1 = −F2 unless a cable
+would go slack (T_pre + F_j ≥ T_min), and v0_min solves K_joint,min(v0) = K_target (1 + tol):
+`static_minimum_volume`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from bmvsa_ocp.ocp.collocation import DesignSpace
+from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+PRECHARGE_MODES = ("fixed_pressure", "fixed_gas_constant")
+#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa.
+DESIGN_SCALE = {"hpa_volume": 1e-4, "precharge_pressure": 1e6}
+#: The volume cost is the total HPA volume (four accumulators) in litres.
+TOTAL_VOLUME_UNIT = 1e-3
+#: Rows of the free initial equilibrium: θ = θ0, θ̇ = 0, θ̈ = 0 (static under τ_ext(0) and
+#: gravity). Every path row (gas volumes, stroke, tensions, pressures, the stiffness band) holds
+#: at t = 0 too, so the pre-load and the two actuators' stiffness split are the design's choice.
+INITIAL_ROWS = ("theta", "omega", "omega_dot")
+INITIAL_SCALE = np.array([1.0, 1.0, 10.0])
+
+
+class DesignBounds(BaseModel):
+    """Bounds (and an optional guess) of one design variable, SI units."""
+
+    model_config = _STRICT
+    min: float = Field(gt=0)
+    max: float = Field(gt=0)
+    guess: float | None = Field(
+        None, gt=0, description="default: see `CodesignSettings.guess`, within [min, max]"
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.min >= self.max:
+            raise ValueError(f"min ({self.min}) must be < max ({self.max})")
+        if self.guess is not None and not self.min <= self.guess <= self.max:
+            raise ValueError(f"guess ({self.guess}) must lie within [min, max]")
+        return self
+
+
+class CodesignSettings(BaseModel):
+    """The `codesign:` section of a problem file: which design fields are decision variables."""
+
+    model_config = _STRICT
+    hpa_volume: DesignBounds = Field(description="v0, gas volume at precharge [m³]")
+    precharge: Literal["fixed_pressure", "fixed_gas_constant"] | DesignBounds = Field(
+        "fixed_pressure",
+        description="keep P0 (C = P0 v0), keep C, or bounds of P0 [Pa] as a decision variable",
+    )
+    volume_weight: float = Field(
+        100.0,
+        gt=0,
+        description="on the total HPA volume 4 v0 in litres (the trajectory's own "
+        "cost is the regularisation)",
+    )
+
+    @field_validator("precharge", mode="before")
+    @classmethod
+    def _one_precharge(cls, v):
+        """One message for either form (not pydantic's one per union member)."""
+        if isinstance(v, dict):
+            try:
+                return DesignBounds.model_validate(v)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                where = ".".join(str(p) for p in err["loc"])
+                raise ValueError(
+                    f"bounds of P0 [Pa]: {where + ': ' if where else ''}{err['msg']}"
+                ) from None
+        if v not in PRECHARGE_MODES:
+            raise ValueError(
+                f"expected one of {', '.join(map(repr, PRECHARGE_MODES))} or bounds "
+                "{min, max} of P0 [Pa] as a decision variable"
+            )
+        return v
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        free = isinstance(self.precharge, DesignBounds)
+        return ("hpa_volume", "precharge_pressure") if free else ("hpa_volume",)
+
+    @property
+    def mode(self) -> str:
+        return "free_pressure" if isinstance(self.precharge, DesignBounds) else self.precharge
+
+    def _bounds(self) -> list[DesignBounds]:
+        return [self.hpa_volume] + ([self.precharge] if self.mode == "free_pressure" else [])
+
+    def lower(self) -> np.ndarray:
+        return np.array([b.min for b in self._bounds()])
+
+    def upper(self) -> np.ndarray:
+        return np.array([b.max for b in self._bounds()])
+
+    def guess(self, params: JointParameters, stiffness: tuple[float, float]) -> np.ndarray:
+        """The design the solve starts from: the given guesses; else P0 in the geometric middle
+        of its bounds, and v0 in the geometric middle of the range that holds the task's lowest
+        and highest stiffness targets at rest (`static_volume_range`), clipped to its bounds."""
+        z = []
+        for b in self._bounds()[1:]:
+            z.append(np.sqrt(b.min * b.max) if b.guess is None else b.guess)
+        if self.hpa_volume.guess is not None:
+            return np.array([self.hpa_volume.guess, *z])
+        mode = "fixed_gas_constant" if self.mode == "fixed_gas_constant" else "fixed_pressure"
+        if z:  # the precharge guess sets C = P0 v0
+            params = params.with_values(gas_constant=z[0] * params.hpa_volume)
+        soft, stiff = static_volume_range(params, stiffness, mode)
+        v0 = np.sqrt(soft * stiff) if stiff > soft else soft
+        return np.array([float(np.clip(v0, self.hpa_volume.min, self.hpa_volume.max)), *z])
+
+
+def design_space(settings: CodesignSettings) -> DesignSpace:
+    """The symbolic design map and cost for the transcription (module docstring table)."""
+    names = settings.names
+    z = ca.SX.sym("z", len(names))
+    p = ca.SX.sym("p", len(PARAMETER_NAMES))
+    i_v0, i_c = PARAMETER_NAMES.index("hpa_volume"), PARAMETER_NAMES.index("gas_constant")
+    v0 = z[0]
+    if settings.mode == "fixed_pressure":
+        gas_constant = p[i_c] / p[i_v0] * v0  # P0 of the call-time parameters, kept
+    elif settings.mode == "fixed_gas_constant":
+        gas_constant = p[i_c]
+    else:
+        gas_constant = z[1] * v0
+    rows = [p[i] for i in range(len(PARAMETER_NAMES))]
+    rows[i_v0], rows[i_c] = v0, gas_constant
+    cost = settings.volume_weight * 4 * v0 / TOTAL_VOLUME_UNIT
+    return DesignSpace(
+        names=names,
+        scale=np.array([DESIGN_SCALE[n] for n in names]),
+        parameters=ca.Function("design_parameters", [z, p], [ca.vertcat(*rows)]),
+        cost=ca.Function("design_cost", [z, p], [cost]),
+    )
+
+
+def design_parameters(params: JointParameters, settings: CodesignSettings, z) -> JointParameters:
+    """The joint's parameters for the design z (the same map as the NLP's)."""
+    vec = np.array(design_space(settings).parameters(z, params.vector())).ravel()
+    return params.with_values(**dict(zip(PARAMETER_NAMES, vec.tolist(), strict=True)))
+
+
+def initial_rows(model) -> ca.Function:
+    """(x, u, d, r, p) -> the `INITIAL_ROWS` of a free initial equilibrium."""
+    x, u, d = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("d", model.nd)
+    r, p = ca.SX.sym("r", 2), ca.SX.sym("p", model.np)
+    y = model.outputs(x, u, d, p)
+    out = {name: y[i] for i, name in enumerate(model.output_names)}
+    rows = ca.vertcat(x[0], x[1], out["omega_dot"])
+    return ca.Function("initial_rows", [x, u, d, r, p], [rows])
+
+
+def initial_bounds(theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the `INITIAL_ROWS`: a static equilibrium at θ."""
+    b = np.array([theta, 0.0, 0.0])
+    return b, b.copy()
+
+
+def static_forces(params: JointParameters, theta: float, tau_ext: float, tension_min: float):
+    """The actuator forces (F1, F2) [N] of the softest static hold at θ: F1 − F2 = −τ/r, equal
+    magnitudes unless the slack cable's tension T_pre + F ≥ T_min binds."""
+    tau_g = -params.link_mass * params.gravity * params.link_com_distance * np.cos(theta)
+    diff = -(tau_ext + tau_g) / params.pulley_radius
+    low = max(-abs(diff) / 2, tension_min - params.cable_pretension)
+    high = low + abs(diff)
+    return (high, low) if diff >= 0 else (low, high)
+
+
+def static_minimum_volume(
+    params: JointParameters,
+    stiffness: float,
+    mode: str,
+    band: float = 0.0,
+    forces: tuple[float, float] = (0.0, 0.0),
+) -> float:
+    """The smallest v0 that holds `stiffness` (1 + band) at rest with actuator `forces`,
+    isothermal (module docstring); `mode` "fixed_pressure" keeps P0 = C/v0 of `params`,
+    "fixed_gas_constant" keeps C."""
+    from scipy.optimize import brentq
+
+    if mode not in ("fixed_pressure", "fixed_gas_constant"):
+        raise ValueError(f"no closed form for precharge mode {mode!r}")
+    r, S = params.pulley_radius, params.piston_area
+
+    def softest(v0: float) -> float:
+        C = params.precharge_pressure * v0 if mode == "fixed_pressure" else params.gas_constant
+        return r**2 * C * S**2 * sum(1 / v0**2 + (1 / v0 + abs(f) / (S * C)) ** 2 for f in forces)
+
+    target = stiffness * (1 + band)
+    return float(brentq(lambda v: np.log(softest(v) / target), 1e-9, 10.0, xtol=1e-16, rtol=1e-14))
+
+
+def static_volume_range(
+    params: JointParameters, stiffness: tuple[float, float], mode: str
+) -> tuple[float, float]:
+    """v0 from which the softest state holds the lowest target (all gas volumes at v0) to the
+    v0 up to which the stiffest holds the highest (all at v0/4: 16 times as stiff), at rest,
+    unloaded, isothermal; the first exceeds the second when no v0 spans both."""
+    low, high = stiffness
+    return (
+        static_minimum_volume(params, low, mode),
+        static_minimum_volume(params, high / 16, mode),
+    )
+
+
+def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
+    """The optimal design as exported: v0, P0, C, total HPA volume, which bounds bind."""
+    z = [params.hpa_volume] + (
+        [params.precharge_pressure] if settings.mode == "free_pressure" else []
+    )
+    lo, hi = settings.lower(), settings.upper()
+    at = [
+        f"{n}_{side}"
+        for n, zi, a, b in zip(settings.names, z, lo, hi, strict=True)
+        for side, hit in (("min", zi <= a * (1 + 1e-6)), ("max", zi >= b * (1 - 1e-6)))
+        if hit
+    ]
+    return {
+        "variables": list(settings.names),
+        "precharge": settings.mode,
+        "hpa_volume": params.hpa_volume,
+        "precharge_pressure": params.precharge_pressure,
+        "gas_constant": params.gas_constant,
+        "total_hpa_volume": 4 * params.hpa_volume,
+        "bounds": {n: [float(a), float(b)] for n, a, b in zip(settings.names, lo, hi, strict=True)},
+        "at_bounds": at,
+    }
