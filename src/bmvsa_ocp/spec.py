@@ -165,7 +165,9 @@ class ProblemFile(FileHeader):
     transcription: TranscriptionSettings = TranscriptionSettings()
     problem: ProblemKind
     batch: BatchSpec | None = None
-    codesign: CodesignSettings | None = None
+    codesign: CodesignSettings | None = Field(
+        None, description="design fields as decision variables (co-design); default: none"
+    )
     output: OutputSpec = OutputSpec()
 
 

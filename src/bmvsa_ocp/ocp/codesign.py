@@ -61,8 +61,8 @@ class DesignBounds(BaseModel):
     """Bounds (and an optional guess) of one design variable, SI units."""
 
     model_config = _STRICT
-    min: float = Field(gt=0)
-    max: float = Field(gt=0)
+    min: float = Field(gt=0, description="lower bound, the field's SI unit (v0 [m³], P0 [Pa])")
+    max: float = Field(gt=0, description="upper bound, the field's SI unit")
     guess: float | None = Field(
         None, gt=0, description="default: see `CodesignSettings.guess`, within [min, max]"
     )
@@ -114,20 +114,24 @@ class CodesignSettings(BaseModel):
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The design variables, in the NLP's order."""
         free = isinstance(self.precharge, DesignBounds)
         return ("hpa_volume", "precharge_pressure") if free else ("hpa_volume",)
 
     @property
     def mode(self) -> str:
+        """How the precharge follows v0: fixed_pressure, fixed_gas_constant or free_pressure."""
         return "free_pressure" if isinstance(self.precharge, DesignBounds) else self.precharge
 
     def _bounds(self) -> list[DesignBounds]:
         return [self.hpa_volume] + ([self.precharge] if self.mode == "free_pressure" else [])
 
     def lower(self) -> np.ndarray:
+        """Lower bounds of the design variables (SI)."""
         return np.array([b.min for b in self._bounds()])
 
     def upper(self) -> np.ndarray:
+        """Upper bounds of the design variables (SI)."""
         return np.array([b.max for b in self._bounds()])
 
     def guess(self, params: JointParameters, stiffness: tuple[float, float]) -> np.ndarray:

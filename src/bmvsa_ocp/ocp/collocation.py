@@ -102,6 +102,7 @@ class DesignSpace:
 
     @property
     def size(self) -> int:
+        """Number of design variables."""
         return len(self.names)
 
 
