@@ -1,4 +1,5 @@
-# NMPC against the paper's controller, side by side, on three scenarios:
+# NMPC against the paper's controller, side by side, on three scenarios (the NMPC is the
+# library default, control/nmpc.py NmpcSettings: SQP real-time iteration, Radau degree 2):
 #   paper   — the paper's Section IV scenario (Figs. 7–13), 20 s
 #   stress  — near full stiffness (K_d up to 280 N m/rad, above the reachable 276.8) with a
 #             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
@@ -20,10 +21,10 @@ scenario:
 controllers:
   - {name: paper, type: paper, sample_time: 0.001}
   - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
-  - name: nmpc
+  - name: nmpc            # the library default: SQP-RTI (qrqp), Radau degree 2, JIT
     type: nmpc
     sample_time: 0.005
-    nmpc: {horizon: 20, degree: 1, solver: sqp_rti, qpsol: qrqp, disturbance: estimate}
+    nmpc: {horizon: 20, disturbance: estimate}
 cases:
   - name: paper
     set: {}
@@ -33,13 +34,15 @@ cases:
       scenario.theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.5, frequency: 0.25}
       scenario.stiffness_ref: {type: sine, offset: 255.0, amplitude: 25.0, frequency: 0.25}
       scenario.tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.25, phase: 0.5}
-      controllers:   # adds the converged reference NMPC (IPOPT, Radau degree 3; not real time)
+      controllers:   # adds the converged NMPC (IPOPT, same transcription; not real time) and
+                     # the real-time NMPC without its reference governor (stiffness_margin: null)
         - {name: paper, type: paper, sample_time: 0.001}
         - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
-        - {name: nmpc, type: nmpc, sample_time: 0.005,
-           nmpc: {horizon: 20, degree: 1, solver: sqp_rti, qpsol: qrqp}}
-        - {name: nmpc_ipopt_d3, type: nmpc, sample_time: 0.005,
-           nmpc: {horizon: 20, degree: 3, solver: ipopt}}
+        - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
+        - {name: nmpc_ungoverned, type: nmpc, sample_time: 0.005,
+           nmpc: {horizon: 20, stiffness_margin: null}}
+        - {name: nmpc_ipopt, type: nmpc, sample_time: 0.005,
+           nmpc: {horizon: 20, solver: ipopt, jit: false}}
   - name: robust
     set:
       scenario.duration: 10.0

@@ -16,6 +16,16 @@ from bmvsa_ocp.spec import load
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def jit_cache(tmp_path_factory):
+    """Compiled solvers go to a per-session cache (not the user's ~/.cache): every session
+    compiles what it uses once, exactly as a fresh install does."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("BMVSA_OCP_CACHE", str(tmp_path_factory.mktemp("bmvsa_ocp_cache")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="session")
 def params() -> JointParameters:
     return JointParameters()

@@ -24,7 +24,7 @@ import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.observer import MomentObserver, estimate_state
-from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.models.joint import JointModel, stiffness_range
 from bmvsa_ocp.ocp.collocation import (
     CollocationScheme,
     CollocationSolution,
@@ -44,11 +44,25 @@ RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
 
 @dataclass(frozen=True)
 class NmpcSettings:
-    """Horizon, transcription, weights and solver of the NMPC."""
+    """Horizon, transcription, weights and solver of the NMPC.
+
+    Why these defaults (the joint's natural frequency is ~17 Hz at 50 N m/rad and ~39 Hz at
+    277 N m/rad; measured figures in benchmarks/README.md):
+
+    * dt = 5 ms, N = 20: a 100 ms horizon spans 1.7–3.9 periods of the joint's oscillation.
+    * Radau degree 2: at ω h = 2π · 39 Hz · 5 ms = 1.22 its one-step amplification is 0.975
+      (implicit Euler, degree 1: 0.63, i.e. the model damps a 39 Hz mode by 90 % a period);
+      with degree 1 the constraint-stressing scenario is lost (θ RMS 0.24 rad), degree 2 holds.
+    * limits at the interval boundaries (every 5 ms), not between: half the QP rows.
+    * one SQP iteration per sample with qrqp warm-started from the shifted primal-dual
+      solution, JIT-compiled derivatives: real time with margin on this 2-core machine.
+    * the stiffness reference clipped 1 % inside the reachable range: beyond it the plan sits
+      on v_min, where the real-time iteration's linearisation is poorest.
+    """
 
     sample_time: float = 5e-3
     horizon: int = 20
-    degree: int = 1
+    degree: int = 2
     points: str = "radau"
     weights: tuple[float, float, float] = (100.0, 100.0, 1e-5)  # theta, stiffness, flow
     soft_weight: float = SOFT_WEIGHT
@@ -59,6 +73,9 @@ class NmpcSettings:
     #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
     #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
     tension_margin: float = 5.0
+    #: the stiffness reference is clipped to the reachable range narrowed by this fraction at
+    #: each end (None: tracked as given, even beyond reach)
+    stiffness_margin: float | None = 0.01
     #: gas-volume back-off inside the NMPC, a fraction of v0, off both limits (soft): room for
     #: the real-time iteration's inexactness near v_min, where the stiffness is steepest
     gas_volume_margin: float = 0.0
@@ -70,9 +87,9 @@ class NmpcSettings:
     #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
     warm_duals: bool = True
     #: path rows (gas volumes, stroke, tension) at "all" state points or the "boundaries" only
-    path_points: str = "all"
+    path_points: str = "boundaries"
     #: JIT-compile the solver's derivative functions (C, cached per machine: `ocp/jit.py`)
-    jit: bool = False
+    jit: bool = True
     options: dict = field(default_factory=dict)
 
 
@@ -164,6 +181,12 @@ class NmpcController:
                 structure, self.s.horizon, scheme, *init_setup, path_points=self.s.path_points
             )
         )
+        # the stiffness reference the NMPC tracks: the requested one, clipped to the statically
+        # reachable range (Fig. 6) narrowed by `stiffness_margin` — a target beyond it would
+        # hold the gas volumes on v_min, where the model is steepest (a reference governor)
+        lo, hi = stiffness_range(self.params, self.limits)
+        m = self.s.stiffness_margin
+        self._reachable = (lo * (1 + m), hi * (1 - m)) if m is not None else (0.0, np.inf)
         self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         backoff = self.s.gas_volume_margin * self.params.hpa_volume
@@ -230,9 +253,12 @@ class NmpcController:
         return lambda t: np.full((1, len(np.atleast_1d(t))), tau_hat)
 
     def _reference(self, t0: float):
-        ref = self.reference
+        ref, (k_lo, k_hi) = self.reference, self._reachable
         return lambda t: np.vstack(
-            [ref.theta(t0 + np.asarray(t)), ref.stiffness(t0 + np.asarray(t))]
+            [
+                ref.theta(t0 + np.asarray(t)),
+                np.clip(ref.stiffness(t0 + np.asarray(t)), k_lo, k_hi),
+            ]
         )
 
     def _prepare(self, m: Measurement) -> float:

@@ -127,6 +127,13 @@ class NmpcSpec(BaseModel):
     tension_margin: float = Field(
         _NMPC.tension_margin, ge=0, description="N kept above T_min (soft)"
     )
+    stiffness_margin: float | None = Field(
+        _NMPC.stiffness_margin,
+        ge=0,
+        lt=0.5,
+        description="stiffness reference clipped this fraction inside the reachable range "
+        "(null: not clipped)",
+    )
     gas_volume_margin: float = Field(
         _NMPC.gas_volume_margin,
         ge=0,
