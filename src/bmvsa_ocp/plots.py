@@ -1,14 +1,13 @@
-"""Figures of a reference table and of a batch summary (matplotlib, Agg, small PNGs)."""
+"""Figures of a reference table and of a batch summary (matplotlib Figure objects, no pyplot
+state: importing this never changes the backend of a notebook or a GUI; small PNGs)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib import rcParams
+from matplotlib.figure import Figure
 
 from bmvsa_ocp.params import Limits
 
@@ -23,7 +22,8 @@ def plot_case(table: dict, limits: Limits, path: Path, title: str = "") -> None:
     """Six panels: θ, K_joint (with references), pressures, gas volumes and flows against their
     limits, cable tensions."""
     t = table["t"]
-    fig, axes = plt.subplots(3, 2, figsize=(10, 8.5), sharex=True)
+    fig = Figure(figsize=(10, 8.5))
+    axes = fig.subplots(3, 2, sharex=True)
     ax = axes[0, 0]
     ax.plot(t, table["theta"], label="θ")
     ax.plot(t, table["theta_ref"], "--", label="θ_ref")
@@ -68,7 +68,6 @@ def plot_case(table: dict, limits: Limits, path: Path, title: str = "") -> None:
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
-    plt.close(fig)
 
 
 def plot_sweep_summary(
@@ -83,7 +82,8 @@ def plot_sweep_summary(
         ("tension_min", "min cable tension [N]", False),
     ]
     groups = sorted({r.get(group_key) for r in rows}, key=str) if group_key else [None]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig = Figure(figsize=(10, 7))
+    axes = fig.subplots(2, 2, sharex=True)
     for ax, (key, label, log) in zip(axes.flat, panels, strict=True):
         for g in groups:
             sel = [r for r in rows if group_key is None or r.get(group_key) == g]
@@ -110,7 +110,6 @@ def plot_sweep_summary(
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
-    plt.close(fig)
 
 
 def plot_codesign_summary(
@@ -118,9 +117,10 @@ def plot_codesign_summary(
 ) -> None:
     """Co-design answers against the stiffness target: v0* [L] per precharge mode (points; a
     cross where the case is not valid) and the static closed forms (dashed lines)."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
     modes = sorted({p["mode"] for p in points} | set(curves))
-    colors = dict(zip(modes, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
+    colors = dict(zip(modes, rcParams["axes.prop_cycle"].by_key()["color"], strict=False))
     for mode, (k, v0) in curves.items():
         ax.plot(
             k,
@@ -155,4 +155,3 @@ def plot_codesign_summary(
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
-    plt.close(fig)

@@ -14,6 +14,7 @@ Without a C compiler the solver is built without JIT and a warning says so.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -21,6 +22,7 @@ import os
 import platform
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -45,16 +47,54 @@ def compiler_available() -> bool:
 
 def jit_options(options: dict) -> dict:
     """`options` with CasADi's JIT switched on: shell compiler, `JIT_FLAGS`, embedded
-    serialisation (so that the compiled code can be cached)."""
+    serialisation (so that the compiled code can be cached), objects in the cache's build
+    folder (not the working directory)."""
     opts = dict(options)
     opts.update(
         jit=True,
         compiler="shell",
-        jit_options={"flags": list(JIT_FLAGS), "verbose": False},
+        jit_options={
+            "flags": list(JIT_FLAGS),
+            "verbose": False,
+            "directory": str(_build_directory()) + os.sep,
+        },
         jit_serialize="embed",
         jit_temp_suffix=True,
     )
     return opts
+
+
+def _sweep(work: Path, age: float = 600.0) -> None:
+    """Remove what earlier processes left in the build folder (the shared objects CasADi
+    unpacks a cached solver into are not removed at exit). A process still using one keeps
+    its mapping (POSIX); where a file cannot be removed it is left."""
+    now = time.time()
+    for leftover in work.glob("*"):
+        try:
+            if now - leftover.stat().st_mtime > age:
+                leftover.unlink()
+        except OSError:
+            pass
+
+
+def _build_directory() -> Path:
+    return cache_directory() / "build"
+
+
+@contextlib.contextmanager
+def _in_build_directory():
+    """CasADi writes the generated C into the working directory (and removes it when the
+    solver is destroyed): build and load from the cache's build folder instead, so that a
+    notebook's or a user's folder stays clean."""
+    work = _build_directory()
+    work.mkdir(parents=True, exist_ok=True)
+    _sweep(work)
+    cwd = Path.cwd()
+    os.chdir(work)
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
 
 
 def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
@@ -87,10 +127,12 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
     path = cache_directory() / f"{name}-{_key(name, solver, nlp, opts)}.casadi"
     if path.exists():
         try:
-            return ca.Function.load(str(path))
+            with _in_build_directory():
+                return ca.Function.load(str(path))
         except RuntimeError as exc:  # a truncated or foreign file: rebuild it
             log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
-    function = ca.nlpsol(name, solver, nlp, opts)
+    with _in_build_directory():
+        function = ca.nlpsol(name, solver, nlp, opts)
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
         tmp_path = Path(tmp.name)

@@ -9,11 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from bmvsa_ocp.export import atomic_file
 
@@ -22,7 +19,8 @@ _REF = {"color": "k", "linestyle": ":", "linewidth": 1.2}
 
 
 def _figure(path: Path, ylabel: str, title: str):
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig = Figure(figsize=(8, 3.6))
+    ax = fig.subplots()
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
@@ -35,7 +33,6 @@ def _save(fig, ax, path: Path) -> None:
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=80)
-    plt.close(fig)
     tmp.replace(path)
 
 
@@ -71,7 +68,8 @@ def write_figures(sim, cases, out_dir: Path) -> None:
     _overlay(ax, cases, ("K_joint",), by_name)
     _save(fig, ax, out_dir / "fig09_stiffness.png")
 
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig = Figure(figsize=(5, 5))
+    ax = fig.subplots()
     L = p.link_length
     ax.plot(L * np.cos(first["theta_ref"]), L * np.sin(first["theta_ref"]), **_REF, label="desired")
     for case, ls in zip(cases, _STYLES, strict=False):

@@ -4,18 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=80)
-    plt.close(fig)
     tmp.replace(path)
 
 
@@ -30,7 +26,8 @@ def heatmap(rows: list[dict], x: str, y: str, metric: str, path: Path) -> None:
         i, j = ys.index(r[y]), xs.index(r[x])
         grid[i, j] = np.nanmax([grid[i, j], r[metric]])
         ok[i, j] |= bool(r.get("meets_requirement", False))
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    fig = Figure(figsize=(6.5, 4.8))
+    ax = fig.subplots()
     im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
     ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
@@ -67,7 +64,8 @@ def pareto(rows: list[dict], path: Path, deflection: float | None = None) -> Non
     front = np.zeros(len(rows), dtype=bool)
     if feasible.any():
         front[feasible] = pareto_front(cost[feasible], value[feasible])
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
     ax.scatter(
         cost[~feasible], value[~feasible], c="0.6", marker="x", label="misses the requirement"
     )
@@ -93,7 +91,8 @@ def pareto(rows: list[dict], path: Path, deflection: float | None = None) -> Non
 def stiffness_curves_figure(curves: list[tuple[str, dict]], path: Path) -> None:
     """Fig. 5 (one actuator) and Fig. 6 (joint, one and two actuators) against the compressed
     gas volume, one line per design."""
-    fig, (a5, a6) = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    (a5, a6) = fig.subplots(1, 2)
     for name, c in curves:
         dv = np.asarray(c["compressed_volume"]) * 1e6
         a5.plot(dv, c["actuator_stiffness"], label=name)
