@@ -10,7 +10,9 @@ controller option:
     default         the library default (`NmpcSettings()`): SQP real-time iterations with
                     qrqp, Radau degree 2, JIT-compiled (cached) functions
     default_nojit   the default without JIT
-    rti_1iter       one SQP iteration per sample instead of the default's
+    rti_2iter       two SQP iterations per sample instead of the default's one
+    no_governor     the default without its reference governor (the stiffness reference is
+                    tracked as given, also beyond the reachable range)
     rti_all_points  limits at every collocation point, not only the boundaries
     rti_d1, rti_d3  the default at Radau degree 1 (implicit Euler) and 3
     ipopt_d3        IPOPT, degree 3 (the issue's reference OCP class)
@@ -86,7 +88,8 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "ipopt_d2": {"solver": "ipopt", "jit": False},
     "default": {},
     "default_nojit": {"jit": False},
-    "rti_1iter": {"sqp_iterations": 1},
+    "rti_2iter": {"sqp_iterations": 2},
+    "no_governor": {"stiffness_margin": None},
     "rti_all_points": {"path_points": "all"},
     "rti_d1": {"degree": 1},
     "rti_d3": {"degree": 3},

@@ -5,8 +5,8 @@
 #             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
 #   robust  — the paper scenario with plant–model mismatch in the plant only (polytropic gas
 #             n = 1.2, C +10 %, piston mass −20 %) and sensor noise (16-bit encoder, 5 kPa
-#             gauge noise; the joint rate from a rate sensor — differencing the encoder at 5 ms
-#             degrades the NMPC without a state estimator, see results/nmpc_vs_paper/README)
+#             gauge noise; the joint rate from a rate sensor — the NMPC has no rate estimator,
+#             and differencing the encoder at 5 ms degrades it)
 # The NMPC sees only the encoder and the gauges and estimates the external moment
 # (nmpc.disturbance: estimate, the default); `preview` would give it the signal in advance.
 name: nmpc_vs_paper
