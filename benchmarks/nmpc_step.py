@@ -308,8 +308,8 @@ def environment() -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------- printing
-def print_timing(runs: list[dict[str, Any]], duration: float) -> None:
-    title = f"Controller step wall time (ms), paper scenario, {duration:g} s closed loop"
+def print_timing(runs: list[dict[str, Any]], duration: float, scenario: str) -> None:
+    title = f"Controller step wall time (ms), {scenario} scenario, {duration:g} s closed loop"
     table = Table(title=title)
     cols = ("option", "Ts", "build (s)", "reset (s)", "median", "p90", "p99", "max")
     cols += ("max at t (s)", "overruns", "real-time", f"÷ {BASELINE}", "iters/step")
@@ -413,7 +413,7 @@ def main(argv: list[str] | None = None) -> int:
     out["runs"] = runs
     out["environment"]["load_average_end"] = list(os.getloadavg())
     out["environment"]["benchmark_wall_time"] = time.perf_counter() - t0
-    print_timing(runs, duration)
+    print_timing(runs, duration, args.scenario)
     print_quality(runs)
     env = out["environment"]
     console.print(

@@ -199,3 +199,27 @@ def test_momentum_observer_recovers_the_external_moment():
     assert estimates[19] == pytest.approx(0.0, abs=1e-6)
     assert estimates[20 + 100] == pytest.approx(0.5, rel=0.02)
     assert estimates[20 + 14] == pytest.approx(0.5 * (1 - np.exp(-50 * 0.014)), rel=0.1)
+
+
+def test_oil_volume_observer_filters_gauge_noise_without_lagging_the_flows(rng):
+    """Commanded flows move the estimate at once (no lag: the prediction is exact when the
+    gauges agree with it); white gauge noise is filtered as by a first-order filter: the
+    variance ratio is a / (2 − a), a = L dt."""
+    from bmvsa_ocp.control.observer import OilVolumeObserver
+
+    dt, gain = 5e-3, 20.0
+    obs = OilVolumeObserver(dt, gain)
+    truth = np.full(4, 5e-5)
+    flows = np.array([1e-5, -1e-5, 2e-5, 0.0])
+    obs.update(truth, np.zeros(4))
+    for _ in range(50):  # exact gauges, oil moved by the commanded flows: no lag at all
+        truth = truth + dt * flows
+        est = obs.update(truth, flows)
+    np.testing.assert_allclose(est, truth, rtol=0, atol=1e-15)
+    sigma, n = 1e-7, 20000
+    noisy = truth + sigma * rng.standard_normal((n, 4))
+    out = np.array([obs.update(m, np.zeros(4)) for m in noisy])[1000:]
+    a = gain * dt
+    assert np.var(out - truth) / sigma**2 == pytest.approx(a / (2 - a), rel=0.1)
+    with pytest.raises(ValueError):
+        OilVolumeObserver(dt, 1e3)

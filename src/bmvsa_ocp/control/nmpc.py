@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
-from bmvsa_ocp.control.observer import MomentObserver, estimate_state
+from bmvsa_ocp.control.observer import MomentObserver, OilVolumeObserver, estimate_state
 from bmvsa_ocp.models.joint import JointModel, stiffness_range
 from bmvsa_ocp.ocp.collocation import (
     CollocationScheme,
@@ -70,6 +70,9 @@ class NmpcSettings:
     qpsol: str = "qrqp"
     disturbance: str = "estimate"  # or "preview"
     observer_gain: float = 50.0
+    #: rate [1/s] at which the oil-volume estimate (predicted by the commanded flows) is pulled
+    #: to the gauges' value; None: the gauges' value as it is (no filtering of their noise)
+    oil_observer_gain: float | None = 20.0
     #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
     #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
     tension_margin: float = 5.0
@@ -188,6 +191,9 @@ class NmpcController:
         m = self.s.stiffness_margin
         self._reachable = (lo * (1 + m), hi * (1 - m)) if m is not None else (0.0, np.inf)
         self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
+        gain = self.s.oil_observer_gain
+        self.oil_observer = OilVolumeObserver(self.sample_time, gain) if gain else None
+        self._last_flows = np.zeros(4)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         backoff = self.s.gas_volume_margin * self.params.hpa_volume
         for i, row in enumerate(structure.path_names):
@@ -219,6 +225,9 @@ class NmpcController:
     def reset(self, measurement: Measurement) -> None:
         """Before the loop starts: the first plan, solved to convergence (not a timed step)."""
         self.observer.reset()
+        if self.oil_observer is not None:
+            self.oil_observer.reset()
+        self._last_flows = np.zeros(4)
         self._start, self._plan, self._plan_age = None, None, 0
         self.failures = 0
         self._prepare(measurement)
@@ -265,7 +274,10 @@ class NmpcController:
         """State estimate, disturbance and references of this sample into the OCP data."""
         tau_hat = self.observer.update(m)
         data = self._data
-        data.x_init = estimate_state(self.params, m)
+        x = estimate_state(self.params, m)
+        if self.oil_observer is not None:
+            x[2:] = self.oil_observer.update(x[2:], self._last_flows)
+        data.x_init = x
         data.disturbance = self._disturbance(m.t, tau_hat)
         data.reference = self._reference(m.t)
         return tau_hat
@@ -304,9 +316,9 @@ class NmpcController:
             "nmpc_fallback": float(not ok),
             "nmpc_slack_max": sol.max_slack if ok else np.nan,
         }
-        return ControlOutput(
-            np.clip(q, -self.limits.flow_max, self.limits.flow_max), signals, failed=not ok
-        )
+        q = np.clip(q, -self.limits.flow_max, self.limits.flow_max)
+        self._last_flows = q
+        return ControlOutput(q, signals, failed=not ok)
 
     def _fallback_input(self) -> np.ndarray:
         """The last plan's input for this sample (the shifted plan), or no flow without one."""

@@ -2,6 +2,10 @@
 
 • Oil volumes: each gauge gives its chamber's gas volume through the gas law (v = C/P,
   isothermal), and eq. 3 turns it into the oil added, va = v0 − v ∓ S (x − x0).
+• Oil volumes, filtered (`OilVolumeObserver`): the oil moves only through the valves, whose
+  flows the controller commands, so the estimate is predicted by the commanded flow and
+  corrected towards the gauges' value at a rate L (1/s): the gauges' noise is filtered, the
+  commanded changes are not delayed.
 • The external moment: a generalised-momentum observer (De Luca's residual) on the joint,
       τ̂ = K_o [ J_eff (θ̇ − θ̇(0)) − ∫ (τ − 2 k_v r² θ̇ + τ̂) dt ],   τ = r (F1 − F2) from the gauges,
   a first-order estimate of τ_ext with bandwidth K_o (default 50 1/s), no acceleration needed.
@@ -59,3 +63,31 @@ class MomentObserver:
         self.estimate = self.gain * (momentum - self._p0 - self._integral)
         self._integral += self.dt * (tau - damping + self.estimate)
         return self.estimate
+
+
+class OilVolumeObserver:
+    """vâ ← vâ + dt q + L dt (va_gauges − vâ): prediction by the commanded flows q (the only
+    way oil moves), correction towards the gauges' oil volumes at the rate `gain` L [1/s].
+    With exact gauges and valves it returns the gauges' value; with noisy gauges it is their
+    first-order filter (bandwidth L) around the flow-driven prediction."""
+
+    def __init__(self, dt: float, gain: float = 50.0) -> None:
+        if not 0 < gain * dt <= 1:
+            raise ValueError(f"oil observer gain × dt must be in (0, 1], got {gain * dt:g}")
+        self.dt, self.gain = dt, gain
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the estimate: the next `update` starts from the gauges' value."""
+        self.estimate: np.ndarray | None = None
+
+    def update(self, measured: np.ndarray, flows: np.ndarray) -> np.ndarray:
+        """One sample: `measured` oil volumes from the gauges [m³], `flows` the flows commanded
+        over the sample that ended [m³/s]; returns the filtered oil volumes [m³]."""
+        measured = np.asarray(measured, dtype=float)
+        if self.estimate is None:
+            self.estimate = measured.copy()
+        else:
+            predicted = self.estimate + self.dt * np.asarray(flows, dtype=float)
+            self.estimate = predicted + self.gain * self.dt * (measured - predicted)
+        return self.estimate.copy()

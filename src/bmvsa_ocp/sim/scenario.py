@@ -123,7 +123,15 @@ class NmpcSpec(BaseModel):
     )
     jit: bool = Field(_NMPC.jit, description="JIT-compile the solver (C, cached per machine)")
     disturbance: Literal["estimate", "preview"] = _NMPC.disturbance
-    observer_gain: float = Field(_NMPC.observer_gain, gt=0, description="1/s")
+    observer_gain: float = Field(
+        _NMPC.observer_gain, gt=0, description="moment observer bandwidth [1/s]"
+    )
+    oil_observer_gain: float | None = Field(
+        _NMPC.oil_observer_gain,
+        gt=0,
+        description="rate [1/s] pulling the flow-predicted oil volumes to the gauges' "
+        "(null: gauges as they are)",
+    )
     tension_margin: float = Field(
         _NMPC.tension_margin, ge=0, description="N kept above T_min (soft)"
     )
