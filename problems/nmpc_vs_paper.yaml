@@ -4,9 +4,9 @@
 #   stress  — near full stiffness (K_d up to 280 N m/rad, above the reachable 276.8) with a
 #             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
 #   robust  — the paper scenario with plant–model mismatch in the plant only (polytropic gas
-#             n = 1.2, C +10 %, piston mass −20 %) and sensor noise (16-bit encoder, 5 kPa
-#             gauge noise; the joint rate from a rate sensor — the NMPC has no rate estimator,
-#             and differencing the encoder at 5 ms degrades it)
+#             n = 1.2, C +10 %, piston mass −20 %) and proprioceptive sensing only: a 16-bit
+#             encoder (the joint rate by differencing it at each controller's sample time) and
+#             5 kPa gauge noise
 # The NMPC sees only the encoder and the gauges and estimates the external moment
 # (nmpc.disturbance: estimate, the default); `preview` would give it the signal in advance.
 name: nmpc_vs_paper
@@ -49,4 +49,4 @@ cases:
       plant.gas_law: polytropic
       plant.overrides: {polytropic_exponent: 1.2}
       plant.scale: {gas_constant: 1.1, piston_mass: 0.8}
-      sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: exact, seed: 7}
+      sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: difference, seed: 7}
