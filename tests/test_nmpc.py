@@ -223,3 +223,29 @@ def test_oil_volume_observer_filters_gauge_noise_without_lagging_the_flows(rng):
     assert np.var(out - truth) / sigma**2 == pytest.approx(a / (2 - a), rel=0.1)
     with pytest.raises(ValueError):
         OilVolumeObserver(dt, 1e3)
+
+
+def test_reference_governor_and_gas_back_off_shape_what_the_nmpc_is_given():
+    """The stiffness reference is clipped `stiffness_margin` inside the reachable range
+    (Fig. 6 at zero deflection: 17.30–276.8 N m/rad), the angle reference is untouched; the
+    gas-volume rows are tightened by `gas_volume_margin` v0 off both limits."""
+    from bmvsa_ocp.models.joint import stiffness_range
+
+    ctrl = nmpc(STRESS, solver="ipopt", jit=False, stiffness_margin=0.01, gas_volume_margin=0.02)
+    lo, hi = stiffness_range(P, Limits())
+    assert (lo, hi) == pytest.approx((17.30, 276.8), abs=0.05)
+    t = np.linspace(0.0, 4.0, 401)
+    ref = ctrl._reference(0.0)(t)
+    _, _, reference = signals(STRESS)
+    wanted = reference(t)
+    np.testing.assert_allclose(ref[0], wanted[0])
+    np.testing.assert_allclose(ref[1], np.clip(wanted[1], 1.01 * lo, 0.99 * hi))
+    assert wanted[1].max() > hi and ref[1].max() == pytest.approx(0.99 * hi)
+    names = ctrl.dc.structure.path_names
+    lim = Limits().resolved(P)
+    for i, row in enumerate(names):
+        if row.startswith("v"):  # rows are gas volumes / v0
+            assert ctrl._data.path_lb[i] == pytest.approx(lim.gas_volume_min / P.hpa_volume + 0.02)
+            assert ctrl._data.path_ub[i] == pytest.approx(lim.gas_volume_max / P.hpa_volume - 0.02)
+    ungoverned = nmpc(STRESS, solver="ipopt", jit=False, stiffness_margin=None)
+    np.testing.assert_allclose(ungoverned._reference(0.0)(t)[1], wanted[1])

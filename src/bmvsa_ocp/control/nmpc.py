@@ -195,7 +195,7 @@ class NmpcController:
         self.oil_observer = OilVolumeObserver(self.sample_time, gain) if gain else None
         self._last_flows = np.zeros(4)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
-        backoff = self.s.gas_volume_margin * self.params.hpa_volume
+        backoff = self.s.gas_volume_margin  # the gas rows are v / v0 (`path_bounds`)
         for i, row in enumerate(structure.path_names):
             if row in ("T1", "T2"):
                 lb[i] += self.s.tension_margin
