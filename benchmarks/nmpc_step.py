@@ -52,9 +52,6 @@ a loaded machine are noisy, so the load average before and after is printed and 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -70,6 +67,7 @@ from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.monitor import limit_report
 from bmvsa_ocp.sim.scenario import load_simulations
+from common import environment, finish
 
 ROOT = Path(__file__).resolve().parents[1]
 NMPC_SAMPLE_TIME = 5e-3
@@ -295,18 +293,6 @@ def _ms(seconds: float) -> str:
     return f"{1e3 * seconds:.2f}"
 
 
-def environment() -> dict[str, Any]:
-    return {
-        "python": sys.version.split()[0],
-        "casadi": ca.__version__,
-        "numpy": np.__version__,
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "load_average_start": list(os.getloadavg()),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-
-
 # ---------------------------------------------------------------------------------- printing
 def print_timing(runs: list[dict[str, Any]], duration: float, scenario: str) -> None:
     title = f"Controller step wall time (ms), {scenario} scenario, {duration:g} s closed loop"
@@ -411,19 +397,9 @@ def main(argv: list[str] | None = None) -> int:
     runs = [run_option(name, scenario, duration) for name in options]
     add_ratios(runs)
     out["runs"] = runs
-    out["environment"]["load_average_end"] = list(os.getloadavg())
-    out["environment"]["benchmark_wall_time"] = time.perf_counter() - t0
     print_timing(runs, duration, args.scenario)
     print_quality(runs)
-    env = out["environment"]
-    console.print(
-        f"casadi {env['casadi']}, {env['cpu_count']} CPUs, load average "
-        f"{env['load_average_start'][0]:.2f} → {env['load_average_end'][0]:.2f}, "
-        f"benchmark took {env['benchmark_wall_time']:.1f} s"
-    )
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
-        console.print(f"figures written to {args.json}")
+    finish(out, t0, args.json, console)
     return 0
 
 

@@ -37,22 +37,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import os
-import platform
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 from rich.console import Console
 from rich.table import Table
 
 from bmvsa_ocp import runner, spec
 from bmvsa_ocp.ocp.collocation import DirectCollocation
 from bmvsa_ocp.ocp.problems import JointOcp
+from common import environment, finish
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP_FILE = ROOT / "problems" / "stiffness_sweep.yaml"
@@ -240,17 +237,6 @@ def _f(value: float | None, fmt: str = ".3f") -> str:
     return "—" if value is None else format(value, fmt)
 
 
-def environment() -> dict[str, Any]:
-    return {
-        "python": sys.version.split()[0],
-        "casadi": ca.__version__,
-        "platform": platform.platform(),
-        "cpu_count": os.cpu_count(),
-        "load_average_start": list(os.getloadavg()),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
-
-
 # ---------------------------------------------------------------------------------- printing
 def _warm_label(case: dict[str, Any]) -> str:
     if case["warm_started"]:
@@ -377,17 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     print_scaling(out["scaling"])
     out["ordering"] = ordering_benchmark(ordering_n)
     print_ordering(out["ordering"])
-    out["environment"]["load_average_end"] = list(os.getloadavg())
-    out["environment"]["benchmark_wall_time"] = time.perf_counter() - t0
-    env = out["environment"]
-    console.print(
-        f"casadi {env['casadi']}, {env['cpu_count']} CPUs, load average "
-        f"{env['load_average_start'][0]:.2f} → {env['load_average_end'][0]:.2f}, "
-        f"benchmark took {env['benchmark_wall_time']:.1f} s"
-    )
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
-        console.print(f"figures written to {args.json}")
+    finish(out, t0, args.json, console)
     return 0
 
 

@@ -188,3 +188,20 @@ def test_collocation_converges_at_its_order(params, points, order):
         )
         errors.append(np.max(np.abs(ref.y[0] - sol.states[0])))
     assert 2 ** (order - 1) < errors[0] / errors[1] < 2 ** (order + 1.5), errors
+
+
+@pytest.mark.parametrize(("degree", "expected"), [(1, 0.632), (2, 0.975)])
+def test_one_step_amplification_behind_the_nmpc_degree(degree, expected):
+    """The NMPC's choice of Radau degree 2 (control/nmpc.py NmpcSettings): on the joint's
+    fastest mode, 39 Hz at 277 N m/rad, with h = 5 ms (z = iωh, ωh = 1.22), one collocation
+    step scales an undamped oscillation by |R(z)| — 0.632 for degree 1 (implicit Euler,
+    1/√(1+(ωh)²)) and 0.975 for degree 2 (Radau IIA, (1 + z/3)/(1 − 2z/3 + z²/6)); the
+    collocation equations Σ_r C[r, j] x_r = z x_j solved for x_1..x_d, end value Σ D[r] x_r."""
+    C, D, _B = CollocationScheme("radau", degree).coefficients()
+    z = 1j * 2 * np.pi * 39.0 * 5e-3
+    M = C[1:, 1:].T - z * np.eye(degree)  # rows j: Σ_{r≥1} C[r, j] x_r − z x_j = −C[0, j] x_0
+    xs = np.linalg.solve(M, -C[0, 1:])
+    amplification = abs(D[0] + D[1:] @ xs)
+    assert amplification == pytest.approx(expected, abs=1e-3)
+    closed = 1 / abs(1 - z) if degree == 1 else abs((1 + z / 3) / (1 - 2 * z / 3 + z**2 / 6))
+    assert amplification == pytest.approx(closed, rel=1e-12)

@@ -290,7 +290,7 @@ class DirectCollocation:
         self.model = structure.model
         self.N = intervals
         self.scheme = scheme or CollocationScheme()
-        options = solver_options or {}
+        options = dict(solver_options or {})  # `_solver_options` pops from it: a copy
         self.stagewise = solver == "fatrop"  # stage-wise order for fatrop's structure detection
         if path_points not in ("all", "boundaries"):
             raise ValueError(f"path_points must be 'all' or 'boundaries', got {path_points!r}")
