@@ -110,7 +110,8 @@ def test_kinematics_eq17(joint, params, rng):
 
 
 def test_torque_eq18_and_joint_stiffness_eq19(joint, params, rng):
-    """τ = r (F1 − F2) (eq. 18), and K_joint = r² (K1 + K2) = −∂τ/∂θ (eq. 19)."""
+    """τ = r (F1 − F2), the pistons' pressure moment (eq. 18 is tau_cable = r (T1 − T2)), and
+    K_joint = r² (K1 + K2) = −∂τ/∂θ (eq. 19)."""
     x = ca.SX.sym("x", 6)
     y = joint.outputs(x, ca.DM.zeros(4), 0, ca.DM(params.vector()))
     tau = y[joint.output_index("tau")]

@@ -61,7 +61,8 @@ TABLE_TOLERANCES: dict[str, tuple[float, float]] = {
     **dict.fromkeys(("v11", "v12", "v21", "v22"), (0.0, 1e-4 * V0)),
     **dict.fromkeys(("P11", "P12", "P21", "P22"), (1e-4, 0.0)),
     **dict.fromkeys(("F1", "F2", "T1", "T2"), (0.0, _FORCE)),
-    "tau": (0.0, P.pulley_radius * _FORCE),  # eq. 18
+    "tau": (0.0, P.pulley_radius * _FORCE),  # pressure moment r (F1 − F2)
+    "tau_cable": (0.0, P.pulley_radius * _FORCE),  # eq. 18, r (T1 − T2)
     "tau_ext": (1e-11, 1e-12),  # an input of the problem
     **dict.fromkeys(("K1", "K2", "K_joint"), (1e-4, 0.0)),
     **dict.fromkeys(("theta_ref", "K_joint_ref"), (1e-11, 1e-12)),  # inputs

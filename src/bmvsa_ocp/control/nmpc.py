@@ -61,6 +61,11 @@ class NmpcSettings:
     """
 
     sample_time: float = 5e-3
+    #: what θ_ref and K_ref refer to: `equilibrium` (the default: the joint rests at θ_ref with
+    #: stiffness K_ref and an external moment deflects it by ≈ τ_ext/K_ref, the meaning of a
+    #: variable-stiffness joint) or `position` (θ held on θ_ref: a stiff position servo that
+    #: rejects the moment, whatever K_joint is) — `ocp.problems.angle_and_stiffness_errors`
+    objective: str = "equilibrium"
     horizon: int = 20
     degree: int = 2
     points: str = "radau"
@@ -142,7 +147,12 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
 
 
 class NmpcController:
-    """Receding-horizon tracking of θ_ref and K_joint_ref with every limit as a constraint."""
+    """Receding-horizon tracking of θ_ref and K_joint_ref with every limit as a constraint.
+
+    Under the default `objective: equilibrium` the cost is on the equilibrium angle of the oil
+    and the stiffness there; the moment estimate still enters the prediction, so that the plan
+    keeps the cables taut and the limits held under the load — it is not used to cancel the
+    deflection. Under `position` the cost is on θ itself and the moment is rejected."""
 
     signal_names = ("tau_ext_estimate", "nmpc_iterations", "nmpc_fallback", "nmpc_slack_max")
 
@@ -167,7 +177,12 @@ class NmpcController:
         self.name = name
         self.sample_time = self.s.sample_time
         structure = joint_structure(
-            JointModel(), free_time=False, terminal=False, stiffness_row=False, soft=SOFT_STATE_ROWS
+            JointModel(),
+            free_time=False,
+            terminal=False,
+            stiffness_row=False,
+            soft=SOFT_STATE_ROWS,
+            objective=self.s.objective,
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)

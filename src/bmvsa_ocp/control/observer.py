@@ -7,8 +7,9 @@
   corrected towards the gauges' value at a rate L (1/s): the gauges' noise is filtered, the
   commanded changes are not delayed.
 • The external moment: a generalised-momentum observer (De Luca's residual) on the joint,
-      τ̂ = K_o [ J_eff (θ̇ − θ̇(0)) − ∫ (τ − 2 k_v r² θ̇ + τ̂) dt ],   τ = r (F1 − F2) from the gauges,
-  a first-order estimate of τ_ext with bandwidth K_o (default 50 1/s), no acceleration needed.
+      τ̂ = K_o [ J_eff (θ̇ − θ̇(0)) − ∫ (τ − 2 k_v r² θ̇ + τ_g + τ̂) dt ],   τ = r (F1 − F2) from the
+  gauges, τ_g = −m_l g l_c cos θ from the encoder (the model's gravity moment), a first-order
+  estimate of τ_ext with bandwidth K_o (default 50 1/s), no acceleration needed.
 """
 
 from __future__ import annotations
@@ -60,8 +61,10 @@ class MomentObserver:
         if self._p0 is None:
             self._p0 = momentum
         damping = 2 * p.viscous_damping * r**2 * m.omega
+        # the link's weight, as the model has it (models/joint.py): τ_g = −m_l g l_c cos θ
+        tau_g = -p.link_mass * p.gravity * p.link_com_distance * np.cos(m.theta)
         self.estimate = self.gain * (momentum - self._p0 - self._integral)
-        self._integral += self.dt * (tau - damping + self.estimate)
+        self._integral += self.dt * (tau - damping + tau_g + self.estimate)
         return self.estimate
 
 

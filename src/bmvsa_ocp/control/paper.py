@@ -27,9 +27,18 @@ Both variants share the RJC and the design:
   P_ref from K_j* = 2 S² P² / C (eq. 4 at P1 = P2).
 `exact` — the same design derived symbolically from the actuator model (CasADi jacobians of F
   and of the mean pressure along ẋ, q), the 2×2 flow map inverted exactly, and P_ref chosen so
-  that eq. 4 gives K_j* *with* the force u* applied (P̄² = K C/(2 S²) − (u*/S)²/4). In
-  continuous time ė = −|γ| e and ė_p = −|λ| e_p then hold exactly.
+  that eq. 4 gives K_j* *with* the force u* applied (P̄² = K C/(2 S²) − (u*/S)²/4), saturated
+  below at P̄ = |u*|/(2S) + P0 so that the lower chamber stays at or above the precharge pressure
+  P0 = C/v0 (its gas volume within v0). Where the floor binds (a low K_j*, or u*² ≥ 2 K_j* C) the
+  force has priority — it balances the load and keeps the cables taut — and the stiffness
+  obtained is above K_j*. In continuous time ė = −|γ| e and ė_p = −|λ| e_p then hold exactly.
 The controller's model is isothermal Table I (the plant may differ: see the simulator).
+
+Objective (an extension of the paper). `position` is the paper's design: the virtual springs'
+gain K_E is the constant of Table I (2500 N/m), so an external moment meets 2 K_E r² (10.9 N m/rad
+with Table I) whatever K_joint,d is. `equilibrium` chooses the virtual spring from the stiffness
+reference, K_E = K_j* = K_joint,d/(2 r²), i.e. 2 K_E r² = K_joint,d: the force loop then asks for
+the force the gas springs give by themselves, and a slow moment meets the commanded stiffness.
 """
 
 from __future__ import annotations
@@ -42,6 +51,7 @@ import numpy as np
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.models.actuator import actuator_state
 from bmvsa_ocp.models.gas import gas_volume
+from bmvsa_ocp.ocp.problems import OBJECTIVES
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, PaperGains
 
 VARIANTS = ("paper", "exact")
@@ -112,9 +122,13 @@ class PaperController:
         sample_time: float = 1e-3,
         preload_force: float = 0.0,
         name: str | None = None,
+        objective: str = "position",
     ) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+        self.objective = objective
         self.reference = reference
         self.params = params or JointParameters()
         self.gains = gains or PaperGains()
@@ -125,20 +139,28 @@ class PaperController:
         self._p = self.params.vector()
         self._law = _exact_flow_law() if variant == "exact" else None
 
+    @property
+    def spring_gain(self) -> float:
+        """K_E [N/m] of the `position` objective (the paper's Table I gain by default)."""
+        return self.gains.spring_gain
+
     def reset(self, measurement: Measurement) -> None:
         """Stateless: nothing to reset."""
 
     # ------------------------------------------------------------------- RJC
     def _rjc(self, m: Measurement):
         """Per-actuator references: x*, ẋ*, K*, K̇*, F*, Ḟ* (tuples over j = 1, 2)."""
-        p, k_e = self.params, self.gains.spring_gain
+        p = self.params
         r, x0, th0 = p.pulley_radius, p.mid_stroke, p.theta_mid
         th_d, thd_d, k_d, kd_d = self.reference.values(m.t)
         x_ref = (x0 + r * (th_d - th0), x0 - r * (th_d - th0))
         xd_ref = (r * thd_d, -r * thd_d)
         k_ref, kd_ref = k_d / (2 * r**2), kd_d / (2 * r**2)
+        # the virtual springs' gain K_E: the paper's constant, or (`equilibrium`) the actuator
+        # stiffness target K_j* itself, so that their joint moment is −K_d (θ − θ_d)
+        k_e, kd_e = (k_ref, kd_ref) if self.objective == "equilibrium" else (self.spring_gain, 0)
         tau = -2 * k_e * r**2 * (m.theta - th_d)  # moment of the two virtual springs (eq. 5)
-        tau_d = -2 * k_e * r**2 * (m.omega - thd_d)
+        tau_d = -2 * r**2 * (k_e * (m.omega - thd_d) + kd_e * (m.theta - th_d))
         f_ref = (self.preload_force + max(tau, 0.0) / r, self.preload_force + max(-tau, 0.0) / r)
         fd_ref = (tau_d / r if tau > 0 else 0.0, -tau_d / r if tau < 0 else 0.0)
         return x_ref, xd_ref, (k_ref, k_ref), (kd_ref, kd_ref), f_ref, fd_ref
@@ -164,14 +186,25 @@ class PaperController:
 
     def _exact_inputs(self, P1, P2, x, xd, us, usd, k_ref, kd_ref) -> list[float]:
         """One column of the exact law's input: oil volumes estimated from the gauges through
-        the controller's gas law, P_ref such that eq. 4 gives K* with the force u* applied."""
+        the controller's gas law, P_ref such that eq. 4 gives K* with the force u* applied.
+
+        P_ref is saturated below at |Δp|/2 + P0 (Δp = u*/S, P0 = C/v0): the lower chamber never
+        drops below the precharge pressure (its gas volume would exceed v0, the accumulator).
+        Where that floor binds — a low K*, or F*² ≥ 2 K* C — the force has priority (it balances
+        the load and keeps the cables taut) and the stiffness obtained is above K*."""
         p, g = self.params, self.gains
         S, C, v0, x0 = p.piston_area, p.gas_constant, p.hpa_volume, p.mid_stroke
         v1, v2 = gas_volume(P1, C, v0, 1.0), gas_volume(P2, C, v0, 1.0)
         va1, va2 = v0 - v1 - S * (x - x0), v0 - v2 + S * (x - x0)
         dp, dpd = us / S, usd / S
-        p_ref = np.sqrt(max(k_ref * C / (2 * S**2) - dp**2 / 4, 1.0))
-        pd_ref = (kd_ref * C / (2 * S**2) - dp * dpd / 2) / (2 * p_ref)
+        p_stiff = np.sqrt(max(k_ref * C / (2 * S**2) - dp**2 / 4, 0.0))
+        p_floor = abs(dp) / 2 + p.precharge_pressure
+        if p_stiff >= p_floor:
+            p_ref = p_stiff
+            pd_ref = (kd_ref * C / (2 * S**2) - dp * dpd / 2) / (2 * p_ref)
+        else:
+            p_ref = p_floor
+            pd_ref = np.sign(dp) * dpd / 2
         return [x, xd, va1, va2, us, usd, p_ref, pd_ref, abs(g.gamma), abs(g.lam)]
 
     def step(self, m: Measurement) -> ControlOutput:

@@ -7,8 +7,13 @@ Signal d = [τ_ext]                          (1)   external moment on the link
 Kinematics (eq. 17, fixed cable length): x1 = x0 + r (θ − θ0), x2 = x0 − r (θ − θ0).
 Dynamics (Lagrange, piston masses reflected through the pulley):
     (J_link + 2 m r²) θ̈ = r (F1 − F2) − 2 k_v r² θ̇ + τ_ext + τ_g,   τ_g = −m_l g l_c cos θ.
-Torque (eq. 18) τ = r (F1 − F2); joint stiffness (eq. 19) K_joint = r² (K1 + K2).
+Pressure moment τ = r (F1 − F2) (the pistons' net pressure forces about the pulley axis);
+cable moment (eq. 18) τ_cable = r (T1 − T2) = τ − 2 k_v r² θ̇ − 2 m r² θ̈, so that
+J_link θ̈ = τ_cable + τ_ext + τ_g; joint stiffness (eq. 19) K_joint = r² (K1 + K2).
 Cable tension (eq. 16) T_j = T_pre + F_j − k_v ẋ_j − m ẍ_j.
+Equilibrium angle θ_eq (DESIGN.md §5): where the link would rest with the oil held and no
+external moment, r (F1 − F2) + τ_g = 0; K_joint_eq = K_joint there: the stiffness a slow external
+moment meets while the oil is held (`static_moment`, `equilibrium_angle`).
 """
 
 from __future__ import annotations
@@ -40,35 +45,94 @@ TABLE_OUTPUTS = (
     "T1",
     "T2",
     "tau",
+    "tau_cable",
     "tau_ext",
     "K1",
     "K2",
     "K_joint",
+    "theta_eq",
+    "K_joint_eq",
 )
 #: Further outputs, not exported: link acceleration, stored energy, gravity torque.
 EXTRA_OUTPUTS = ("omega_dot", "energy", "tau_gravity")
 
 
+def _gravity_moment(theta, p):
+    """τ_g = −m_l g l_c cos θ: the link's weight about the pulley axis [N m]."""
+    weight = param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
+    return -weight * ca.cos(theta)
+
+
+def _actuators(theta, oil, p, law: str) -> tuple[dict, dict, tuple]:
+    """Both actuators at joint angle θ with oil volumes `oil` = [va11, va12, va21, va22]
+    (rigid cables, eq. 17), and the piston positions."""
+    r, x0, th0 = param(p, "pulley_radius"), param(p, "mid_stroke"), param(p, "theta_mid")
+    pos = (x0 + r * (theta - th0), x0 - r * (theta - th0))  # eq. 17
+    a1 = actuator_state(pos[0], oil[0], oil[1], p, law)
+    a2 = actuator_state(pos[1], oil[2], oil[3], p, law)
+    return a1, a2, pos
+
+
+def static_moment(theta, oil, p, law: str) -> tuple:
+    """The static moment on the link at angle θ with the oil held, and its stiffness.
+
+    Returns (τ_s, K_joint, K_s): τ_s = r (F1 − F2) + τ_g, the moment of the gas springs and of
+    gravity (zero at the equilibrium angle θ_eq); K_joint = r² (K1 + K2) (eq. 19), the gas
+    springs' stiffness; K_s = −dτ_s/dθ = K_joint − m_l g l_c sin θ, gravity's share included.
+    """
+    a1, a2, _ = _actuators(theta, oil, p, law)
+    r = param(p, "pulley_radius")
+    weight = param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
+    k_joint = r**2 * (a1["K"] + a2["K"])
+    tau_s = r * (a1["F"] - a2["F"]) + _gravity_moment(theta, p)
+    return tau_s, k_joint, k_joint - weight * ca.sin(theta)
+
+
+#: Newton steps from θ to the equilibrium angle (quadratic convergence: from a deflection of
+#: 0.2 rad the error after four steps is below 1e-12 rad on the Table I joint, tested).
+EQUILIBRIUM_NEWTON_STEPS = 4
+
+
+def equilibrium_angle(theta, oil, p, law: str, steps: int = EQUILIBRIUM_NEWTON_STEPS):
+    """θ_eq(oil): the angle at which the link rests with these oil volumes and no external
+    moment, τ_s(θ_eq) = 0 (DESIGN.md §5), by `steps` Newton steps θ ← θ + τ_s/K_s from θ."""
+    for _ in range(steps):
+        tau_s, _, k_s = static_moment(theta, oil, p, law)
+        theta = theta + tau_s / k_s
+    return theta
+
+
+def equilibrium_errors(theta_ref, oil, p, law: str) -> tuple:
+    """What an `equilibrium` objective tracks, explicit in the oil volumes: (e_θ, K_eq) with
+    e_θ ≈ θ_eq − θ_ref and K_eq ≈ K_joint(θ_eq).
+
+    e_θ = τ_s(θ_ref)/K_s(θ_ref) is one Newton step from θ_ref towards θ_eq (exact to second
+    order in θ_eq − θ_ref); K_eq is the gas springs' stiffness at θ_ref + e_θ. Both are smooth
+    functions of the oil alone, so an OCP cost on them asks the joint to *rest* at θ_ref with
+    stiffness K_ref and leaves the deflection under a moment to the springs."""
+    tau_s, _, k_s = static_moment(theta_ref, oil, p, law)
+    e_theta = tau_s / k_s
+    _, k_eq, _ = static_moment(theta_ref + e_theta, oil, p, law)
+    return e_theta, k_eq
+
+
 def _joint_expressions(x, u, d, p, law: str) -> tuple[ca.SX, dict]:
     r, m, k_v = param(p, "pulley_radius"), param(p, "piston_mass"), param(p, "viscous_damping")
-    x0, th0 = param(p, "mid_stroke"), param(p, "theta_mid")
     C, v0, n = param(p, "gas_constant"), param(p, "hpa_volume"), param(p, "polytropic_exponent")
     J_eff = param(p, "link_inertia") + 2 * m * r**2
     theta, omega = x[0], x[1]
     tau_ext = d[0]
-    pos = (x0 + r * (theta - th0), x0 - r * (theta - th0))  # eq. 17
+    a1, a2, pos = _actuators(theta, x[2:6], p, law)
     vel = (r * omega, -r * omega)
-    a1 = actuator_state(pos[0], x[2], x[3], p, law)
-    a2 = actuator_state(pos[1], x[4], x[5], p, law)
-    tau_g = -param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
-    tau_g = tau_g * ca.cos(theta)
-    tau = r * (a1["F"] - a2["F"])  # eq. 18
+    tau_g = _gravity_moment(theta, p)
+    tau = r * (a1["F"] - a2["F"])  # pressure moment of the pistons (eq. 18 is tau_cable)
     omega_dot = (tau - 2 * k_v * r**2 * omega + tau_ext + tau_g) / J_eff
     acc = (r * omega_dot, -r * omega_dot)
     T_pre = param(p, "cable_pretension")
     T1 = T_pre + a1["F"] - k_v * vel[0] - m * acc[0]  # eq. 16
     T2 = T_pre + a2["F"] - k_v * vel[1] - m * acc[1]
     vols = (a1["v1"], a1["v2"], a2["v1"], a2["v2"])
+    theta_eq = equilibrium_angle(theta, x[2:6], p, law)
     energy = 0.5 * J_eff * omega**2 + sum(gas_energy(v, C, v0, n, law) for v in vols)
     out = {
         "x1": pos[0],
@@ -88,10 +152,13 @@ def _joint_expressions(x, u, d, p, law: str) -> tuple[ca.SX, dict]:
         "T1": T1,
         "T2": T2,
         "tau": tau,
+        "tau_cable": r * (T1 - T2),  # eq. 18
         "tau_ext": tau_ext,
         "K1": a1["K"],
         "K2": a2["K"],
         "K_joint": r**2 * (a1["K"] + a2["K"]),  # eq. 19
+        "theta_eq": theta_eq,
+        "K_joint_eq": static_moment(theta_eq, x[2:6], p, law)[1],
         "omega_dot": omega_dot,
         "energy": energy,
         "tau_gravity": tau_g,
@@ -129,14 +196,20 @@ class JointModel(OdeModel):
 def _chamber_volumes_isothermal(force: float, stiffness: float, params: JointParameters):
     """Closed form of eq. 3–4 solved for (v1, v2) given F and K (isothermal gas).
 
-    With a = 1/v1, b = 1/v2: F = S C (b − a), K = C S² (a² + b²).
+    With a = 1/v1, b = 1/v2: F = S C (b − a), K = C S² (a² + b²). Both volumes are positive
+    (a, b > 0) only when K C > F²: (b − a)² < a² + b² ⟺ ab > 0, and the root taken has
+    a + b > 0. Otherwise ValueError.
     """
     S, C = params.piston_area, params.gas_constant
+    if stiffness * C <= force**2:
+        raise ValueError(
+            f"no gas state gives F = {force:g} N with K = {stiffness:g} N/m: K·C must exceed F² "
+            f"for both gas volumes to be positive, i.e. |F| < sqrt(K C) = "
+            f"{np.sqrt(max(stiffness * C, 0.0)):.4g} N (C = {C:g} Pa m³)"
+        )
     d = force / (S * C)
     s2 = stiffness / (C * S**2)
-    disc = 2 * s2 - d**2
-    if disc <= 0:
-        raise ValueError(f"no gas state gives F = {force} N with K = {stiffness} N/m")
+    disc = 2 * s2 - d**2  # > s2 > 0 when K C > F²
     a = (-d + np.sqrt(disc)) / 2
     return 1.0 / a, 1.0 / (a + d)
 
@@ -187,6 +260,20 @@ def equilibrium_state(
         v1, v2 = _chamber_volumes(force, k_act, params, gas_law)
         va += [v0 - v1 - S * (pos - x0), v0 - v2 + S * (pos - x0)]
     return np.array([theta, 0.0, *va])
+
+
+def deflected_state(
+    params: JointParameters, state: np.ndarray, tau_ext: float, gas_law: str = "isothermal"
+) -> np.ndarray:
+    """`state` with the link moved, oil held, to where the springs and gravity balance a
+    constant external moment: τ_s(θ) + τ_ext = 0 (Newton from the state's angle)."""
+    theta = ca.SX.sym("theta")
+    tau_s, _, _ = static_moment(theta, ca.DM(state[2:6]), ca.DM(params.vector()), gas_law)
+    balance = ca.Function("balance", [theta], [tau_s + tau_ext])
+    solver = ca.rootfinder("deflection", "newton", balance)
+    out = np.array(state, dtype=float).copy()
+    out[0], out[1] = float(solver(state[0])), 0.0
+    return out
 
 
 def symmetric_actuator_stiffness(params: JointParameters, volume) -> np.ndarray:

@@ -5,7 +5,9 @@ point_to_point  rest-to-rest move θ_start → θ_end in a fixed time, holding a
 minimum_time    rest-to-rest move and/or stiffness change in the least time (free final time),
                 limited by the valve flow
 
-Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)².
+Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)². Every kind takes `objective`:
+references on the angle θ (`position`, the default) or on the equilibrium angle θ_eq of the
+oil (`equilibrium`, a compliant joint), see `ocp.problems.angle_and_stiffness_errors`.
 """
 
 from __future__ import annotations
@@ -51,10 +53,20 @@ class InitialState(BaseModel):
         return self
 
 
+#: What θ_ref and K_joint_ref refer to (`ocp.problems.angle_and_stiffness_errors`).
+Objective = Literal["equilibrium", "position"]
+
+
 class _Kind(BaseModel):
     model_config = _STRICT
     tau_ext: Signal = Field(0.0, description="external moment on the link [N m]")
     initial: InitialState = Field(default_factory=InitialState)
+    objective: Objective = Field(
+        "position",
+        description="`position`: references on θ and K_joint (an external moment is rejected); "
+        "`equilibrium`: on the equilibrium angle θ_eq and K_joint there (the joint deflects "
+        "by ≈ τ_ext/K_ref, the compliant VSA meaning)",
+    )
 
 
 class Tracking(_Kind):

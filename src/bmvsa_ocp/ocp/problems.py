@@ -11,6 +11,8 @@ path rows (every state point)        scale     bounds
   K_joint / K_ref − 1   (soft, L1)   1         ±tol          only where stiffness is held
 Rows that could never bind are left out of the NLP (they would only enlarge the KKT system).
 terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
+(under `objective: equilibrium`, θ_eq − θ_ref and K_joint(θ_eq) / K_ref − 1 in the cost, the
+stiffness band and the terminal rows: `angle_and_stiffness_errors`)
 references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow]
 
 Co-design (`JointOcp.codesign`, see `codesign.py`): the same structure plus design variables
@@ -27,7 +29,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from bmvsa_ocp.models.actuator import FLOW_SCALE
-from bmvsa_ocp.models.joint import JointModel, equilibrium_state, stiffness_range
+from bmvsa_ocp.models.joint import (
+    JointModel,
+    deflected_state,
+    equilibrium_errors,
+    equilibrium_state,
+    stiffness_range,
+)
 from bmvsa_ocp.ocp.codesign import (
     INITIAL_ROWS,
     INITIAL_SCALE,
@@ -62,6 +70,8 @@ ROW_SCALE = {
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
+#: What the references θ_ref, K_joint_ref refer to (`angle_and_stiffness_errors`).
+OBJECTIVES = ("equilibrium", "position")
 WEIGHT_NAMES = ("theta", "stiffness", "flow")
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
@@ -103,12 +113,15 @@ def joint_structure(
     soft: tuple[str, ...] = (),
     codesign: CodesignSettings | None = None,
     free_initial: bool = False,
+    objective: str = "position",
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
     state limits so that no disturbance makes a step infeasible) — except under `codesign`,
     where the band is hard and the design variables are added. `free_initial` (implied by
-    `codesign`) replaces x(0) = x_init by the equilibrium rows of `codesign.initial_rows`."""
+    `codesign`) replaces x(0) = x_init by the equilibrium rows of `codesign.initial_rows`.
+
+    `objective` says what θ_ref and K_joint_ref refer to (`angle_and_stiffness_errors`)."""
     free_initial = free_initial or codesign is not None
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
@@ -119,7 +132,7 @@ def joint_structure(
     y = model.outputs(x, u, d, p)
     out = {name: y[i] for i, name in enumerate(model.output_names)}
     v0 = p[model.parameter_names.index("hpa_volume")]
-    k_err = out["K_joint"] / r[1] - 1
+    th_err, k_err = angle_and_stiffness_errors(objective, model, x, r, p, out)
     names = (
         BASE_ROWS
         + (PRESSURE_ROWS if pressure_rows else ())
@@ -127,9 +140,9 @@ def joint_structure(
     )
     rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
-    cost = w[0] * (x[0] - r[0]) ** 2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
+    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
     args = [x, u, d, r, p]
-    term = ca.vertcat(x[0] - r[0], x[1], out["omega_dot"], k_err)
+    term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
     return OcpStructure(
         model=model,
         reference_names=REFERENCE_NAMES,
@@ -150,6 +163,23 @@ def joint_structure(
         initial_names=INITIAL_ROWS if free_initial else (),
         initial_scale=INITIAL_SCALE if free_initial else np.ones(0),
     )
+
+
+def angle_and_stiffness_errors(objective: str, model: JointModel, x, r, p, out: dict) -> tuple:
+    """(angle error [rad], relative stiffness error) against r = [θ_ref, K_joint_ref].
+
+    `position`: θ − θ_ref and K_joint/K_ref − 1 at the actual angle — the joint is held on
+    θ_ref, an external moment is rejected (a stiff position servo, whatever K_joint is).
+    `equilibrium` (DESIGN.md §5, the VSA meaning): θ_eq − θ_ref and K_joint(θ_eq)/K_ref − 1,
+    functions of the oil alone (`models.joint.equilibrium_errors`) — the joint rests at θ_ref
+    with stiffness K_ref and deflects by ≈ τ_ext/K_ref under a slow moment.
+    """
+    if objective == "position":
+        return x[0] - r[0], out["K_joint"] / r[1] - 1
+    if objective == "equilibrium":
+        e_theta, k_eq = equilibrium_errors(r[0], x[2:6], p, model.gas_law)
+        return e_theta, k_eq / r[1] - 1
+    raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
 
 
 def path_bounds(lim: Limits, v0: float, rows, band=(-np.inf, np.inf)):
@@ -215,6 +245,7 @@ class JointOcp:
             t.print_level,
             None if self.codesign is None else (self.codesign.mode, self.codesign.volume_weight),
             self.free_initial,
+            self.kind.objective,
         )
 
     @property
@@ -252,6 +283,7 @@ class JointOcp:
             self.holds_stiffness,
             codesign=self.codesign,
             free_initial=self.free_initial,
+            objective=self.kind.objective,
         )
         opts = {
             "ipopt": {
@@ -331,15 +363,21 @@ class JointOcp:
         return float(np.clip(target, lo + margin, hi - margin))
 
     def initial_state(self) -> np.ndarray:
-        """The initial static equilibrium [θ, θ̇, va11, va12, va21, va22] (pre-loaded)."""
-        return equilibrium_state(
+        """The initial static equilibrium [θ, θ̇, va11, va12, va21, va22] (pre-loaded). Under
+        `objective: position` the joint rests at the initial angle, the oil balancing τ_ext(0);
+        under `equilibrium` the oil's equilibrium angle is the initial angle and the joint
+        rests where the springs balance τ_ext(0)."""
+        tau0 = float(self.disturbance(0.0)[0, 0])
+        compliant = self.kind.objective == "equilibrium"
+        x = equilibrium_state(
             self.params,
             self.initial_theta(),
             self.initial_stiffness(),
             mean_force=self.preload_force(),
-            tau_ext=float(self.disturbance(0.0)[0, 0]),
+            tau_ext=0.0 if compliant else tau0,
             gas_law=self.gas_law,
         )
+        return deflected_state(self.params, x, tau0, self.gas_law) if compliant else x
 
     # ------------------------------------------------------------------- data
     def stiffness_tolerance(self) -> float | None:

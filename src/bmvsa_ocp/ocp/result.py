@@ -51,13 +51,20 @@ COLUMN_UNITS = {
     "T1": "N",
     "T2": "N",
     "tau": "N m",
+    "tau_cable": "N m",
     "tau_ext": "N m",
     "K1": "N/m",
     "K2": "N/m",
     "K_joint": "N m/rad",
+    "theta_eq": "rad",
+    "K_joint_eq": "N m/rad",
     "theta_ref": "rad",
     "K_joint_ref": "N m/rad",
 }
+
+
+#: The columns that θ_ref and K_joint_ref refer to, per objective (`JointOcp.kind.objective`).
+TRACKED_COLUMNS = {"position": ("theta", "K_joint"), "equilibrium": ("theta_eq", "K_joint_eq")}
 
 
 def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str, np.ndarray]:
@@ -79,11 +86,12 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
     """Tracking errors, margins to every limit, effort: one summary row."""
     lim, v0 = ocp.limits, ocp.params.hpa_volume
     q = np.vstack([table[c] for c in INPUT_COLUMNS])
+    angle, stiffness = TRACKED_COLUMNS[ocp.kind.objective]
     # stiffness is held along the path (tracking, point to point) or only reached (minimum time)
-    k_err = table["K_joint"] / table["K_joint_ref"] - 1
+    k_err = table[stiffness] / table["K_joint_ref"] - 1
     if ocp.free_time:
         k_err = k_err[-1:]
-    th_err = table["theta"] - table["theta_ref"]
+    th_err = table[angle] - table["theta_ref"]
     h = np.diff(table["t"])
     return {
         "duration": float(sol.duration),
@@ -94,8 +102,8 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
         "stiffness_target_end": float(table["K_joint_ref"][-1]),
         "stiffness_rms_rel_error": float(np.sqrt(np.mean(k_err**2))),
         "stiffness_max_rel_error": float(np.max(np.abs(k_err))),
-        "stiffness_min": float(table["K_joint"].min()),
-        "stiffness_max": float(table["K_joint"].max()),
+        "stiffness_min": float(table[stiffness].min()),
+        "stiffness_max": float(table[stiffness].max()),
         "gas_volume_margin_min": gas_volume_margin(table, lim),
         "gas_volume_margin_rel": gas_volume_margin(table, lim) / v0,
         "stroke_margin_min": stroke_margin(table, lim),

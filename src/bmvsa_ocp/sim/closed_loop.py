@@ -4,7 +4,10 @@ The plant is integrated by CasADi's CVODES (variable-order BDF with error contro
 tolerance `tolerance`, default 1e-9) or, on request, by fixed-step RK4 with `substeps` steps
 per controller sample (4th order; at the default 1 ms sample and 10 substeps the local error on
 the 39 Hz mode is below 1e-9 rad). The controller runs at its own sample time with zero-order
-hold; the external moment is held over each plant substep at its value at the substep's start.
+hold. The external moment is a continuous signal of the world, not a sampled one: over each
+plant substep it is interpolated linearly between its values at the substep's two ends (the end
+value taken just before the end, so a step at a substep boundary acts from that boundary on),
+exact for constants, ramps and steps on the grid, second order in the substep for anything else.
 The valves saturate at ±q_max (physically); the commanded flow is logged beside the applied one.
 
 The log is a reference table (DESIGN.md §2 columns, row k holds the flow applied on
@@ -58,10 +61,12 @@ class Plant:
         self.model = JointModel(settings.gas_law)
         x = ca.SX.sym("x", 6)
         u = ca.SX.sym("u", 4)
-        d = ca.SX.sym("d", 1)
+        d = ca.SX.sym("d", 2)  # τ_ext at the substep's start and (just before) its end
+        time = ca.SX.sym("t")
         p = ca.DM(settings.params.vector())
-        dae = {"x": x, "p": ca.vertcat(u, d), "ode": self.model.ode(x, u, d, p)}
         h = sample_time / settings.substeps
+        moment = d[0] + (d[1] - d[0]) * time / h
+        dae = {"x": x, "t": time, "p": ca.vertcat(u, d), "ode": self.model.ode(x, u, moment, p)}
         if settings.integrator == "cvodes":
             opts = {"reltol": settings.tolerance, "abstol": settings.tolerance * 1e-5}
             self._step = ca.integrator("plant", "cvodes", dae, 0.0, h, opts)
@@ -73,10 +78,12 @@ class Plant:
         self._p = settings.params.vector()
 
     def advance(self, x: np.ndarray, q: np.ndarray, tau_ext, t: float) -> np.ndarray:
-        """State after one controller sample from t, τ_ext(t) held per substep."""
-        for s in range(self.settings.substeps):
-            d = float(np.asarray(tau_ext(np.array([t + s * self._h]))).ravel()[0])
-            x = np.array(self._step(x0=x, p=np.append(q, d))["xf"]).ravel()
+        """State after one controller sample from t, τ_ext linear over each substep."""
+        n, h = self.settings.substeps, self._h
+        ends = t + h * np.concatenate([np.arange(n), np.arange(1, n + 1) - 1e-9])
+        d = np.asarray(tau_ext(ends), dtype=float).ravel()
+        for s in range(n):
+            x = np.array(self._step(x0=x, p=np.concatenate([q, d[[s, n + s]]]))["xf"]).ravel()
         return x
 
     def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:

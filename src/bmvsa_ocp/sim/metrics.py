@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bmvsa_ocp.signals import Square, Step, Table
+from bmvsa_ocp.sim.stiffness import quasi_static_stiffness
 from bmvsa_ocp.verify import gas_volume_margin, stroke_margin
 
 #: Torque compensation counts as settled once |τ + τ_ext| stays within this fraction of the
@@ -15,6 +17,26 @@ def disturbance_steps(t: np.ndarray, tau_ext: np.ndarray) -> list[int]:
     """Row indices where the external moment jumps."""
     jumps = np.flatnonzero(np.abs(np.diff(tau_ext)) > 1e-9) + 1
     return [int(i) for i in jumps]
+
+
+def step_like(signal, t) -> bool:
+    """Whether the moment changes only in jumps, so that "settling after each step" means
+    something: a square wave, a step, or a table whose every change of value happens within one
+    sample of the log `t` (a smooth signal — ramp, sine, a table with slopes — changes at every
+    sample, and each change would count as a step)."""
+    if isinstance(signal, Square | Step):
+        return True
+    if not isinstance(signal, Table) or len(t) < 2:
+        return False
+    dt = float(np.max(np.diff(t)))
+    changes = [
+        t1 - t0
+        for t0, t1, v0, v1 in zip(
+            signal.times, signal.times[1:], signal.values, signal.values[1:], strict=False
+        )
+        if v1 != v0
+    ]
+    return bool(changes) and all(d <= dt * (1 + 1e-9) for d in changes)
 
 
 def settling_times(t, tau, tau_ext, band: float = SETTLING_BAND) -> list[float | None]:
@@ -40,25 +62,30 @@ def settling_times(t, tau, tau_ext, band: float = SETTLING_BAND) -> list[float |
 
 
 def closed_loop_metrics(table: dict, sim) -> dict:
-    """Figures of merit of one closed-loop log: tracking errors (loaded and unloaded), settling,
-    margins, oil moved, controller timing."""
+    """Figures of merit of one closed-loop log: tracking errors (loaded and unloaded), settling
+    (None unless the scenario's moment is step-like, see `step_like`), margins, oil moved,
+    controller timing."""
     t, tau_ext = table["t"], table["tau_ext"]
     err = table["theta"] - table["theta_ref"]
     k_err = table["K_joint"] - table["K_joint_ref"]
     loaded = np.abs(tau_ext) > 1e-12
     p = sim.plant.params
     lim = sim.limits.resolved(p)
-    spring = next(iter(sim.spec.controllers)).gains.spring_gain
     q = np.vstack([table[c] for c in ("q11", "q12", "q21", "q22")])
     h = np.append(np.diff(t), 0.0)
-    settle = settling_times(t, table["tau"], tau_ext)
+    # the steps of the scenario's own moment (a stiffness probe, if any, left out)
+    moment = sim.spec.scenario.tau_ext
+    settle = (
+        settling_times(t, table["tau"], np.asarray(moment(t), dtype=float))
+        if step_like(moment, t)
+        else None
+    )
     offset = (
         float(np.mean(err[loaded]) - np.mean(err[~loaded]))
         if loaded.any() and (~loaded).any()
         else None
     )
-    tau_levels = np.unique(np.round(tau_ext[loaded], 9)) if loaded.any() else np.array([0.0])
-    return {
+    metrics = {
         "theta_rms_error": float(np.sqrt(np.mean(err**2))),
         "theta_max_error": float(np.max(np.abs(err))),
         "theta_rms_error_loaded": float(np.sqrt(np.mean(err[loaded] ** 2)))
@@ -68,9 +95,6 @@ def closed_loop_metrics(table: dict, sim) -> dict:
         if (~loaded).any()
         else None,
         "theta_offset_loaded_minus_unloaded": offset,
-        "theta_offset_virtual_spring_prediction": float(
-            tau_levels.max() / (2 * spring * p.pulley_radius**2)
-        ),
         "stiffness_rms_error": float(np.sqrt(np.mean(k_err**2))),
         "stiffness_max_error": float(np.max(np.abs(k_err))),
         "stiffness_rms_rel_error": float(np.sqrt(np.mean((k_err / table["K_joint_ref"]) ** 2))),
@@ -82,4 +106,20 @@ def closed_loop_metrics(table: dict, sim) -> dict:
         "oil_moved": float(np.sum(np.abs(q) * h)),
         "flow_peak": float(np.abs(q).max()),
         "controller_time_median": float(np.median(table["controller_time"])),
+        "theta_eq_rms_error": float(np.sqrt(np.mean((table["theta_eq"] - table["theta_ref"]) ** 2))),
     }
+    metrics.update(felt_stiffness(table, sim.spec.scenario.tau_ext(t)))
+    return metrics
+
+
+def felt_stiffness(table: dict, scenario_moment: np.ndarray) -> dict:
+    """The quasi-static felt stiffness of a log (`sim.stiffness.quasi_static_stiffness`), fitted
+    against the scenario's own moment (a stiffness probe's fast part left out)."""
+    return quasi_static_stiffness(
+        table["t"],
+        table["theta"],
+        table["theta_ref"],
+        np.asarray(scenario_moment, dtype=float),
+        table["K_joint_ref"],
+        table["K_joint"],
+    )

@@ -21,6 +21,7 @@ from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
 from bmvsa_ocp.sim.monitor import limit_report
 from bmvsa_ocp.sim.scenario import Simulation
+from bmvsa_ocp.sim.stiffness import dynamic_stiffness_rows
 from bmvsa_ocp.verify import Tolerances, resimulation_errors, resimulation_ok
 
 
@@ -30,6 +31,7 @@ class ClosedLoopCase:
 
     name: str
     controller_type: str
+    objective: str
     result: SimulationResult
     limits: dict[str, dict]
     resim_errors: dict[str, float]
@@ -46,18 +48,20 @@ def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
         sim.plant,
         sim.x_init,
         sc.duration,
-        sc.tau_ext,
+        sim.tau_ext,
         sim.reference,
         sim.limits,
         sim.sensors,
     )
     model = JointModel(sim.plant.gas_law)
-    resim = resimulation_errors(model, res.table, sim.plant.params, sc.tau_ext)
+    resim = resimulation_errors(model, res.table, sim.plant.params, sim.tau_ext)
     verified = resimulation_ok(resim, sim.plant.params, Tolerances())
     limits = limit_report(res.table, sim.limits, sim.plant.params)
     metrics = closed_loop_metrics(res.table, sim)
-    kind = next(c.type for c in sim.spec.controllers if c.name == controller.name)
-    return ClosedLoopCase(controller.name, kind, res, limits, resim, verified, metrics)
+    spec = next(c for c in sim.spec.controllers if c.name == controller.name)
+    return ClosedLoopCase(
+        controller.name, spec.type, spec.resolved_objective, res, limits, resim, verified, metrics
+    )
 
 
 def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
@@ -122,6 +126,8 @@ def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print
             f"{time.perf_counter() - t0:.1f} s, verified={case.verified}"
         )
         cases.append(case)
+    if sim.spec.scenario.stiffness_probe is not None:
+        write_dynamic_stiffness(out_dir, sim, cases, plots)
     if plots:
         from bmvsa_ocp.sim.report import write_figures, write_report
 
@@ -130,15 +136,35 @@ def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print
     return cases
 
 
+def write_dynamic_stiffness(out_dir: Path, sim: Simulation, cases: list, plots: bool) -> list:
+    """dynamic_stiffness.csv (and .png): K_app(jω) of every controller from the scenario's
+    stiffness probe, beside the passive joint's closed form at K_d."""
+    from bmvsa_ocp.export import write_summary
+
+    rows = dynamic_stiffness_rows(sim, cases)
+    write_summary(out_dir / "dynamic_stiffness.csv", rows)
+    if plots:
+        from bmvsa_ocp.sim.stiffness_plots import plot_dynamic_stiffness
+
+        plot_dynamic_stiffness(sim, rows, out_dir / "dynamic_stiffness.png")
+    return rows
+
+
+#: (column of comparison.csv, metric key, heading of comparison.md)
 COMPARISON_COLUMNS = (
-    ("theta_rms_error", "θ RMS [rad]"),
-    ("theta_max_error", "θ max [rad]"),
-    ("stiffness_rms_error", "K RMS [N m/rad]"),
-    ("stiffness_max_error", "K max [N m/rad]"),
-    ("gas_volume_margin_min", "min gas margin / v0"),
-    ("tension_min", "min tension [N]"),
-    ("stroke_margin_min", "min stroke margin [m]"),
-    ("oil_moved", "oil moved [m³]"),
+    ("theta_rms_error", "theta_rms_error", "θ RMS [rad]"),
+    ("theta_eq_rms_error", "theta_eq_rms_error", "θ_eq RMS [rad]"),
+    ("theta_max_error", "theta_max_error", "θ max [rad]"),
+    ("stiffness_rms_error", "stiffness_rms_error", "K RMS [N m/rad]"),
+    ("stiffness_max_error", "stiffness_max_error", "K max [N m/rad]"),
+    ("K_d", "K_d_mean", "K_d [N m/rad]"),
+    ("K_joint", "K_joint_mean", "K_joint (passive) [N m/rad]"),
+    ("K_apparent", "K_apparent", "K_apparent (felt) [N m/rad]"),
+    ("K_apparent_ratio", "K_apparent_ratio", "K_apparent / K_d"),
+    ("gas_volume_margin_min", "gas_volume_margin_min", "min gas margin / v0"),
+    ("tension_min", "tension_min", "min tension [N]"),
+    ("stroke_margin_min", "stroke_margin_min", "min stroke margin [m]"),
+    ("oil_moved", "oil_moved", "oil moved [m³]"),
 )
 
 
@@ -148,8 +174,13 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
     for scenario, cases in results:
         for c in cases:
             t = c.result.table["controller_time"]
-            row = {"scenario": scenario, "controller": c.name, "type": c.controller_type}
-            row.update({key: c.metrics[key] for key, _ in COMPARISON_COLUMNS})
+            row = {
+                "scenario": scenario,
+                "controller": c.name,
+                "type": c.controller_type,
+                "objective": c.objective,
+            }
+            row.update({col: c.metrics.get(key) for col, key, _ in COMPARISON_COLUMNS})
             outside = {k: v for k, v in c.limits.items() if v["time_outside"] > 0}
             row["violations"] = (
                 ";".join(
@@ -175,17 +206,21 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
     return rows
 
 
+def _cell(value) -> str:
+    return "—" if value is None else f"{value:.3g}"
+
+
 def write_comparison(out_dir: Path, rows: list[dict]) -> None:
     """comparison.csv and comparison.md (the same table, for people)."""
     from bmvsa_ocp.export import write_summary
 
     write_summary(out_dir / "comparison.csv", rows)
-    head = ["scenario", "controller"] + [label for _, label in COMPARISON_COLUMNS]
+    head = ["scenario", "controller", "objective"] + [label for *_, label in COMPARISON_COLUMNS]
     head += ["limit violations (time outside, worst)", "step median / p99 [ms]", "fallbacks"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in rows:
-        cells = [r["scenario"], r["controller"]]
-        cells += [f"{r[key]:.3g}" for key, _ in COMPARISON_COLUMNS]
+        cells = [r["scenario"], r["controller"], r["objective"]]
+        cells += [_cell(r[col]) for col, *_ in COMPARISON_COLUMNS]
         cells += [
             r["violations"].replace(";", "; "),
             f"{1e3 * r['step_median']:.3g} / {1e3 * r['step_p99']:.3g}",

@@ -9,7 +9,7 @@ each, compared in the same figures), `output`. Errors are `SpecError`s like prob
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -18,11 +18,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
+from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.joint import JointModel, equilibrium_state
 from bmvsa_ocp.ocp.kinds import InitialState
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
 from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
+from bmvsa_ocp.sim.stiffness import StiffnessProbe
 from bmvsa_ocp.spec import (
     BatchCase,
     FileHeader,
@@ -71,6 +73,11 @@ class ScenarioSpec(BaseModel):
     stiffness_ref: Signal
     tau_ext: Signal = 0.0
     initial: InitialState = Field(default_factory=InitialState)
+    stiffness_probe: StiffnessProbe | None = Field(
+        None,
+        description="a small multisine moment added to tau_ext; the run then reports the "
+        "dynamic stiffness K_app(jω) (dynamic_stiffness.csv/.png)",
+    )
 
 
 class SensorSpec(BaseModel):
@@ -163,17 +170,39 @@ class ControllerSpec(BaseModel):
 
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$")
-    type: Literal["paper", "exact", "nmpc"]
+    type: Literal["paper", "exact", "nmpc", "passive"]
+    objective: Literal["equilibrium", "position"] | None = Field(
+        None,
+        description="`equilibrium`: θ_d and K_d are the rest angle and stiffness, a moment "
+        "deflects the joint by ≈ τ_ext/K_d; `position`: θ held on θ_d (the moment rejected, or "
+        "met by the paper's fixed virtual spring); default: position for paper, equilibrium "
+        "for exact, nmpc and passive",
+    )
     sample_time: float | None = Field(
-        None, gt=0, le=0.1, description="s; default 1 ms (paper, exact), 5 ms (nmpc)"
+        None, gt=0, le=0.1, description="s; default 1 ms (paper, exact, passive), 5 ms (nmpc)"
     )
     gains: GainsSpec = GainsSpec()
     preload_force: float = Field(0.0, ge=0, description="RJC co-contraction F_pre [N]")
     nmpc: NmpcSpec = NmpcSpec()
 
+    @model_validator(mode="after")
+    def _passive_rests(self):
+        if self.type == "passive" and self.objective == "position":
+            raise ValueError("a passive joint (valves closed) cannot hold a position")
+        return self
+
+    @property
+    def resolved_objective(self) -> str:
+        """The objective, or the type's default: `position` for the paper's controller as
+        printed (the reproduction), `equilibrium` for the others (a joint that shows the world
+        the stiffness it is asked for, DESIGN.md §5)."""
+        if self.objective is not None:
+            return self.objective
+        return "position" if self.type == "paper" else "equilibrium"
+
     @property
     def dt(self) -> float:
-        """The sample time [s]: given, or 1 ms (paper, exact) / 5 ms (nmpc)."""
+        """The sample time [s]: given, or 1 ms (paper, exact, passive) / 5 ms (nmpc)."""
         if self.sample_time is not None:
             return self.sample_time
         return 5e-3 if self.type == "nmpc" else 1e-3
@@ -198,6 +227,15 @@ class SimulationFile(FileHeader):
             raise ValueError(f"controller names must be unique, got {names}")
         return self
 
+    @model_validator(mode="after")
+    def _probe_fits(self):
+        probe, duration = self.scenario.stiffness_probe, self.scenario.duration
+        if probe is not None:
+            for c in self.controllers:
+                for err in probe.check(duration, c.dt):
+                    raise ValueError(f"scenario.stiffness_probe: {err} (controller {c.name!r})")
+        return self
+
 
 @dataclass
 class Simulation:
@@ -218,6 +256,13 @@ class Simulation:
         t = np.asarray(t, dtype=float)
         return np.vstack([s.theta_ref(t), s.stiffness_ref(t)])
 
+    def tau_ext(self, t) -> np.ndarray:
+        """The external moment applied to the plant [N m]: the scenario's, plus the stiffness
+        probe if there is one."""
+        s = self.spec.scenario
+        tau = np.asarray(s.tau_ext(t), dtype=float)
+        return tau if s.stiffness_probe is None else tau + s.stiffness_probe(t)
+
     def controllers(self) -> list:
         """The file's controllers, built (solvers included) in the order given."""
         return [self.controller(c) for c in self.spec.controllers]
@@ -226,9 +271,11 @@ class Simulation:
         """Build one controller of the file (an NMPC builds its solver here)."""
         s = self.spec.scenario
         ref = JointReference(s.theta_ref, s.stiffness_ref)
+        if c.type == "passive":
+            return PassiveController(c.dt, c.name)
         if c.type == "nmpc":
-            settings = c.nmpc.settings(c.dt)
-            return NmpcController(ref, self.model_params, self.limits, settings, s.tau_ext, c.name)
+            settings = replace(c.nmpc.settings(c.dt), objective=c.resolved_objective)
+            return NmpcController(ref, self.model_params, self.limits, settings, self.tau_ext, c.name)
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
         return PaperController(
             ref,
@@ -238,6 +285,7 @@ class Simulation:
             sample_time=c.dt,
             preload_force=c.preload_force,
             name=c.name,
+            objective=c.resolved_objective,
         )
 
 
