@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from bmvsa_ocp.export import atomic_file
 from bmvsa_ocp.params import JointParameters
 from bmvsa_ocp.signals import make_signal
+from bmvsa_ocp.sim.metrics import step_like
 
 _STYLES = ("-", "--", "-.", ":")
 _REF = {"color": "k", "linestyle": ":", "linewidth": 1.2}
@@ -59,11 +60,12 @@ def _same_dump(a, b) -> bool:
 
 def is_paper_scenario(sim) -> bool:
     """Whether `sim` is the paper's Section IV scenario (whatever its duration): Table I in the
-    model and the plant (isothermal), and the signals of `PAPER_SIGNALS`."""
+    model and the plant (isothermal), the signals of `PAPER_SIGNALS`, no stiffness probe."""
     table1 = JointParameters()
     sc = sim.spec.scenario
     return (
-        sim.model_params == table1
+        getattr(sc, "stiffness_probe", None) is None
+        and sim.model_params == table1
         and sim.plant.params == table1
         and sim.plant.gas_law == "isothermal"
         and all(
@@ -89,8 +91,9 @@ def _kind(sim, case) -> str:
     return spec.type if spec is not None else case.controller_type
 
 
-def _loaded(table) -> np.ndarray:
-    return np.abs(np.asarray(table["tau_ext"])) > _LOADED
+def _moment(sim, table) -> np.ndarray:
+    """The scenario's own moment on the log's samples (a stiffness probe, if any, left out)."""
+    return np.asarray(sim.spec.scenario.tau_ext(np.asarray(table["t"], dtype=float)), dtype=float)
 
 
 def virtual_spring_prediction(sim, case) -> float | None:
@@ -101,11 +104,12 @@ def virtual_spring_prediction(sim, case) -> float | None:
     spec = _spec(sim, case)
     if spec is None or spec.type not in _PAPER_TYPES or objective(spec) != "position":
         return None
-    loaded = _loaded(case.result.table)
+    tau = _moment(sim, case.result.table)
+    loaded = np.abs(tau) > _LOADED
     if not loaded.any():
         return None
     k_spring = 2 * spec.gains.spring_gain * sim.plant.params.pulley_radius**2
-    return float(np.mean(np.asarray(case.result.table["tau_ext"])[loaded]) / k_spring)
+    return float(np.mean(tau[loaded]) / k_spring)
 
 
 def stiffness_prediction(sim, case) -> float | None:
@@ -113,14 +117,14 @@ def stiffness_prediction(sim, case) -> float | None:
     controller with the `equilibrium` objective (a paper-type controller's virtual spring is then
     2 K_E r² = K_d; the NMPC presents K_d). None otherwise, or without a moment."""
     spec = _spec(sim, case)
-    if spec is None or objective(spec) != "equilibrium":
+    if spec is None or spec.type not in (*_PAPER_TYPES, "nmpc") or objective(spec) != "equilibrium":
         return None
     tab = case.result.table
-    loaded = _loaded(tab)
+    tau = _moment(sim, tab)
+    loaded = np.abs(tau) > _LOADED
     if not loaded.any():
         return None
-    tau, k_d = np.asarray(tab["tau_ext"])[loaded], np.asarray(tab["K_joint_ref"])[loaded]
-    return float(np.mean(tau / k_d))
+    return float(np.mean(tau[loaded] / np.asarray(tab["K_joint_ref"])[loaded]))
 
 
 def _pressure_imbalance(case) -> float:
@@ -377,6 +381,7 @@ def report_text(sim, cases) -> str:
                 ("angle error RMS, with τ_ext [rad]", m("theta_rms_error_loaded")),
                 ("angle error RMS, without τ_ext [rad]", m("theta_rms_error_unloaded")),
                 ("angle error max [rad]", m("theta_max_error")),
+                ("equilibrium angle error RMS [rad]", m("theta_eq_rms_error")),
                 (
                     "mean angle offset, loaded − unloaded [rad]",
                     m("theta_offset_loaded_minus_unloaded"),
@@ -531,7 +536,9 @@ def _cables(sim, cases, paper: bool) -> str | None:
     p = sim.plant.params
     r, t_pre = p.pulley_radius, p.cable_pretension
     t_min = sim.limits.resolved(p).tension_min
-    tau_max = max(float(np.max(np.abs(c.result.table["tau_ext"]))) for c in cases)
+    t = np.asarray(cases[0].result.table["t"], dtype=float)
+    moment = np.asarray(sim.spec.scenario.tau_ext(t), dtype=float)
+    step = float(np.max(np.abs(np.diff(moment)))) if step_like(sim.spec.scenario.tau_ext, t) else 0
     slack = [c for c in cases if c.limits["tension_min"]["time_outside"] > 0]
     taut = [c for c in cases if c.limits["tension_min"]["time_outside"] == 0]
     head = "**Cable tension"
@@ -540,15 +547,18 @@ def _cables(sim, cases, paper: bool) -> str | None:
     else:
         head += ".**"
     parts = [head]
-    if tau_max > _LOADED:
-        steps = any(_settling(c) for c in cases)
+    if step > 1e-9:
+        drop = step / (2 * r)
         parts.append(
-            "With rigid cables the link's balance sets T1 − T2 = −τ_ext/r"
-            + (" the instant the moment steps, before any valve acts" if steps else "")
-            + f": the unloading cable carries T_pre + (F1 + F2)/2 − |τ_ext|/(2r), which at the "
-            f"largest moment, {tau_max:g} N m, is {t_pre:g} − {tau_max / (2 * r):.3g} N without "
-            f"co-contraction; keeping it taut needs (F1 + F2)/2 ≥ {tau_max / (2 * r) - t_pre:.3g} "
-            "N (DESIGN.md §1)."
+            "With rigid cables the link's balance sets T1 − T2 = −τ_ext/r the instant the moment "
+            f"steps, before any valve acts: the largest step, {step:.3g} N m, lowers the unloading "
+            f"cable's tension by Δτ/(2r) = {drop:.3g} N at once — from T_pre = {t_pre:g} N without "
+            f"co-contraction to {t_pre - drop:.3g} N"
+            + (
+                f"; keeping it taut needs (F1 + F2)/2 ≥ {drop - t_pre:.3g} N (DESIGN.md §1)."
+                if drop > t_pre
+                else "."
+            )
         )
     if slack:
         parts.append(
@@ -671,9 +681,9 @@ def _offsets(sim, cases, paper: bool) -> str | None:
     )
     out = f"{head} Mean angle offset, loaded − unloaded: " + "; ".join(parts) + "."
     if agree:
-        out += f" Within {PREDICTION_BAND:.0%} of the prediction: {_names(agree)}."
+        out += f" Within {PREDICTION_BAND * 100:g} % of the prediction: {_names(agree)}."
     if disagree:
-        out += f" Farther than {PREDICTION_BAND:.0%} from it: {_names(disagree)}."
+        out += f" Farther than {PREDICTION_BAND * 100:g} % from it: {_names(disagree)}."
     return out
 
 
@@ -723,10 +733,10 @@ def _stiffness_note(sim, cases, paper: bool) -> str | None:
         head = "**Stiffness tracking.**"
     parts = [head]
     if within:
-        parts.append(f"Max relative error within {STIFFNESS_BAND:.0%}: {_names(within)}.")
+        parts.append(f"Max relative error within {STIFFNESS_BAND * 100:g} %: {_names(within)}.")
     if beyond:
         parts.append(
-            f"Beyond {STIFFNESS_BAND:.0%}: "
+            f"Beyond {STIFFNESS_BAND * 100:g} %: "
             + ", ".join(f"`{c.name}` ({errs[c.name]:.3g})" for c in beyond)
             + "."
         )
@@ -811,7 +821,7 @@ def _limits_left(cases) -> str:
         if any(c.limits[k]["time_outside"] > 0 for c in cases)
     }
     clean = [c for c in cases if all(c.limits[k]["time_outside"] == 0 for k in keys)]
-    head = "**Limits left (limit monitor; q_max above).**"
+    head = "**Limits left (limit monitor; the valve limit above).**"
     if not left:
         return f"{head} Every controller stays within every state limit ({', '.join(keys)})."
     text = (
