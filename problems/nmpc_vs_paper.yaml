@@ -9,6 +9,10 @@
 #             5 kPa gauge noise
 # The NMPC sees only the encoder and the gauges and estimates the external moment
 # (nmpc.disturbance: estimate, the default); `preview` would give it the signal in advance.
+# Objectives (what θ_d and K_d mean): `paper` is the paper's controller as printed (position
+# loop through its fixed virtual spring); `exact_preload` and `nmpc` use the default
+# `equilibrium` (the joint rests at θ_d with stiffness K_d and yields to the moment by
+# τ_ext/K_d); `nmpc_servo` holds θ on θ_d (objective: position), for comparison.
 name: nmpc_vs_paper
 description: Direct-collocation NMPC (SQP-RTI) against the paper's controller.
 model: {parameters: lugo2019}
@@ -25,6 +29,7 @@ controllers:
     type: nmpc
     sample_time: 0.005
     nmpc: {horizon: 20, disturbance: estimate}
+  - {name: nmpc_servo, type: nmpc, objective: position, sample_time: 0.005, nmpc: {horizon: 20}}
 cases:
   - name: paper
     set: {}
@@ -39,6 +44,8 @@ cases:
         - {name: paper, type: paper, sample_time: 0.001}
         - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
         - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
+        - {name: nmpc_servo, type: nmpc, objective: position, sample_time: 0.005,
+           nmpc: {horizon: 20}}
         - {name: nmpc_ungoverned, type: nmpc, sample_time: 0.005,
            nmpc: {horizon: 20, stiffness_margin: null}}
         - {name: nmpc_ipopt, type: nmpc, sample_time: 0.005,

@@ -14,8 +14,10 @@ scenario:
   theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.7853981633974483, frequency: 0.1}
   stiffness_ref: {type: sine, offset: 50.0, amplitude: 25.0, frequency: 0.1}
   tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.1, phase: 0.5}
+# A reproduction: every controller keeps the paper's position loop (objective: position, the
+# virtual spring K_E = 2500 N/m of Table I); the compliant variant is in nmpc_vs_paper.yaml.
 controllers:
-  - {name: paper, type: paper, sample_time: 0.001}
-  - {name: exact, type: exact, sample_time: 0.001}
-  # the exact variant with the co-contraction a 0.5 N m step needs (DESIGN.md: ≥ 4.24 N)
-  - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
+  - {name: paper, type: paper, sample_time: 0.001, objective: position}
+  - {name: exact, type: exact, sample_time: 0.001, objective: position}
+  # the exact variant with the co-contraction a 0.5 N m step needs (≥ 4.24 N, docs)
+  - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0, objective: position}

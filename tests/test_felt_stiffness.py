@@ -171,8 +171,9 @@ def test_simulate_cli_reports_felt_stiffness(tmp_path):
     assert {r["objective"] for r in rows} == {"equilibrium"}
     with open(out / "dynamic_stiffness.csv") as fh:
         dyn = list(csv.DictReader(fh))
-    assert len(dyn) == 2 * len(StiffnessProbe(amplitude=1.0, frequency_min=1.0,
-                                              frequency_max=20.0, count=8).frequencies)
+    assert len(dyn) == 2 * len(
+        StiffnessProbe(amplitude=1.0, frequency_min=1.0, frequency_max=20.0, count=8).frequencies
+    )
     assert (out / "dynamic_stiffness.png").stat().st_size > 1000
     assert "K_apparent" in (out / "comparison.md").read_text()
 

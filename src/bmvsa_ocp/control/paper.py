@@ -35,7 +35,7 @@ Both variants share the RJC and the design:
 The controller's model is isothermal Table I (the plant may differ: see the simulator).
 
 Objective (an extension of the paper). `position` is the paper's design: the virtual springs'
-gain K_E is the constant of Table I (2500 N/m), so an external moment meets 2 K_E r² (10.9 N m/rad
+gain K_E is the constant of Table I (2500 N/m), so an external moment meets 2 K_E r² (11.4 N m/rad
 with Table I) whatever K_joint,d is. `equilibrium` chooses the virtual spring from the stiffness
 reference, K_E = K_j* = K_joint,d/(2 r²), i.e. 2 K_E r² = K_joint,d: the force loop then asks for
 the force the gas springs give by themselves, and a slow moment meets the commanded stiffness.

@@ -106,7 +106,9 @@ def closed_loop_metrics(table: dict, sim) -> dict:
         "oil_moved": float(np.sum(np.abs(q) * h)),
         "flow_peak": float(np.abs(q).max()),
         "controller_time_median": float(np.median(table["controller_time"])),
-        "theta_eq_rms_error": float(np.sqrt(np.mean((table["theta_eq"] - table["theta_ref"]) ** 2))),
+        "theta_eq_rms_error": float(
+            np.sqrt(np.mean((table["theta_eq"] - table["theta_ref"]) ** 2))
+        ),
     }
     metrics.update(felt_stiffness(table, sim.spec.scenario.tau_ext(t)))
     return metrics

@@ -485,7 +485,7 @@ def _figure_notes(sim, cases, paper: bool) -> list[str]:
     positions = "largest |x_j − x_j*| " + _each(
         cases, lambda c: 1e3 * _position_error(sim, c), " mm"
     )
-    actuators = "largest relative error of K_j against K_j* = K_joint,d/(2r²) " + _each(
+    actuators = "largest |K_j − K_j*| / K_j* " + _each(
         cases, lambda c: _actuator_stiffness_error(sim, c)
     )
     if not paper:
@@ -497,7 +497,8 @@ def _figure_notes(sim, cases, paper: bool) -> list[str]:
             f"- `fig10_point_B.png` — the link end l_link (cos θ, sin θ): {point_b}.",
             "- `fig11_positions.png` — piston positions against x_j* = x0 ± r(θ_d − θ0): "
             f"{positions}.",
-            f"- `fig12_actuator_stiffness.png` — actuator stiffnesses: {actuators}.",
+            "- `fig12_actuator_stiffness.png` — actuator stiffnesses K_j against "
+            f"K_j* = K_joint,d/(2r²): {actuators}.",
             f"- `fig13_tensions.png` — cable tensions: {tension}.",
         ]
     return [

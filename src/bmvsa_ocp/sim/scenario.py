@@ -275,7 +275,9 @@ class Simulation:
             return PassiveController(c.dt, c.name)
         if c.type == "nmpc":
             settings = replace(c.nmpc.settings(c.dt), objective=c.resolved_objective)
-            return NmpcController(ref, self.model_params, self.limits, settings, self.tau_ext, c.name)
+            return NmpcController(
+                ref, self.model_params, self.limits, settings, self.tau_ext, c.name
+            )
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
         return PaperController(
             ref,

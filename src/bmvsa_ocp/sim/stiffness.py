@@ -4,8 +4,9 @@ Sign convention. τ_ext is the moment the world applies to the link, positive al
 restoring joint deflects *along* the moment: K_app = dτ_ext/dθ > 0 (the paper-style expression
 −dτ/dθ refers to the joint's own moment τ = −τ_ext at rest). With it the passive joint (oil
 held) about its equilibrium has the dynamic stiffness
-    K_passive(jω) = τ_ext(jω)/θ(jω) = K_s + jωB − ω² J_eff,   B = 2 k_v r²,  J_eff = J_link + 2 m r²,
-K_s = K_joint − m_l g l_c sin θ_eq (gravity's share; K_joint without a link mass).
+    K_passive(jω) = τ_ext(jω)/θ(jω) = K_s + jωB − ω² J_eff,
+with B = 2 k_v r², J_eff = J_link + 2 m r² and K_s = K_joint − m_l g l_c sin θ_eq (gravity's
+share; K_joint without a link mass).
 
 • Quasi-static (`quasi_static_stiffness`): the deflection δ = θ − θ_ref regressed on the slowly
   varying part of the moment (samples within `settle` seconds after a jump of the moment are
@@ -73,7 +74,9 @@ class StiffnessProbe(BaseModel):
         errors = []
         if self.analysis_start(duration) < self.start_time + self.settle - 1e-9:
             need = self.start_time + self.settle + self.window
-            errors.append(f"needs a duration ≥ start_time + settle + periods/frequency_min = {need:g} s")
+            errors.append(
+                f"needs a duration ≥ start_time + settle + periods/frequency_min = {need:g} s"
+            )
         if self.frequency_max >= 0.5 / sample_time:
             errors.append(
                 f"frequency_max {self.frequency_max:g} Hz is not below the Nyquist frequency "
@@ -117,9 +120,9 @@ def quasi_static_stiffness(
     keep = np.ones(t.size, dtype=bool)
     for i in _jumps(tau_ext):
         keep &= ~((t >= t[i]) & (t < t[i] + settle))
-    none = dict.fromkeys(
-        ("K_apparent", "K_apparent_ratio", "K_joint_mean", "K_d_mean"), None
-    ) | {"K_apparent_samples": int(keep.sum())}
+    none = dict.fromkeys(("K_apparent", "K_apparent_ratio", "K_joint_mean", "K_d_mean"), None) | {
+        "K_apparent_samples": int(keep.sum())
+    }
     span = float(np.ptp(tau_ext[keep])) if keep.any() else 0.0
     if keep.sum() < 10 or span <= 1e-9 * max(1.0, float(np.abs(tau_ext).max())):
         return none
