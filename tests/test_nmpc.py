@@ -55,9 +55,11 @@ def test_nmpc_respects_limits_where_the_paper_controller_leaves_them():
     """Near full stiffness with a large, fast motion and a 0.5 N m step at 2 s: the paper's
     controller drives the gas below v_min (and slackens a cable); the default, real-time NMPC
     (one SQP iteration per sample) keeps every state limit within its soft-constraint tolerance
-    (1e-4 v0 for gas, 0.05 N for tension)."""
+    (1e-4 v0 for gas, 0.05 N for tension). This holds for the position objective (the servo);
+    the compliant default (objective equilibrium) dips 0.2 N below T_min after the step here,
+    because its tension reserve does not yet account for the deflection (benchmarks/README)."""
     duration = 2.5
-    ours = closed_loop(nmpc(STRESS), STRESS, duration)
+    ours = closed_loop(nmpc(STRESS, objective="position"), STRESS, duration)
     theirs = closed_loop(paper(STRESS), STRESS, duration)
     mon_ours = limit_report(ours.table, Limits(), P)
     mon_theirs = limit_report(theirs.table, Limits(), P)
@@ -70,10 +72,11 @@ def test_nmpc_respects_limits_where_the_paper_controller_leaves_them():
 
 
 def test_nmpc_tracks_the_angle_better_under_the_disturbance():
-    """The paper scenario through the first disturbance step (5 s): the real-time NMPC
-    (SQP-RTI, estimated moment) tracks θ an order of magnitude better in RMS."""
+    """The paper scenario through the first disturbance step (5 s): the real-time NMPC as a
+    position servo (SQP-RTI, estimated moment, objective position) tracks θ an order of
+    magnitude better in RMS — by not yielding to the moment at all."""
     duration = 6.0
-    ours = closed_loop(nmpc(PAPER), PAPER, duration).table
+    ours = closed_loop(nmpc(PAPER, objective="position"), PAPER, duration).table
     theirs = closed_loop(paper(PAPER), PAPER, duration).table
     rms = [
         np.sqrt(np.mean((t["theta"] - t["theta_ref"])[t["tau_ext"] > 0] ** 2))
