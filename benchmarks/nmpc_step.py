@@ -9,6 +9,7 @@ controller option:
                     (Radau degree 2, limits at the interval boundaries): the baseline
     default         the library default (`NmpcSettings()`): SQP real-time iterations with
                     qrqp, Radau degree 2, JIT-compiled (cached) functions
+    position        the default with objective position (θ held on θ_d: the servo of before)
     default_nojit   the default without JIT
     rti_2iter       two SQP iterations per sample instead of the default's one
     no_governor     the default without its reference governor (the stiffness reference is
@@ -85,6 +86,7 @@ SCENARIOS = ("paper", "stress", "robust")
 OPTIONS: dict[str, dict[str, Any] | None] = {
     "ipopt_d2": {"solver": "ipopt", "jit": False},
     "default": {},
+    "position": {"objective": "position"},
     "default_nojit": {"jit": False},
     "rti_2iter": {"sqp_iterations": 2},
     "no_governor": {"stiffness_margin": None},
