@@ -250,3 +250,40 @@ def test_point_to_point_objective_under_a_constant_moment(objective):
         assert tab["theta"][-1] == pytest.approx(1.8 + 0.3 / 60.0, rel=0.02)
         assert tab["theta_eq"][0] == pytest.approx(math.pi / 2, abs=1e-9)
     assert tab["K_joint_eq"][-1] == pytest.approx(60.0, rel=0.011)
+
+
+@pytest.mark.parametrize("link_mass", [0.0, 0.4])
+@pytest.mark.parametrize("deflection", [-0.2, 0.05, 0.2])
+def test_equilibrium_angle_output_against_an_independent_root(link_mass, deflection):
+    """`theta_eq` (four Newton steps from θ) equals the root of r (F1 − F2) + τ_g found by
+    bracketing (scipy's brentq on the closed-form pressures, not CasADi), within 1e-12 rad,
+    from 0.2 rad away; `K_joint_eq` is K_joint there."""
+    from scipy.optimize import brentq
+
+    from bmvsa_ocp.models import JointModel, equilibrium_state
+
+    p = JointParameters(link_mass=link_mass)
+    x = equilibrium_state(p, 1.7, 60.0, mean_force=5.0)
+    S, C, v0, r = p.piston_area, p.gas_constant, p.hpa_volume, p.pulley_radius
+
+    def moment(theta):
+        dx = r * (theta - p.theta_mid)
+        v = (v0 - x[2] - S * dx, v0 - x[3] + S * dx, v0 - x[4] + S * dx, v0 - x[5] - S * dx)
+        F1, F2 = S * C * (1 / v[1] - 1 / v[0]), S * C * (1 / v[3] - 1 / v[2])
+        tau_g = -p.link_mass * p.gravity * p.link_com_distance * math.cos(theta)
+        return r * (F1 - F2) + tau_g, r**2 * S**2 * C * sum(1 / vi**2 for vi in v)
+
+    root = brentq(lambda th: moment(th)[0], 1.4, 2.0, xtol=1e-15)
+    model = JointModel()
+    moved = x.copy()
+    moved[0] += deflection
+    y = dict(
+        zip(
+            model.output_names,
+            np.array(model.outputs(moved, np.zeros(4), [0.0], p.vector())).ravel(),
+            strict=True,
+        )
+    )
+    assert y["theta_eq"] == pytest.approx(root, abs=1e-12)
+    assert y["K_joint_eq"] == pytest.approx(moment(root)[1], rel=1e-12)
+    assert root == pytest.approx(1.7, abs=1e-9)  # equilibrium_state put it at 1.7
