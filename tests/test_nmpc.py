@@ -158,8 +158,11 @@ def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
 def test_stagewise_fatrop_layout_solves_the_same_ocp():
     """The stage-wise variable/constraint order (for fatrop's structure detection) is only a
     permutation: fatrop and IPOPT reach the same optimum of one NMPC OCP."""
-    ctrl_ipopt = nmpc(PAPER, solver="ipopt", degree=2)
-    ctrl_fatrop = nmpc(PAPER, solver="fatrop", degree=2)
+    # the position objective: its optimum is well determined to the horizon's end (under the
+    # equilibrium objective the last intervals' oil split is flat, and the two interior-point
+    # solvers stop 2e-5 rad apart there)
+    ctrl_ipopt = nmpc(PAPER, solver="ipopt", degree=2, objective="position")
+    ctrl_fatrop = nmpc(PAPER, solver="fatrop", degree=2, objective="position")
     x0 = equilibrium_state(P, HALF_PI + 0.05, 60.0)
     pressures = np.array(
         JointModel().output_function(("P11", "P12", "P21", "P22"))(

@@ -53,6 +53,7 @@ _FORCE = 5e-2  # N
 TABLE_TOLERANCES: dict[str, tuple[float, float]] = {
     "t": (1e-11, 1e-12),  # the same grid (12 significant digits are written)
     "theta": (0.0, _THETA),
+    "theta_eq": (0.0, _THETA),
     "omega": (0.0, _OMEGA),
     **dict.fromkeys(("va11", "va12", "va21", "va22"), (0.0, 1e-4 * V0)),
     **dict.fromkeys(("q11", "q12", "q21", "q22"), (0.0, 5e-3 * Q_MAX)),
@@ -64,7 +65,7 @@ TABLE_TOLERANCES: dict[str, tuple[float, float]] = {
     "tau": (0.0, P.pulley_radius * _FORCE),  # pressure moment r (F1 − F2)
     "tau_cable": (0.0, P.pulley_radius * _FORCE),  # eq. 18, r (T1 − T2)
     "tau_ext": (1e-11, 1e-12),  # an input of the problem
-    **dict.fromkeys(("K1", "K2", "K_joint"), (1e-4, 0.0)),
+    **dict.fromkeys(("K1", "K2", "K_joint", "K_joint_eq"), (1e-4, 0.0)),
     **dict.fromkeys(("theta_ref", "K_joint_ref"), (1e-11, 1e-12)),  # inputs
 }
 
