@@ -19,7 +19,6 @@ from bmvsa_ocp.sim.scenario import load_simulation
 from bmvsa_ocp.sim.stiffness import (
     StiffnessProbe,
     dynamic_stiffness_rows,
-    passive_damping,
     passive_dynamic_stiffness,
     quasi_static_stiffness,
 )
@@ -144,7 +143,7 @@ def test_dynamic_stiffness_of_the_passive_joint_matches_the_closed_form(tmp_path
     assert [r["frequency"] for r in rows][-1] == 20.0
     for r in rows:
         closed = passive_dynamic_stiffness(
-            [r["frequency"]], 100.0, passive_damping(p), p.effective_inertia
+            [r["frequency"]], 100.0, 2 * p.viscous_damping * p.pulley_radius**2, p.effective_inertia
         )[0]
         assert r["K_magnitude"] == pytest.approx(abs(closed), rel=0.02), r
         assert math.radians(r["K_phase_deg"]) == pytest.approx(np.angle(closed), abs=0.02), r

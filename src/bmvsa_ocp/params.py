@@ -59,6 +59,20 @@ class JointParameters:
         return self.link_inertia + 2.0 * self.piston_mass * self.pulley_radius**2
 
     @property
+    def joint_damping(self) -> float:
+        """B = 2 k_v r² [N m s/rad]: the pistons' viscous damping reflected to the joint."""
+        return 2.0 * self.viscous_damping * self.pulley_radius**2
+
+    @property
+    def link_weight_moment(self) -> float:
+        """m_l g l_c [N m]: the link's weight times its lever arm about the pulley axis."""
+        return self.link_mass * self.gravity * self.link_com_distance
+
+    def gravity_moment(self, theta):
+        """τ_g = −m_l g l_c cos θ [N m] on the link at angle θ (the model's gravity term)."""
+        return -self.link_weight_moment * np.cos(theta)
+
+    @property
     def precharge_pressure(self) -> float:
         """P0 = C / v0 [Pa]."""
         return self.gas_constant / self.hpa_volume

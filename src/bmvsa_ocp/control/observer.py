@@ -60,9 +60,8 @@ class MomentObserver:
         momentum = p.effective_inertia * m.omega
         if self._p0 is None:
             self._p0 = momentum
-        damping = 2 * p.viscous_damping * r**2 * m.omega
-        # the link's weight, as the model has it (models/joint.py): τ_g = −m_l g l_c cos θ
-        tau_g = -p.link_mass * p.gravity * p.link_com_distance * np.cos(m.theta)
+        damping = p.joint_damping * m.omega
+        tau_g = p.gravity_moment(m.theta)  # the link's weight, as the model has it
         self.estimate = self.gain * (momentum - self._p0 - self._integral)
         self._integral += self.dt * (tau - damping + tau_g + self.estimate)
         return self.estimate

@@ -51,7 +51,7 @@ import numpy as np
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.models.actuator import actuator_state
 from bmvsa_ocp.models.gas import gas_volume
-from bmvsa_ocp.ocp.problems import OBJECTIVES
+from bmvsa_ocp.ocp.kinds import OBJECTIVES
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, PaperGains
 
 VARIANTS = ("paper", "exact")
@@ -139,11 +139,6 @@ class PaperController:
         self._p = self.params.vector()
         self._law = _exact_flow_law() if variant == "exact" else None
 
-    @property
-    def spring_gain(self) -> float:
-        """K_E [N/m] of the `position` objective (the paper's Table I gain by default)."""
-        return self.gains.spring_gain
-
     def reset(self, measurement: Measurement) -> None:
         """Stateless: nothing to reset."""
 
@@ -158,7 +153,9 @@ class PaperController:
         k_ref, kd_ref = k_d / (2 * r**2), kd_d / (2 * r**2)
         # the virtual springs' gain K_E: the paper's constant, or (`equilibrium`) the actuator
         # stiffness target K_j* itself, so that their joint moment is −K_d (θ − θ_d)
-        k_e, kd_e = (k_ref, kd_ref) if self.objective == "equilibrium" else (self.spring_gain, 0)
+        k_e, kd_e = (
+            (k_ref, kd_ref) if self.objective == "equilibrium" else (self.gains.spring_gain, 0)
+        )
         tau = -2 * k_e * r**2 * (m.theta - th_d)  # moment of the two virtual springs (eq. 5)
         tau_d = -2 * r**2 * (k_e * (m.omega - thd_d) + kd_e * (m.theta - th_d))
         f_ref = (self.preload_force + max(tau, 0.0) / r, self.preload_force + max(-tau, 0.0) / r)

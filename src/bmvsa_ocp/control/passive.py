@@ -17,7 +17,6 @@ class PassiveController:
     """Zero flow at every sample (the oil held)."""
 
     signal_names: tuple[str, ...] = ()
-    objective = "equilibrium"
 
     def __init__(self, sample_time: float = 1e-3, name: str = "passive") -> None:
         self.sample_time = sample_time

@@ -57,10 +57,14 @@ TABLE_OUTPUTS = (
 EXTRA_OUTPUTS = ("omega_dot", "energy", "tau_gravity")
 
 
+def _link_weight(p):
+    """m_l g l_c [N m], symbolic (`JointParameters.link_weight_moment` in numbers)."""
+    return param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
+
+
 def _gravity_moment(theta, p):
     """τ_g = −m_l g l_c cos θ: the link's weight about the pulley axis [N m]."""
-    weight = param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
-    return -weight * ca.cos(theta)
+    return -_link_weight(p) * ca.cos(theta)
 
 
 def _actuators(theta, oil, p, law: str) -> tuple[dict, dict, tuple]:
@@ -82,10 +86,9 @@ def static_moment(theta, oil, p, law: str) -> tuple:
     """
     a1, a2, _ = _actuators(theta, oil, p, law)
     r = param(p, "pulley_radius")
-    weight = param(p, "link_mass") * param(p, "gravity") * param(p, "link_com_distance")
     k_joint = r**2 * (a1["K"] + a2["K"])
     tau_s = r * (a1["F"] - a2["F"]) + _gravity_moment(theta, p)
-    return tau_s, k_joint, k_joint - weight * ca.sin(theta)
+    return tau_s, k_joint, k_joint - _link_weight(p) * ca.sin(theta)
 
 
 #: Newton steps from θ to the equilibrium angle (quadratic convergence: from a deflection of
@@ -249,8 +252,7 @@ def equilibrium_state(
     (F1 + F2)/2 = `mean_force` that pre-loads the cables.
     """
     r = params.pulley_radius
-    tau_g = -params.link_mass * params.gravity * params.link_com_distance * np.cos(theta)
-    diff = -(tau_ext + tau_g) / r
+    diff = -(tau_ext + params.gravity_moment(theta)) / r
     forces = (mean_force + diff / 2, mean_force - diff / 2)
     k_act = joint_stiffness / (2 * r**2)
     S, v0, x0 = params.piston_area, params.hpa_volume, params.mid_stroke

@@ -200,8 +200,7 @@ def initial_bounds(theta: float) -> tuple[np.ndarray, np.ndarray]:
 def static_forces(params: JointParameters, theta: float, tau_ext: float, tension_min: float):
     """The actuator forces (F1, F2) [N] of the softest static hold at θ: F1 − F2 = −τ/r, equal
     magnitudes unless the slack cable's tension T_pre + F ≥ T_min binds."""
-    tau_g = -params.link_mass * params.gravity * params.link_com_distance * np.cos(theta)
-    diff = -(tau_ext + tau_g) / params.pulley_radius
+    diff = -(tau_ext + params.gravity_moment(theta)) / params.pulley_radius
     low = max(-abs(diff) / 2, tension_min - params.cable_pretension)
     high = low + abs(diff)
     return (high, low) if diff >= 0 else (low, high)

@@ -12,7 +12,7 @@ oil (`equilibrium`, a compliant joint), see `ocp.problems.angle_and_stiffness_er
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -55,6 +55,7 @@ class InitialState(BaseModel):
 
 #: What θ_ref and K_joint_ref refer to (`ocp.problems.angle_and_stiffness_errors`).
 Objective = Literal["equilibrium", "position"]
+OBJECTIVES: tuple[str, ...] = get_args(Objective)
 
 
 class _Kind(BaseModel):

@@ -53,7 +53,7 @@ from bmvsa_ocp.ocp.collocation import (
     OcpStructure,
 )
 from bmvsa_ocp.ocp.guess import forward_guess, min_jerk
-from bmvsa_ocp.ocp.kinds import MinimumTime, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.ocp.kinds import OBJECTIVES, MinimumTime, PointToPoint, ProblemKind, Tracking
 from bmvsa_ocp.params import JointParameters, Limits
 
 BASE_ROWS = ("v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2")
@@ -70,8 +70,6 @@ ROW_SCALE = {
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
-#: What the references θ_ref, K_joint_ref refer to (`angle_and_stiffness_errors`).
-OBJECTIVES = ("equilibrium", "position")
 WEIGHT_NAMES = ("theta", "stiffness", "flow")
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from bmvsa_ocp.signals import Square, Step, Table
-from bmvsa_ocp.sim.stiffness import quasi_static_stiffness
+from bmvsa_ocp.sim.stiffness import moment_jumps, quasi_static_stiffness
 from bmvsa_ocp.verify import gas_volume_margin, stroke_margin
 
 #: Torque compensation counts as settled once |τ + τ_ext| stays within this fraction of the
@@ -14,9 +14,8 @@ SETTLING_BAND = 0.1
 
 
 def disturbance_steps(t: np.ndarray, tau_ext: np.ndarray) -> list[int]:
-    """Row indices where the external moment jumps."""
-    jumps = np.flatnonzero(np.abs(np.diff(tau_ext)) > 1e-9) + 1
-    return [int(i) for i in jumps]
+    """Row indices where a piecewise-constant external moment jumps."""
+    return [int(i) for i in moment_jumps(tau_ext, fraction=0.0)]
 
 
 def step_like(signal, t) -> bool:
@@ -73,13 +72,11 @@ def closed_loop_metrics(table: dict, sim) -> dict:
     lim = sim.limits.resolved(p)
     q = np.vstack([table[c] for c in ("q11", "q12", "q21", "q22")])
     h = np.append(np.diff(t), 0.0)
-    # the steps of the scenario's own moment (a stiffness probe, if any, left out)
-    moment = sim.spec.scenario.tau_ext
-    settle = (
-        settling_times(t, table["tau"], np.asarray(moment(t), dtype=float))
-        if step_like(moment, t)
-        else None
-    )
+    # the scenario's own moment (a stiffness probe, if any, left out): its steps, and the slow
+    # moment the felt stiffness is fitted against
+    signal = sim.spec.scenario.tau_ext
+    moment = np.asarray(signal(t), dtype=float)
+    settle = settling_times(t, table["tau"], moment) if step_like(signal, t) else None
     offset = (
         float(np.mean(err[loaded]) - np.mean(err[~loaded]))
         if loaded.any() and (~loaded).any()
@@ -110,7 +107,7 @@ def closed_loop_metrics(table: dict, sim) -> dict:
             np.sqrt(np.mean((table["theta_eq"] - table["theta_ref"]) ** 2))
         ),
     }
-    metrics.update(felt_stiffness(table, sim.spec.scenario.tau_ext(t)))
+    metrics.update(felt_stiffness(table, moment))
     return metrics
 
 

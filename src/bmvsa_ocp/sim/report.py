@@ -75,13 +75,6 @@ def is_paper_scenario(sim) -> bool:
     )
 
 
-def objective(spec) -> str:
-    """The controller's objective (`position` or `equilibrium`)."""
-    return getattr(
-        spec, "resolved_objective", "position" if spec.type == "paper" else "equilibrium"
-    )
-
-
 def _spec(sim, case):
     return next((c for c in sim.spec.controllers if c.name == case.name), None)
 
@@ -102,7 +95,7 @@ def virtual_spring_prediction(sim, case) -> float | None:
     spring is a position loop (`position` objective). None for any other controller, or without
     a moment."""
     spec = _spec(sim, case)
-    if spec is None or spec.type not in _PAPER_TYPES or objective(spec) != "position":
+    if spec is None or spec.type not in _PAPER_TYPES or spec.resolved_objective != "position":
         return None
     tau = _moment(sim, case.result.table)
     loaded = np.abs(tau) > _LOADED
@@ -117,7 +110,11 @@ def stiffness_prediction(sim, case) -> float | None:
     controller with the `equilibrium` objective (a paper-type controller's virtual spring is then
     2 K_E r² = K_d; the NMPC presents K_d). None otherwise, or without a moment."""
     spec = _spec(sim, case)
-    if spec is None or spec.type not in (*_PAPER_TYPES, "nmpc") or objective(spec) != "equilibrium":
+    if (
+        spec is None
+        or spec.type not in (*_PAPER_TYPES, "nmpc")
+        or spec.resolved_objective != "equilibrium"
+    ):
         return None
     tab = case.result.table
     tau = _moment(sim, tab)
@@ -355,7 +352,7 @@ def report_text(sim, cases) -> str:
 
     def controller(c) -> str:
         extra = f", F_pre = {c.preload_force:g} N" if c.preload_force else ""
-        return f"`{c.name}` ({c.type}, {c.dt * 1e3:g} ms, {objective(c)} objective{extra})"
+        return f"`{c.name}` ({c.type}, {c.dt * 1e3:g} ms, {c.resolved_objective} objective{extra})"
 
     lines = [
         title,
@@ -615,14 +612,14 @@ def _settling_note(sim, cases, paper: bool) -> str | None:
     springs: dict[float, list] = {}
     for c in timed:
         spec = _spec(sim, c)
-        if spec is not None and spec.type in _PAPER_TYPES and objective(spec) == "position":
+        if spec is not None and spec.type in _PAPER_TYPES and spec.resolved_objective == "position":
             springs.setdefault(spec.gains.spring_gain, []).append(c)
     for k_e, group in springs.items():
         k = 2 * k_e * r**2
         parts.append(
             f"The virtual springs of {_names(group)} make the joint a spring of 2 K_E r² = "
             f"{k:.3g} N m/rad on J_eff = {J:.3g} kg m² ({np.sqrt(k / J) / (2 * np.pi):.2g} Hz), "
-            f"damped by the pistons' k_v (ζ ≈ {p.viscous_damping * r**2 / np.sqrt(k * J):.2g}) "
+            f"damped by the pistons' k_v (ζ ≈ {p.joint_damping / (2 * np.sqrt(k * J)):.2g}) "
             "and by the force loop's sampled lag."
         )
     printed = [c for c in settled if _kind(sim, c) == "paper"]
@@ -667,7 +664,7 @@ def _offsets(sim, cases, paper: bool) -> str | None:
             pred = None
             how = (
                 "position objective: it rejects the moment (prediction ≈ 0)"
-                if spec is not None and objective(spec) == "position"
+                if spec is not None and spec.resolved_objective == "position"
                 else None
             )
         text = f"`{c.name}` {measured:.3g} rad"

@@ -20,7 +20,7 @@ from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.joint import JointModel, equilibrium_state
-from bmvsa_ocp.ocp.kinds import InitialState
+from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
 from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
@@ -171,7 +171,7 @@ class ControllerSpec(BaseModel):
     model_config = _STRICT
     name: str = Field(pattern=r"^[A-Za-z0-9_.=+-]+$")
     type: Literal["paper", "exact", "nmpc", "passive"]
-    objective: Literal["equilibrium", "position"] | None = Field(
+    objective: Objective | None = Field(
         None,
         description="`equilibrium`: θ_d and K_d are the rest angle and stiffness, a moment "
         "deflects the joint by ≈ τ_ext/K_d; `position`: θ held on θ_d (the moment rejected, or "

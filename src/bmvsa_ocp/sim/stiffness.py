@@ -95,9 +95,11 @@ class StiffnessProbe(BaseModel):
         return np.where(t >= self.start_time, tau, 0.0)
 
 
-def _jumps(tau: np.ndarray) -> np.ndarray:
-    span = float(np.ptp(tau)) if tau.size else 0.0
-    return np.flatnonzero(np.abs(np.diff(tau)) > max(JUMP_FRACTION * span, 1e-12)) + 1
+def moment_jumps(tau: np.ndarray, fraction: float = JUMP_FRACTION) -> np.ndarray:
+    """Rows where the moment jumps: a sample-to-sample change above `fraction` of its range
+    (and above 1e-9 N m). With `fraction` 0, every change of a piecewise-constant signal."""
+    span = float(np.ptp(tau)) if np.size(tau) else 0.0
+    return np.flatnonzero(np.abs(np.diff(tau)) > max(fraction * span, 1e-9)) + 1
 
 
 def _slope(x: np.ndarray, y: np.ndarray) -> float:
@@ -118,7 +120,7 @@ def quasi_static_stiffness(
     """K_apparent [N m/rad], K_apparent/K_d, and the passive K_joint and K_d averaged over the
     fit's samples (module docstring); None where the moment does not vary on those samples."""
     keep = np.ones(t.size, dtype=bool)
-    for i in _jumps(tau_ext):
+    for i in moment_jumps(tau_ext):
         keep &= ~((t >= t[i]) & (t < t[i] + settle))
     none = dict.fromkeys(("K_apparent", "K_apparent_ratio", "K_joint_mean", "K_d_mean"), None) | {
         "K_apparent_samples": int(keep.sum())
@@ -171,8 +173,8 @@ def dynamic_stiffness_rows(sim, cases) -> list[dict]:
     """One row per (controller, probe frequency): |K_app|, phase, the passive joint's closed
     form at the commanded stiffness, and |K_app − K_passive|/K_d (DESIGN.md §5)."""
     probe = sim.spec.scenario.stiffness_probe
-    p = sim.plant.params
     duration = sim.spec.scenario.duration
+    p = sim.plant.params
     rows = []
     for case in cases:
         tab = case.result.table
@@ -181,9 +183,7 @@ def dynamic_stiffness_rows(sim, cases) -> list[dict]:
         sel = t >= probe.analysis_start(duration) - 1e-9
         k_d = float(np.mean(tab["K_joint_ref"][sel]))
         theta_d = float(np.mean(tab["theta_ref"][sel]))
-        K_ref = passive_dynamic_stiffness(
-            freqs, static_stiffness(p, k_d, theta_d), passive_damping(p), p.effective_inertia
-        )
+        K_ref = passive_reference(p, k_d, theta_d, freqs)
         for f, k, kr in zip(freqs, K, K_ref, strict=True):
             rows.append(
                 {
@@ -194,18 +194,15 @@ def dynamic_stiffness_rows(sim, cases) -> list[dict]:
                     "K_passive_magnitude": float(abs(kr)),
                     "K_passive_phase_deg": float(np.degrees(np.angle(kr))),
                     "K_d": k_d,
+                    "theta_d": theta_d,
                     "error_rel_K_d": float(abs(k - kr) / k_d),
                 }
             )
     return rows
 
 
-def passive_damping(params) -> float:
-    """B = 2 k_v r² [N m s/rad]: the pistons' viscous damping reflected to the joint."""
-    return 2 * params.viscous_damping * params.pulley_radius**2
-
-
-def static_stiffness(params, k_joint: float, theta: float) -> float:
-    """K_s = K_joint − m_l g l_c sin θ: the gas springs' stiffness with gravity's share."""
-    weight = params.link_mass * params.gravity * params.link_com_distance
-    return k_joint - weight * np.sin(theta)
+def passive_reference(params, k_joint: float, theta: float, freqs) -> np.ndarray:
+    """The passive joint at stiffness `k_joint` resting at `theta`, at `freqs` [Hz]:
+    K_s + jωB − ω²J_eff with K_s = K_joint − m_l g l_c sin θ (gravity's share)."""
+    k_s = k_joint - params.link_weight_moment * np.sin(theta)
+    return passive_dynamic_stiffness(freqs, k_s, params.joint_damping, params.effective_inertia)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from bmvsa_ocp.sim.stiffness import passive_damping, passive_dynamic_stiffness, static_stiffness
+from bmvsa_ocp.sim.stiffness import passive_reference
 
 _MARKERS = ("o", "s", "^", "v", "D", "x")
 
@@ -18,12 +18,9 @@ def plot_dynamic_stiffness(sim, rows: list[dict], path: Path) -> None:
     p = sim.plant.params
     names = list(dict.fromkeys(r["controller"] for r in rows))
     k_d = rows[0]["K_d"]
-    theta_d = float(np.mean(sim.spec.scenario.theta_ref(np.array([0.0]))))
     f_all = np.array([r["frequency"] for r in rows])
     f = np.geomspace(f_all.min(), f_all.max(), 400)
-    K_ref = passive_dynamic_stiffness(
-        f, static_stiffness(p, k_d, theta_d), passive_damping(p), p.effective_inertia
-    )
+    K_ref = passive_reference(p, k_d, rows[0]["theta_d"], f)
     fig = Figure(figsize=(8, 6))
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     ax_m.loglog(f, np.abs(K_ref), "k:", lw=1.2, label="passive joint at K_d: K_d + jωB − ω²J_eff")
