@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 from bmvsa_ocp.models import JointModel, equilibrium_state
 from bmvsa_ocp.models.base import OdeModel
 from bmvsa_ocp.ocp import CollocationScheme, DirectCollocation, OcpData, OcpStructure
-from bmvsa_ocp.ocp.problems import joint_structure
+from bmvsa_ocp.ocp.problems import WEIGHT_NAMES, joint_structure
 from bmvsa_ocp.params import JointParameters
 
 
@@ -137,7 +137,7 @@ def free_oscillation(N, degree, duration, params: JointParameters, points="radau
     data = OcpData(
         x_init=x_init,
         params=params.vector(),
-        weights=np.zeros(3),
+        weights=np.zeros(len(WEIGHT_NAMES)),
         duration=duration,
         disturbance=lambda t: np.zeros((1, len(t))),
         reference=lambda t: np.vstack([np.full(len(t), np.pi / 2), np.full(len(t), 100.0)]),

@@ -40,6 +40,22 @@ from bmvsa_ocp.params import JointParameters, Limits
 SOFT_STATE_ROWS = BASE_ROWS
 #: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+#: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`).
+#: Under `equilibrium` both tracking terms are functions of the oil alone:
+#: * stiffness 10, not 100: a relative stiffness error of 1e-2 at weight 100 outweighs an
+#:   equilibrium-angle error of 1e-3 rad by 10⁴, and near the top of the stiffness range the
+#:   angle term no longer shapes the QP (measured on the stress scenario of
+#:   problems/nmpc_vs_paper.yaml: the real-time QP fails for the first 80 ms and the gas leaves
+#:   v_min for 1.1 s); at 10 it does not fail;
+#: * rate 1e-3 on θ̇²: nothing in the cost sees the joint's own oscillation (the passive mode
+#:   is damped by ζ ≈ 0.005), so after each moment step the plan rings with it and the QP's
+#:   active set churns (measured: 62 steps over 5 ms after the step, p99 70 ms); with the rate
+#:   term the plan damps it (p99 4.4 ms, every limit held), and at rest it costs nothing, so
+#:   the quasi-static felt stiffness stays K_d (K_apparent/K_d 1.01 on that scenario).
+DEFAULT_WEIGHTS = {
+    "position": (100.0, 100.0, 1e-5, 0.0),
+    "equilibrium": (100.0, 10.0, 1e-5, 1e-3),
+}
 
 
 @dataclass(frozen=True)
@@ -69,7 +85,8 @@ class NmpcSettings:
     horizon: int = 20
     degree: int = 2
     points: str = "radau"
-    weights: tuple[float, float, float] = (100.0, 100.0, 1e-5)  # theta, stiffness, flow
+    #: (theta, stiffness, flow, rate); None: `DEFAULT_WEIGHTS` of the objective
+    weights: tuple[float, float, float, float] | None = None
     soft_weight: float = SOFT_WEIGHT
     solver: str = "sqp_rti"
     qpsol: str = "qrqp"
@@ -99,6 +116,11 @@ class NmpcSettings:
     #: JIT-compile the solver's derivative functions (C, cached per machine: `ocp/jit.py`)
     jit: bool = True
     options: dict = field(default_factory=dict)
+
+    @property
+    def cost_weights(self) -> tuple[float, float, float, float]:
+        """The weights (θ, stiffness, flow, rate): as given, or the objective's default."""
+        return self.weights if self.weights is not None else DEFAULT_WEIGHTS[self.objective]
 
 
 def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
@@ -219,7 +241,7 @@ class NmpcController:
         self._data = OcpData(
             x_init=np.zeros(6),
             params=self.params.vector(),
-            weights=np.array(self.s.weights),
+            weights=np.array(self.s.cost_weights),
             duration=self.s.horizon * self.sample_time,
             disturbance=None,
             reference=None,

@@ -13,7 +13,7 @@ Rows that could never bind are left out of the NLP (they would only enlarge the 
 terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
 (under `objective: equilibrium`, θ_eq − θ_ref and K_joint(θ_eq) / K_ref − 1 in the cost, the
 stiffness band and the terminal rows: `angle_and_stiffness_errors`)
-references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow]
+references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow, rate]
 
 Co-design (`JointOcp.codesign`, see `codesign.py`): the same structure plus design variables
 (v0, optionally P0), a hard stiffness band and a free initial equilibrium of the design.
@@ -70,7 +70,7 @@ ROW_SCALE = {
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
-WEIGHT_NAMES = ("theta", "stiffness", "flow")
+WEIGHT_NAMES = ("theta", "stiffness", "flow", "rate")
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
 
@@ -138,7 +138,7 @@ def joint_structure(
     )
     rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
-    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
+    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE) + w[3] * x[1] ** 2
     args = [x, u, d, r, p]
     term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
     return OcpStructure(
@@ -440,7 +440,7 @@ class JointOcp:
         data = OcpData(
             x_init=self.initial_state() if self.codesign is None else np.zeros(6),
             params=self.params.vector(),
-            weights=np.array([w.theta, w.stiffness, w.flow]),
+            weights=np.array([getattr(w, name) for name in WEIGHT_NAMES]),
             duration=self.duration,
             disturbance=self.disturbance,
             reference=self.reference,

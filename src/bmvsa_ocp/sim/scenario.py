@@ -9,14 +9,14 @@ each, compared in the same figures), `output`. Errors are `SpecError`s like prob
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings
+from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.joint import JointModel, equilibrium_state
@@ -99,13 +99,36 @@ class GainsSpec(BaseModel):
     lam: float = Field(-100.0, description="1/s; |λ| is used (Table I prints −100)")
 
 
+def _default_weights(i: int) -> str:
+    return ", ".join(f"{w[i]:g} ({obj})" for obj, w in DEFAULT_WEIGHTS.items())
+
+
 class NmpcWeights(BaseModel):
-    """Weights of the NMPC's running cost."""
+    """Weights of the NMPC's running cost; a weight left out is the objective's default
+    (`control.nmpc.DEFAULT_WEIGHTS`)."""
 
     model_config = _STRICT
-    theta: float = Field(_NMPC.weights[0], ge=0, description="on (θ − θ_ref)² [1/rad²]")
-    stiffness: float = Field(_NMPC.weights[1], ge=0, description="on (K_joint / K_joint_ref − 1)²")
-    flow: float = Field(_NMPC.weights[2], ge=0, description="on Σ (q / 1e-5 m³/s)²")
+    theta: float | None = Field(
+        None, ge=0, description=f"on (θ − θ_ref)² [1/rad²]; default {_default_weights(0)}"
+    )
+    stiffness: float | None = Field(
+        None,
+        ge=0,
+        description=f"on (K_joint / K_joint_ref − 1)²; default {_default_weights(1)}",
+    )
+    flow: float | None = Field(
+        None, ge=0, description=f"on Σ (q / 1e-5 m³/s)²; default {_default_weights(2)}"
+    )
+    rate: float | None = Field(
+        None, ge=0, description=f"on θ̇² [s²/rad²] (damping); default {_default_weights(3)}"
+    )
+
+    def resolved(self, objective: str) -> tuple[float, float, float, float]:
+        """(θ, stiffness, flow, rate), the defaults of `objective` where none is given."""
+        given = (self.theta, self.stiffness, self.flow, self.rate)
+        return tuple(
+            d if g is None else g for g, d in zip(given, DEFAULT_WEIGHTS[objective], strict=True)
+        )
 
 
 class NmpcSpec(BaseModel):
@@ -156,12 +179,14 @@ class NmpcSpec(BaseModel):
         description="back-off off both gas-volume limits, fraction of v0",
     )
 
-    def settings(self, sample_time: float) -> NmpcSettings:
-        """These fields as the controller's `NmpcSettings`."""
+    def settings(self, sample_time: float, objective: str) -> NmpcSettings:
+        """These fields as the controller's `NmpcSettings`, for `objective`."""
         fields = self.model_dump(exclude={"weights"})
-        w = self.weights
         return NmpcSettings(
-            sample_time=sample_time, weights=(w.theta, w.stiffness, w.flow), **fields
+            sample_time=sample_time,
+            objective=objective,
+            weights=self.weights.resolved(objective),
+            **fields,
         )
 
 
@@ -274,7 +299,7 @@ class Simulation:
         if c.type == "passive":
             return PassiveController(c.dt, c.name)
         if c.type == "nmpc":
-            settings = replace(c.nmpc.settings(c.dt), objective=c.resolved_objective)
+            settings = c.nmpc.settings(c.dt, c.resolved_objective)
             return NmpcController(
                 ref, self.model_params, self.limits, settings, self.tau_ext, c.name
             )
