@@ -68,3 +68,48 @@ def test_without_a_compiler_the_solver_is_built_plain(tmp_path, monkeypatch, cap
     assert sol.objective == pytest.approx(discrete_min_energy(N), rel=1e-9)
     assert "without JIT" in caplog.text
     assert not (tmp_path / "jit").exists()
+
+
+def _build_in_process(cache: str, workdir: str, queue) -> None:
+    """One process: build (or load) the JIT solver in `cache` from working directory
+    `workdir`, and report its optimum."""
+    import os
+
+    os.environ["BMVSA_OCP_CACHE"] = cache
+    os.chdir(workdir)  # the test process's own choice of folder, before any build
+    _, sol = solve({"jit": True})
+    queue.put((sol.success, sol.objective))
+
+
+def test_two_processes_building_the_same_solver_at_once(tmp_path):
+    """Two processes compile the same solver into one cache at the same time: both get the
+    optimum, the cache holds one whole entry that a third process loads, and no generated
+    source is left in the processes' working directories (no os.chdir in the library)."""
+    import multiprocessing as mp
+
+    cache, work = tmp_path / "cache", tmp_path / "work"
+    work.mkdir()
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    procs = [
+        ctx.Process(target=_build_in_process, args=(str(cache), str(work), queue)) for _ in range(2)
+    ]
+    for proc in procs:
+        proc.start()
+    results = [queue.get(timeout=300) for _ in procs]
+    for proc in procs:
+        proc.join(timeout=60)
+        assert proc.exitcode == 0
+    entries = list((cache / "jit").glob("*.casadi"))
+    assert len(entries) == 1
+    third = ctx.Process(target=_build_in_process, args=(str(cache), str(work), queue))
+    third.start()
+    results.append(queue.get(timeout=300))
+    third.join(timeout=60)
+    for success, objective in results:
+        assert success
+        assert objective == pytest.approx(discrete_min_energy(N), rel=1e-9)
+    # nothing left in the working directory (while a build runs, CasADi's copy of its C
+    # source is there, named for that process; each removes its own)
+    assert sorted(p.name for p in work.iterdir()) == []
+    assert list((cache / "jit").glob("*.casadi")) == entries

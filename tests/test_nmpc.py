@@ -258,3 +258,63 @@ def test_reference_governor_and_gas_back_off_shape_what_the_nmpc_is_given():
             assert ctrl._data.path_ub[i] == pytest.approx(lim.gas_volume_max / P.hpa_volume - 0.02)
     ungoverned = nmpc(STRESS, solver="ipopt", jit=False, stiffness_margin=None)
     np.testing.assert_allclose(ungoverned._reference(0.0)(t)[1], wanted[1])
+
+
+def _failing_from(ctrl, first_failure: int, mode: str = "status"):
+    """ctrl.dc.solve that works for `first_failure` calls, then fails (by status or raising)."""
+    real_solve = ctrl.dc.solve
+    calls = {"n": 0}
+
+    def solve(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] <= first_failure:
+            return real_solve(*args, **kwargs)
+        if mode == "raise":
+            raise RuntimeError("forced solver error")
+        sol = real_solve(*args, **kwargs)
+        sol.success, sol.status = False, "forced_failure"
+        return sol
+
+    return solve
+
+
+@pytest.mark.parametrize("mode", ["status", "raise"])
+def test_consecutive_failures_end_in_a_declared_safe_hold(monkeypatch, mode):
+    """Every step fails after the 20th: the shifted plan is applied for `fallback_steps`
+    samples, then the valves close (the oil held) and the log says so; a solver that raises
+    is a failed step like any other."""
+    ctrl = nmpc(PAPER, fallback_steps=5)
+    monkeypatch.setattr(ctrl.dc, "solve", _failing_from(ctrl, 20, mode))
+    t = closed_loop(ctrl, PAPER, 0.3).table
+    failed = np.flatnonzero(t["nmpc_fallback"] > 0)
+    assert failed[0] == 20 and np.all(np.diff(failed) == 1)  # from the 21st step on
+    hold = t["nmpc_safe_hold"] > 0
+    assert not hold[: failed[0] + 5].any()  # the first five failures use the plan
+    assert hold[failed[0] + 5 :].all()
+    q = np.vstack([t[c] for c in ("q11", "q12", "q21", "q22")])
+    assert np.all(q[:, hold] == 0.0)  # valves closed: the oil held
+    assert np.all(np.diff(t["va11"][hold]) == 0.0)
+    assert np.all(np.isfinite(t["theta"]))
+
+
+def test_a_failed_first_solve_holds_the_oil_until_a_plan_exists(monkeypatch):
+    """The first (converged) solve fails in `reset` and at the next samples: no plan exists,
+    so the valves stay closed and the hold is logged; once the solver works again the NMPC
+    plans and leaves the hold."""
+    ctrl = nmpc(PAPER)
+    real_solve = ctrl._init.solve
+    calls = {"n": 0}
+
+    def init_solve(*args, **kwargs):
+        calls["n"] += 1
+        sol = real_solve(*args, **kwargs)
+        if calls["n"] <= 3:  # reset and the next two samples
+            sol.success, sol.status = False, "forced_failure"
+        return sol
+
+    monkeypatch.setattr(ctrl._init, "solve", init_solve)
+    t = closed_loop(ctrl, PAPER, 0.1).table
+    assert np.all(t["nmpc_safe_hold"][:2] == 1.0)
+    assert np.all(t["q11"][:2] == 0.0)
+    assert t["nmpc_safe_hold"][2] == 0.0 and t["nmpc_fallback"][2] == 0.0
+    assert np.all(t["nmpc_safe_hold"][2:] == 0.0)

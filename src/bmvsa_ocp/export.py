@@ -66,6 +66,23 @@ def atomic_directory(path: Path) -> Iterator[Path]:
         raise
 
 
+def save_figure(fig, path: Path, dpi: int = 80) -> None:
+    """A matplotlib Figure written to `path` as PNG atomically, through a temporary file of a
+    unique name beside it (two runs writing the same folder never share a temporary)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
 def json_safe(value):
     """Numbers, arrays and nested containers as JSON values (non-finite floats → null)."""
     if isinstance(value, dict):

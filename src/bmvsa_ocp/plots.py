@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib import rcParams
 from matplotlib.figure import Figure
 
+from bmvsa_ocp.export import save_figure
 from bmvsa_ocp.params import Limits
 
 _LIMIT = {"color": "0.3", "linestyle": "--", "linewidth": 0.9}
@@ -67,7 +68,7 @@ def plot_case(table: dict, limits: Limits, path: Path, title: str = "") -> None:
         a.grid(True, alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    save_figure(fig, path)
 
 
 def plot_sweep_summary(
@@ -109,7 +110,7 @@ def plot_sweep_summary(
         axes[0, 0].legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    save_figure(fig, path)
 
 
 def plot_codesign_summary(
@@ -154,4 +155,4 @@ def plot_codesign_summary(
     ax.legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    save_figure(fig, path)

@@ -267,9 +267,7 @@ def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:
     x_key = numeric[0]
     group = next((k for k in keys if k != x_key), None)
     path = out_dir / "summary.png"
-    tmp = out_dir / ".summary.png.tmp.png"
-    plot_sweep_summary(rows, x_key, group, tmp, title=f"{batch.name}: {len(rows)} cases")
-    tmp.replace(path)
+    plot_sweep_summary(rows, x_key, group, path, title=f"{batch.name}: {len(rows)} cases")
 
 
 def _codesign_plot(batch: Batch, results: list[OcpResult], out_dir: Path) -> None:
@@ -300,6 +298,5 @@ def _codesign_plot(batch: Batch, results: list[OcpResult], out_dir: Path) -> Non
             tol = case.ocp.stiffness_tolerance() or 0.0
             v0 = [static_minimum_volume(case.ocp.params, ki, mode, tol) for ki in k]
             curves[mode] = (k, v0)
-    tmp = out_dir / ".codesign.png.tmp.png"
-    plot_codesign_summary(points, curves, tmp, title=f"{batch.name}: {len(results)} cases")
-    tmp.replace(out_dir / "codesign.png")
+    path = out_dir / "codesign.png"
+    plot_codesign_summary(points, curves, path, title=f"{batch.name}: {len(results)} cases")

@@ -12,12 +12,17 @@ Solvers: `ipopt` (the reference, interior point, full convergence each step), `f
 (structure-exploiting interior point on the stage-wise layout of `DirectCollocation`) and
 `sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
 qrqp, osqp, highs … — warm-started from the shifted solution; the default). A failed step
-(solver status) falls back to the shifted previous plan's next input, is logged and counted;
-the loop goes on.
+(solver status, a non-finite solution, or a solver that raises) falls back to the shifted
+previous plan's next input, is logged and counted; after `fallback_steps` consecutive
+failures, or without any plan (a failed first solve), the controller goes to a declared safe
+hold — every valve closed, the oil held, so the joint rests as the passive gas springs —
+logged in the `nmpc_safe_hold` signal, and keeps trying to plan at every sample; the first
+successful step ends the hold.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,12 +40,15 @@ from bmvsa_ocp.ocp.collocation import (
 from bmvsa_ocp.ocp.problems import BASE_ROWS, SOFT_WEIGHT, joint_structure, path_bounds
 from bmvsa_ocp.params import JointParameters, Limits
 
+log = logging.getLogger(__name__)
+
 #: State limits softened in closed loop (DESIGN.md: tension, like the others, is soft and its
 #: violation reported).
 SOFT_STATE_ROWS = BASE_ROWS
 #: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
-#: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`).
+#: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`
+#: and `RATE_WEIGHT`).
 #: Under `equilibrium` both tracking terms are functions of the oil alone:
 #: * stiffness 10, not 100: a relative stiffness error of 1e-2 at weight 100 outweighs an
 #:   equilibrium-angle error of 1e-3 rad by 10⁴, and near the top of the stiffness range the
@@ -115,6 +123,10 @@ class NmpcSettings:
     path_points: str = "boundaries"
     #: JIT-compile the solver's derivative functions (C, cached per machine: `ocp/jit.py`)
     jit: bool = True
+    #: consecutive failed steps that still apply the shifted last plan; beyond them (or with no
+    #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the
+    #: joint's fastest mode: an open-loop plan is not trusted longer
+    fallback_steps: int = 10
     options: dict = field(default_factory=dict)
 
     @property
@@ -176,7 +188,13 @@ class NmpcController:
     keeps the cables taut and the limits held under the load — it is not used to cancel the
     deflection. Under `position` the cost is on θ itself and the moment is rejected."""
 
-    signal_names = ("tau_ext_estimate", "nmpc_iterations", "nmpc_fallback", "nmpc_slack_max")
+    signal_names = (
+        "tau_ext_estimate",
+        "nmpc_iterations",
+        "nmpc_fallback",
+        "nmpc_safe_hold",
+        "nmpc_slack_max",
+    )
 
     def __init__(
         self,
@@ -205,6 +223,7 @@ class NmpcController:
             stiffness_row=False,
             soft=SOFT_STATE_ROWS,
             objective=self.s.objective,
+            rate_cost=True,
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
@@ -257,6 +276,7 @@ class NmpcController:
         self._plan: CollocationSolution | None = None  # the last successful plan ...
         self._plan_age = 0  # ... and how many samples ago it was made
         self.failures = 0
+        self._consecutive = 0  # failed steps in a row
 
     # ----------------------------------------------------------------- loop
     def reset(self, measurement: Measurement) -> None:
@@ -266,13 +286,11 @@ class NmpcController:
             self.oil_observer.reset()
         self._last_flows = np.zeros(4)
         self._start, self._plan, self._plan_age = None, None, 0
-        self.failures = 0
+        self.failures = self._consecutive = 0
         self._prepare(measurement)
         self._prev_t = measurement.t
-        sol = self._init.solve(
-            self._data, self._cold_guess(self._data.x_init), bounds=self._init_bounds
-        )
-        if sol.success:
+        sol = self._solve(self._init, self._cold_guess(self._data.x_init), self._init_bounds)
+        if sol is not None and sol.success:
             self._accept(sol, converged=True)
 
     def _accept(self, sol: CollocationSolution, converged: bool = False) -> None:
@@ -326,39 +344,59 @@ class NmpcController:
         tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
         data = self._data
         if self._start is None:
-            sol = self._init.solve(data, self._cold_guess(data.x_init), bounds=self._init_bounds)
+            sol = self._solve(self._init, self._cold_guess(data.x_init), self._init_bounds)
             start, converged = None, True
         else:
             start = self._start
             if m.t - self._prev_t > 0.5 * self.sample_time:  # one sample on: shift the plan
                 start = self.dc.shift(start)
-                self._plan_age += 1
             if not self.s.warm_duals:
                 start = WarmStart(start.x0)
-            sol = self.dc.solve(data, start, bounds=self._bounds)
+            sol = self._solve(self.dc, start, self._bounds)
             converged = False
+        if self._plan is not None and m.t - self._prev_t > 0.5 * self.sample_time:
+            self._plan_age += 1
         self._prev_t = m.t
-        rti_ok = self.s.solver == "sqp_rti" and sol.status in RTI_OK_STATUS
-        ok = (sol.success or rti_ok) and bool(np.all(np.isfinite(sol.primal)))
+        rti_ok = sol is not None and self.s.solver == "sqp_rti" and sol.status in RTI_OK_STATUS
+        ok = sol is not None and (sol.success or rti_ok) and bool(np.all(np.isfinite(sol.primal)))
+        hold = False
         if ok:
             self._accept(sol, converged)
+            self._consecutive = 0
             q = sol.inputs[:, 0]
         else:
             self.failures += 1
-            q = self._fallback_input()
+            self._consecutive += 1
+            q, hold = self._fallback_input()
             self._start = start  # shifted again at the next sample
         signals = {
             "tau_ext_estimate": tau_hat,
-            "nmpc_iterations": sol.iterations,
+            "nmpc_iterations": sol.iterations if sol is not None else -1,
             "nmpc_fallback": float(not ok),
+            "nmpc_safe_hold": float(hold),
             "nmpc_slack_max": sol.max_slack if ok else np.nan,
         }
         q = np.clip(q, -self.limits.flow_max, self.limits.flow_max)
         self._last_flows = q
         return ControlOutput(q, signals, failed=not ok)
 
-    def _fallback_input(self) -> np.ndarray:
-        """The last plan's input for this sample (the shifted plan), or no flow without one."""
-        if self._plan is None:
-            return np.zeros(4)
-        return self._plan.inputs[:, min(self._plan_age, self.dc.N - 1)]
+    def _solve(self, dc: DirectCollocation, start, bounds) -> CollocationSolution | None:
+        """One solve; None if the solver raises (a failed step like any other)."""
+        try:
+            return dc.solve(self._data, start, bounds=bounds)
+        except RuntimeError as exc:
+            log.warning("%s: solver raised at t = %.4g s: %s", self.name, self._prev_t, exc)
+            return None
+
+    def _fallback_input(self) -> tuple[np.ndarray, bool]:
+        """(flows, safe hold?) after a failed step: the last plan's input for this sample (the
+        shifted plan) while it exists and for at most `fallback_steps` failures in a row; else
+        the safe hold, every valve closed (the oil held)."""
+        usable = (
+            self._plan is not None
+            and self._plan_age < self.dc.N
+            and self._consecutive <= self.s.fallback_steps
+        )
+        if not usable:
+            return np.zeros(4), True
+        return self._plan.inputs[:, self._plan_age], False

@@ -10,6 +10,12 @@ later builds load it in milliseconds.
 
 The cache lives in ``$BMVSA_OCP_CACHE`` (default ``~/.cache/bmvsa-ocp``), under ``jit/``.
 Without a C compiler the solver is built without JIT and a warning says so.
+
+No process-wide state is touched: objects are built in the cache's ``build/`` folder by path
+(the compiler's ``directory``). CasADi (3.7) also leaves a copy of the generated C source in the
+working directory; its name is unique to this process (``jit_name``) and it is removed right
+after the build. Two processes building the same solver at once both compile it and both save
+it atomically (the later rename wins, with identical content); a reader sees a whole file.
 """
 
 from __future__ import annotations
@@ -45,13 +51,19 @@ def compiler_available() -> bool:
     return shutil.which("gcc") is not None
 
 
+def _jit_name() -> str:
+    """The base name of this process's generated C sources (a valid CasADi name)."""
+    return f"bmvsa_jit_{os.getpid()}"
+
+
 def jit_options(options: dict) -> dict:
     """`options` with CasADi's JIT switched on: shell compiler, `JIT_FLAGS`, embedded
     serialisation (so that the compiled code can be cached), objects in the cache's build
-    folder (not the working directory)."""
+    folder (not the working directory), sources named for this process."""
     opts = dict(options)
     opts.update(
         jit=True,
+        jit_name=_jit_name(),
         compiler="shell",
         jit_options={
             "flags": list(JIT_FLAGS),
@@ -82,22 +94,25 @@ def _build_directory() -> Path:
 
 
 @contextlib.contextmanager
-def _in_build_directory():
-    """CasADi writes the generated C into the working directory (and removes it when the
-    solver is destroyed): build and load from the cache's build folder instead, so that a
-    notebook's or a user's folder stays clean."""
+def _clean_build():
+    """Around a build: the build folder exists and is swept of old leftovers; afterwards the
+    copy of the generated C source that CasADi leaves in the working directory (named for
+    this process, `_jit_name`) is removed, so that a notebook's or a user's folder stays
+    clean. Nothing process-wide (the working directory) is changed."""
     work = _build_directory()
     work.mkdir(parents=True, exist_ok=True)
     _sweep(work)
-    cwd = Path.cwd()
-    os.chdir(work)
+    pattern = f"{_jit_name()}*.c"
+    before = set(Path.cwd().glob(pattern))
     try:
         yield
     finally:
-        os.chdir(cwd)
+        for stray in set(Path.cwd().glob(pattern)) - before:
+            stray.unlink(missing_ok=True)
 
 
 def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
+    opts = {k: v for k, v in opts.items() if k != "jit_name"}  # per process, not per solver
     graph = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).serialize()
     meta = json.dumps(
         {
@@ -127,11 +142,11 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
     path = cache_directory() / f"{name}-{_key(name, solver, nlp, opts)}.casadi"
     if path.exists():
         try:
-            with _in_build_directory():
+            with _clean_build():
                 return ca.Function.load(str(path))
         except RuntimeError as exc:  # a truncated or foreign file: rebuild it
             log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
-    with _in_build_directory():
+    with _clean_build():
         function = ca.nlpsol(name, solver, nlp, opts)
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:

@@ -5,7 +5,7 @@ point_to_point  rest-to-rest move θ_start → θ_end in a fixed time, holding a
 minimum_time    rest-to-rest move and/or stiffness change in the least time (free final time),
                 limited by the valve flow
 
-Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)² and, if asked, w_rate θ̇².
+Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)².
 Every kind takes `objective`: references on the angle θ (`position`, the default) or on the
 equilibrium angle θ_eq of the oil (`equilibrium`, a compliant joint), see
 `ocp.problems.angle_and_stiffness_errors`.
@@ -29,7 +29,6 @@ class Weights(BaseModel):
     theta: float = Field(0.0, ge=0, description="on (θ − θ_ref)² [1/rad²]")
     stiffness: float = Field(0.0, ge=0, description="on (K_joint / K_joint_ref − 1)²")
     flow: float = Field(1e-3, ge=0, description="on Σ (q / 1e-5 m³/s)²")
-    rate: float = Field(0.0, ge=0, description="on θ̇² [s²/rad²]: damping asked of the plan")
 
 
 class InitialState(BaseModel):

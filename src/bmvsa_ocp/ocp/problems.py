@@ -13,7 +13,7 @@ Rows that could never bind are left out of the NLP (they would only enlarge the 
 terminal rows (t = T): θ − θ_ref, θ̇, θ̈, K_joint / K_ref − 1
 (under `objective: equilibrium`, θ_eq − θ_ref and K_joint(θ_eq) / K_ref − 1 in the cost, the
 stiffness band and the terminal rows: `angle_and_stiffness_errors`)
-references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow, rate]
+references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow] (+ rate: the NMPC)
 
 Co-design (`JointOcp.codesign`, see `codesign.py`): the same structure plus design variables
 (v0, optionally P0), a hard stiffness band and a free initial equilibrium of the design.
@@ -70,7 +70,10 @@ ROW_SCALE = {
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
-WEIGHT_NAMES = ("theta", "stiffness", "flow", "rate")
+WEIGHT_NAMES = ("theta", "stiffness", "flow")
+#: The NMPC's further weight, on θ̇² (`joint_structure(rate_cost=True)`): damping asked of
+#: the plan. Offline problems do not have it, so their NLPs are what they were.
+RATE_WEIGHT = "rate"
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
 
@@ -112,6 +115,7 @@ def joint_structure(
     codesign: CodesignSettings | None = None,
     free_initial: bool = False,
     objective: str = "position",
+    rate_cost: bool = False,
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
@@ -119,14 +123,16 @@ def joint_structure(
     where the band is hard and the design variables are added. `free_initial` (implied by
     `codesign`) replaces x(0) = x_init by the equilibrium rows of `codesign.initial_rows`.
 
-    `objective` says what θ_ref and K_joint_ref refer to (`angle_and_stiffness_errors`)."""
+    `objective` says what θ_ref and K_joint_ref refer to (`angle_and_stiffness_errors`);
+    `rate_cost` adds the weight `RATE_WEIGHT` on θ̇² (the NMPC's)."""
     free_initial = free_initial or codesign is not None
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
     r = ca.SX.sym("r", len(REFERENCE_NAMES))
     p = ca.SX.sym("p", model.np)
-    w = ca.SX.sym("w", len(WEIGHT_NAMES))
+    weight_names = WEIGHT_NAMES + ((RATE_WEIGHT,) if rate_cost else ())
+    w = ca.SX.sym("w", len(weight_names))
     y = model.outputs(x, u, d, p)
     out = {name: y[i] for i, name in enumerate(model.output_names)}
     v0 = p[model.parameter_names.index("hpa_volume")]
@@ -138,13 +144,15 @@ def joint_structure(
     )
     rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
-    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE) + w[3] * x[1] ** 2
+    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
+    if rate_cost:
+        cost += w[3] * x[1] ** 2
     args = [x, u, d, r, p]
     term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
     return OcpStructure(
         model=model,
         reference_names=REFERENCE_NAMES,
-        weight_names=WEIGHT_NAMES,
+        weight_names=weight_names,
         stage_cost=ca.Function("stage_cost", [*args, w], [cost]),
         path=ca.Function("path", args, [ca.vertcat(*path)]),
         path_names=names,

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from bmvsa_ocp.export import atomic_file
+from bmvsa_ocp.export import atomic_file, save_figure
 from bmvsa_ocp.params import JointParameters
 from bmvsa_ocp.signals import make_signal
 from bmvsa_ocp.sim.metrics import step_like
@@ -254,9 +254,7 @@ def _figure(ylabel: str, title: str):
 def _save(fig, ax, path: Path) -> None:
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=80)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def _overlay(ax, cases, columns: tuple[str, ...], label) -> None:

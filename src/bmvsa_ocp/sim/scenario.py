@@ -152,6 +152,12 @@ class NmpcSpec(BaseModel):
         _NMPC.sqp_iterations, ge=1, le=50, description="SQP iterations per sample (sqp_rti)"
     )
     jit: bool = Field(_NMPC.jit, description="JIT-compile the solver (C, cached per machine)")
+    fallback_steps: int = Field(
+        _NMPC.fallback_steps,
+        ge=0,
+        le=400,
+        description="failed steps in a row that apply the shifted last plan; then valves closed",
+    )
     disturbance: Literal["estimate", "preview"] = _NMPC.disturbance
     observer_gain: float = Field(
         _NMPC.observer_gain, gt=0, description="moment observer bandwidth [1/s]"

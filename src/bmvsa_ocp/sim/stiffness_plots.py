@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from bmvsa_ocp.export import save_figure
 from bmvsa_ocp.sim.stiffness import passive_reference
 
 _MARKERS = ("o", "s", "^", "v", "D", "x")
@@ -39,6 +40,4 @@ def plot_dynamic_stiffness(sim, rows: list[dict], path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.{id(fig)}.tmp.png")
-    fig.savefig(tmp, dpi=80)
-    tmp.replace(path)
+    save_figure(fig, path)

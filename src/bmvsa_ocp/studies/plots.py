@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from bmvsa_ocp.export import save_figure
+
 
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=80)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 def heatmap(rows: list[dict], x: str, y: str, metric: str, path: Path) -> None:
