@@ -43,6 +43,7 @@ def _parser() -> argparse.ArgumentParser:
         "--cold", action="store_true", help="no warm starts between neighbouring cases"
     )
     solve.add_argument("--quiet", action="store_true", help="no summary table on the terminal")
+    _force_option(solve)
     study = sub.add_parser("study", help="run a design study (HPA sizing)")
     study.add_argument("file", type=Path, help="study file (YAML)")
     study.add_argument("--out", type=Path, default=None, help="default: results/<name>/")
@@ -58,6 +59,7 @@ def _parser() -> argparse.ArgumentParser:
         help="tcp://HOST:PORT of an existing Dask cluster (default: start a local one)",
     )
     study.add_argument("--workers", type=int, default=None, help="process-pool size")
+    _force_option(study)
     validate = sub.add_parser("validate", help="check a problem file without solving")
     validate.add_argument("file", type=Path)
     simulate = sub.add_parser("simulate", help="run a closed-loop simulation file")
@@ -66,7 +68,16 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, help="output directory (default: results/<name>/)"
     )
     simulate.add_argument("--no-plots", action="store_true", help="tables only, no report")
+    _force_option(simulate)
     return parser
+
+
+def _force_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into --out even if it is not a bmvsa-ocp output folder (it is replaced)",
+    )
 
 
 def _summary_table(report) -> Table:
@@ -132,7 +143,9 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
         return EXIT_BAD_INPUT
     out_dir = args.out or Path("results") / batch.name
     plots = batch.spec.output.plots and not args.no_plots
-    report = run_batch(batch, out_dir, plots=plots, console=err, warm_start=not args.cold)
+    report = run_batch(
+        batch, out_dir, plots=plots, console=err, warm_start=not args.cold, force=args.force
+    )
     if not args.quiet:
         out.print(_summary_table(report))
     out.print(f"wrote {len(report.rows)} case(s) and summary.csv to {out_dir}")
@@ -146,6 +159,8 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
 
 
 def _cmd_simulate(args, out: Console, err: Console) -> int:
+    from bmvsa_ocp.export import atomic_directory
+    from bmvsa_ocp.provenance import check_output_folder, mark_output_folder
     from bmvsa_ocp.sim.runner import comparison_rows, run_simulation, write_comparison
     from bmvsa_ocp.sim.scenario import load_simulations
     from bmvsa_ocp.spec import SpecError
@@ -156,14 +171,17 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
         _print_error(err, exc)
         return EXIT_BAD_INPUT
     out_dir = args.out or Path("results") / (sims[0].spec.name or args.file.stem)
+    check_output_folder(out_dir, args.force)
     results = []
-    for sim in sims:
-        sim_dir = out_dir if len(sims) == 1 else out_dir / sim.name
-        plots = sim.spec.output.plots and not args.no_plots
-        cases = run_simulation(sim, sim_dir, plots=plots, log=lambda msg: err.print(msg))
-        results.append((sim.name, cases))
-    rows = comparison_rows(results)
-    write_comparison(out_dir, rows)
+    with atomic_directory(out_dir) as tmp:  # replaced as a whole when every run is written
+        for sim in sims:
+            sim_dir = tmp if len(sims) == 1 else tmp / sim.name
+            plots = sim.spec.output.plots and not args.no_plots
+            cases = run_simulation(sim, sim_dir, plots=plots, log=lambda msg: err.print(msg))
+            results.append((sim.name, cases))
+        rows = comparison_rows(results)
+        write_comparison(tmp, rows)
+        mark_output_folder(tmp)
     out.print(f"wrote {len(rows)} closed-loop run(s) and comparison.csv to {out_dir}")
     bad = [f"{s}/{c.name}" for s, cases in results for c in cases if not c.verified]
     if bad:
@@ -183,7 +201,13 @@ def _cmd_study(args, out: Console, err: Console) -> int:
         return EXIT_BAD_INPUT
     out_dir = args.out or Path("results") / (spec.name or args.file.stem)
     results = run_study(
-        args.file, out_dir, args.executor, args.workers, log=err.print, scheduler=args.scheduler
+        args.file,
+        out_dir,
+        args.executor,
+        args.workers,
+        log=err.print,
+        scheduler=args.scheduler,
+        force=args.force,
     )
     failed = [r for r in results if r["status"] != "ok"]
     out.print(f"wrote {len(results)} design(s), summary.csv and plots to {out_dir}")
@@ -234,10 +258,18 @@ def main(argv: list[str] | None = None) -> int:
         "simulate": _cmd_simulate,
         "study": _cmd_study,
     }
+    from bmvsa_ocp.provenance import OutputFolderError
+
     try:
         return commands[args.command](args, out, err)
+    except OutputFolderError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        err.print("interrupted; completed cases are written, the summary is not")
+        left = {
+            "study": "the designs completed so far are kept, a re-run resumes from them",
+        }.get(args.command, "the output folder is left as it was before the run")
+        err.print(f"interrupted; {left}")
         return EXIT_INTERRUPTED
 
 

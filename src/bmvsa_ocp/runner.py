@@ -22,6 +22,7 @@ from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_su
 from bmvsa_ocp.models.joint import JointModel
 from bmvsa_ocp.ocp.codesign import design_report
 from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
+from bmvsa_ocp.provenance import check_output_folder, mark_output_folder, provenance_key
 from bmvsa_ocp.spec import Batch, Case
 
 SUMMARY_METRICS = (
@@ -134,6 +135,12 @@ def summary_row(result: OcpResult, case: Case) -> dict:
     return row
 
 
+def case_key(case: Case) -> str:
+    """The provenance key of a case: its resolved specification and this package."""
+    spec = case.spec.model_dump(mode="json", exclude={"batch", "name", "description", "output"})
+    return provenance_key({"case": case.name, "spec": spec})
+
+
 def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
     """Everything needed to trust and reproduce one table (DESIGN.md §2)."""
     sol, ocp = result.solution, result.ocp
@@ -147,6 +154,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
         "feasible": result.status not in ("solver_failed", "limits_violated"),
         "reason": result.reason,
         "overrides": case.overrides,
+        "provenance": case_key(case),
         "problem_resolved": case.spec.model_dump(mode="json", exclude={"batch"}),
         "parameters": ocp.params.as_dict(),
         "gas_law": ocp.gas_law,
@@ -226,32 +234,34 @@ def run_batch(
     plots: bool = True,
     console: Console | None = None,
     warm_start: bool = True,
+    force: bool = False,
 ) -> BatchReport:
-    """Solve, verify and write every case; then the summary (and a sweep plot)."""
+    """Solve, verify and write every case; then the summary (and a sweep plot). The output
+    folder is replaced as a whole when the batch is complete (`provenance`): no case of an
+    earlier run is left beside the new ones, an interrupted run leaves the old folder as it
+    was; a folder that is not a bmvsa-ocp output is refused unless `force`."""
     console = console or Console(stderr=True)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "summary.csv").unlink(
-        missing_ok=True
-    )  # never leave a stale summary beside new cases
+    check_output_folder(out_dir, force)
     solver = Solver()
     results, rows, failures = [], [], []
     t0 = time.perf_counter()
-    with _progress(console) as progress:
+    with atomic_directory(out_dir) as tmp, _progress(console) as progress:
         task = progress.add_task(batch.name, total=len(batch.cases))
         for case in batch.cases:
             result = solver.solve(case, warm_start)
-            write_case(out_dir, result, case, batch, plots)
+            write_case(tmp, result, case, batch, plots)
             results.append(result)
             rows.append(summary_row(result, case))
             if not result.valid:
                 failures.append(case.name)
             progress.advance(task)
-    write_summary(out_dir / "summary.csv", rows)
-    if plots and any(r.design is not None for r in results):
-        _codesign_plot(batch, results, out_dir)
-    elif plots and batch.spec.batch is not None and batch.spec.batch.sweep:
-        _sweep_plot(batch, rows, out_dir)
+        write_summary(tmp / "summary.csv", rows)
+        if plots and any(r.design is not None for r in results):
+            _codesign_plot(batch, results, tmp)
+        elif plots and batch.spec.batch is not None and batch.spec.batch.sweep:
+            _sweep_plot(batch, rows, tmp)
+        mark_output_folder(tmp)
     return BatchReport(
         out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
     )

@@ -17,6 +17,7 @@ import numpy as np
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
 from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.provenance import provenance_key
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
 from bmvsa_ocp.sim.monitor import limit_report
@@ -72,6 +73,9 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         "simulation": sim.name,
         "source": str(sim.source),
         "package": {"name": "bmvsa-ocp", "version": __version__},
+        "provenance": provenance_key(
+            {"simulation": sim.spec.model_dump(mode="json"), "case": sim.name, "run": case.name}
+        ),
         "controller": next(c.model_dump() for c in sim.spec.controllers if c.name == case.name),
         "scenario_resolved": sim.spec.model_dump(mode="json"),
         "model_parameters": sim.model_params.as_dict(),

@@ -14,9 +14,13 @@ A study file:
     heatmap: {x: hpa_volume, y: precharge_pressure, metric: stiffness_ratio}
 
 Every design is evaluated in a worker from plain data (no CasADi object crosses a process
-boundary); its result is written atomically to `designs/<id>.json`, so a re-run skips what is
-already there and valid (an interrupted study resumes, nothing is lost or done twice), and a
-failing design is recorded as failed without stopping the others.
+boundary); its result is written atomically to `designs/<id>.json` with its provenance key
+(`design_key`: the study as resolved except the sweep and the plots, the design, the task
+file's content and the package, `bmvsa_ocp.provenance`). A re-run reuses a design only when it
+is `ok` and its key matches (an interrupted study resumes, nothing is lost or done twice; an
+edited file or code recomputes what it changes); designs that the study no longer has, or
+whose key does not match, are removed before anything runs, so the folder never mixes two
+studies. A failing design is recorded as failed without stopping the others.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
 from pathlib import Path
@@ -34,6 +39,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
 from bmvsa_ocp.params import PARAMETER_NAMES
+from bmvsa_ocp.provenance import check_output_folder, mark_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
 from bmvsa_ocp.studies.static import static_figures
 
@@ -128,6 +134,17 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
     return spec, designs
 
 
+#: Study fields that only choose figures or names: they do not change a design's result.
+_PRESENTATION = {"designs", "name", "description", "heatmap", "curves"}
+
+
+def design_key(spec: StudyFile, design: dict) -> str:
+    """The provenance key of one design's result (module docstring)."""
+    study = spec.model_dump(mode="json", exclude=_PRESENTATION)
+    files = (spec.task.file,) if spec.task is not None else ()
+    return provenance_key({"study": study, "design": design}, files)
+
+
 def design_id(design: dict) -> str:
     """A stable name for a design: its fields and a short hash (file-system safe)."""
     text = json.dumps(design, sort_keys=True)
@@ -212,20 +229,28 @@ def run_study(
     workers: int | None = None,
     log=print,
     scheduler: str | None = None,
+    force: bool = False,
 ) -> list[dict]:
-    """Evaluate every design not yet done, then write the summary and the plots."""
+    """Evaluate every design not yet done (with a matching key), then write the summary and
+    the plots. A folder that is not a bmvsa-ocp output is refused unless `force`."""
     spec, designs = load_study(path)
     out_dir = Path(out_dir)
+    check_output_folder(out_dir, force)
     (out_dir / "designs").mkdir(parents=True, exist_ok=True)
-    (out_dir / "summary.csv").unlink(missing_ok=True)  # no stale summary beside new designs
-    todo = [d for d in designs if not _done(out_dir, d)]
+    mark_output_folder(out_dir)
+    for stale in ("summary.csv", "metadata.json"):  # no stale summary beside new designs
+        (out_dir / stale).unlink(missing_ok=True)
+    keys = {design_id(d): design_key(spec, d) for d in designs}
+    reuse = _prune(out_dir / "designs", keys, log)
+    todo = [d for d in designs if design_id(d) not in reuse]
     log(
-        f"{len(designs)} designs, {len(designs) - len(todo)} already done, {len(todo)} to run "
-        f"({executor})"
+        f"{len(designs)} designs, {len(reuse)} already done, {len(todo)} to run ({executor}; "
+        "a result is reused only under the same provenance key)"
     )
     spec_json = spec.model_dump_json()
     fn = partial(_safe_evaluate, table_dir=str(out_dir / "designs") if spec.task else None)
     for design, result in _execute(fn, todo, spec_json, executor, workers, scheduler):
+        result["provenance"] = keys[design_id(design)]
         with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
             write_json(handle, result)
     results = [
@@ -235,12 +260,32 @@ def run_study(
     return results
 
 
-def _done(out_dir: Path, design: dict) -> bool:
-    path = out_dir / "designs" / f"{design_id(design)}.json"
-    try:
-        return json.loads(path.read_text()).get("status") == "ok"
-    except (OSError, ValueError):
-        return False
+def _prune(folder: Path, keys: dict[str, str], log) -> set[str]:
+    """The ids of the designs in `folder` that can be reused (`ok`, key matching); every other
+    design result there (and its tables) is removed, with a line saying why."""
+    reuse, why = set(), {"not in the study": 0, "inputs or code changed": 0, "failed": 0}
+    for path in folder.glob("*.json"):
+        ident = path.stem
+        try:
+            result = json.loads(path.read_text())
+        except (OSError, ValueError):
+            result = {}
+        if ident not in keys:
+            reason = "not in the study"
+        elif result.get("provenance") != keys[ident]:
+            reason = "inputs or code changed"
+        elif result.get("status") != "ok":
+            reason = "failed"
+        else:
+            reuse.add(ident)
+            continue
+        why[reason] += 1
+        path.unlink(missing_ok=True)
+        shutil.rmtree(folder / ident, ignore_errors=True)
+    stated = ", ".join(f"{n} {reason}" for reason, n in why.items() if n)
+    if stated:
+        log(f"removed earlier design results: {stated}")
+    return reuse
 
 
 def _safe_evaluate(spec_json: str, design: dict, table_dir: str | None = None) -> dict:
