@@ -6,9 +6,13 @@ name: paper_lugo2019
 description: Lugo et al. 2019, Section IV, with the paper's controller as printed and exact.
 model:
   parameters: lugo2019
+# The paper's rigid-cable model through the moment steps: its controller (no co-contraction)
+# would let a cable push for ~0.1 s after each step; the reproduction goes on, flagged (the
+# logs, the comparison and the report say when), where a simulation would stop by default.
 plant:
   integrator: cvodes
   tolerance: 1.0e-9
+  cable_slack: flag
 scenario:
   duration: 20.0
   theta_ref: {type: sine, offset: 1.5707963267948966, amplitude: 0.7853981633974483, frequency: 0.1}

@@ -46,9 +46,9 @@ def nmpc(scenario, **settings) -> NmpcController:
     return NmpcController(ref, P, Limits(), NmpcSettings(**settings), tau_ext=tau)
 
 
-def paper(scenario) -> PaperController:
+def paper(scenario, preload_force: float = 0.0) -> PaperController:
     ref, _, _ = signals(scenario)
-    return PaperController(ref, P, variant="paper")
+    return PaperController(ref, P, variant="paper", preload_force=preload_force)
 
 
 @pytest.mark.parametrize("objective", ["equilibrium", "position"])
@@ -77,7 +77,9 @@ def test_nmpc_tracks_the_angle_better_under_the_disturbance():
     magnitude better in RMS — by not yielding to the moment at all."""
     duration = 6.0
     ours = closed_loop(nmpc(PAPER, objective="position"), PAPER, duration).table
-    theirs = closed_loop(paper(PAPER), PAPER, duration).table
+    # the paper's controller with the co-contraction that keeps its cables taut (without it a
+    # cable would push at the step and the rigid-cable plant stops the run there)
+    theirs = closed_loop(paper(PAPER, preload_force=5.0), PAPER, duration).table
     rms = [
         np.sqrt(np.mean((t["theta"] - t["theta_ref"])[t["tau_ext"] > 0] ** 2))
         for t in (ours, theirs)

@@ -139,7 +139,7 @@ def test_a_foreign_folder_is_refused_unless_forced(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "my own notes"
     assert cli.main(["solve", path, "--out", str(out), "--no-plots", "--force"]) == 0
     assert not (out / "notes.txt").exists()
-    assert (out / provenance.MARKER).exists()
+    assert (out / "summary.csv").exists()
 
 
 def test_provenance_key_follows_payload_files_and_code(tmp_path, monkeypatch):

@@ -11,7 +11,8 @@ only when its key matches; OCP cases and closed-loop logs carry theirs in `metad
 An output folder is replaced as a whole (`export.atomic_directory`): a run writes into a hidden
 sibling and swaps it in when complete, so a re-run never leaves cases of an earlier batch
 beside the new ones, and an interrupted run leaves the previous folder untouched. A folder that
-does not look like a bmvsa-ocp output (`is_output_folder`) is not replaced unless forced.
+does not look like a bmvsa-ocp output (`is_output_folder`: none of the files every output
+folder has) is not replaced unless forced.
 """
 
 from __future__ import annotations
@@ -23,10 +24,9 @@ from pathlib import Path
 
 from bmvsa_ocp import __version__
 
-#: Written into every output folder: marks it as replaceable by a later run.
-MARKER = ".bmvsa-ocp-output"
-#: Files that mark an output folder written before the marker existed.
-_KNOWN_OUTPUTS = ("summary.csv", "comparison.csv", "metadata.json", MARKER)
+#: What every output folder has (solve: summary.csv; simulate: comparison.csv; study:
+#: designs/ from its first design on, then summary.csv and metadata.json).
+KNOWN_OUTPUTS = ("summary.csv", "comparison.csv", "metadata.json", "designs")
 
 
 class OutputFolderError(RuntimeError):
@@ -69,19 +69,14 @@ def is_output_folder(path: Path) -> bool:
         return True
     if not path.is_dir():
         return False
-    return not any(path.iterdir()) or any((path / name).exists() for name in _KNOWN_OUTPUTS)
+    return not any(path.iterdir()) or any((path / name).exists() for name in KNOWN_OUTPUTS)
 
 
 def check_output_folder(path: Path, force: bool = False) -> None:
     """Raise `OutputFolderError` unless `path` may be replaced by a new run's output."""
     if not force and not is_output_folder(path):
         raise OutputFolderError(
-            f"{path} exists and does not look like a bmvsa-ocp output folder (no summary.csv, "
-            f"comparison.csv, metadata.json or {MARKER}); a run replaces its output folder as "
-            "a whole: choose another --out, or pass --force to replace it"
+            f"{path} exists and does not look like a bmvsa-ocp output folder (none of "
+            f"{', '.join(KNOWN_OUTPUTS)}); a run replaces its output folder as a whole: choose "
+            "another --out, or pass --force to replace it"
         )
-
-
-def mark_output_folder(path: Path, key: str | None = None) -> None:
-    """Write the marker (with the run's key, if any) into an output folder."""
-    (Path(path) / MARKER).write_text(json.dumps({"version": __version__, "key": key}) + "\n")

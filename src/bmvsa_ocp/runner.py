@@ -22,7 +22,7 @@ from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_su
 from bmvsa_ocp.models.joint import JointModel
 from bmvsa_ocp.ocp.codesign import design_report
 from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
-from bmvsa_ocp.provenance import check_output_folder, mark_output_folder, provenance_key
+from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import Batch, Case
 
 SUMMARY_METRICS = (
@@ -261,7 +261,6 @@ def run_batch(
             _codesign_plot(batch, results, tmp)
         elif plots and batch.spec.batch is not None and batch.spec.batch.sweep:
             _sweep_plot(batch, rows, tmp)
-        mark_output_folder(tmp)
     return BatchReport(
         out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
     )

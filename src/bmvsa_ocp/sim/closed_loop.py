@@ -10,6 +10,14 @@ value taken just before the end, so a step at a substep boundary acts from that 
 exact for constants, ramps and steps on the grid, second order in the substep for anything else.
 The valves saturate at ±q_max (physically); the commanded flow is logged beside the applied one.
 
+Cables only pull. The plant is the rigid-cable joint, valid only while both cable tensions
+are ≥ 0 (the paper's assumptions): at the first sample where a tension would be negative — the
+model would let the cable push — the run stops there (`cable_slack: stop`, the default), and
+the result says when and which cable (`SimulationResult.slack`); with `cable_slack: flag` it
+goes on and the log is marked outside the model's validity from that sample on. (A plant that
+lets link and pistons separate needs the elastic-cable model with pistons as their own degrees
+of freedom, and a link with inertia: not the rigid Table I joint.)
+
 The log is a reference table (DESIGN.md §2 columns, row k holds the flow applied on
 [t_k, t_k+1)) plus `controller_time` (wall time of the controller's step) and the controller's
 own signals, so the same exporter and the same independent re-simulation check apply to it.
@@ -51,6 +59,8 @@ class PlantSettings:
     tolerance: float = 1e-9
     substeps: int = 1
     valve_saturation: bool = True
+    #: at a cable tension < 0 (outside the rigid-cable model): `stop` the run there, or `flag`
+    cable_slack: Literal["stop", "flag"] = "stop"
 
 
 class Plant:
@@ -75,6 +85,7 @@ class Plant:
             self._step = ca.integrator("plant", "rk", dae, 0.0, h, opts)
         self._h = h
         self._outputs = self.model.output_function(("P11", "P12", "P21", "P22"))
+        self._tensions = self.model.output_function(("T1", "T2"))
         self._p = settings.params.vector()
 
     def advance(self, x: np.ndarray, q: np.ndarray, tau_ext, t: float) -> np.ndarray:
@@ -85,6 +96,10 @@ class Plant:
         for s in range(n):
             x = np.array(self._step(x0=x, p=np.concatenate([q, d[[s, n + s]]]))["xf"]).ravel()
         return x
+
+    def tensions(self, x: np.ndarray, tau: float) -> np.ndarray:
+        """Cable tensions [T1, T2] [N] at state `x` under moment `tau` (eq. 16)."""
+        return np.array(self._tensions(x, np.zeros(4), [tau], self._p)).ravel()
 
     def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:
         """The plant's outputs (pressures among them) at state `x` under moment `tau`, for the
@@ -128,6 +143,8 @@ class SimulationResult:
     sample_time: float
     wall_time: float
     failures: int
+    #: the first sample at which a cable would push: {"time", "cable", "tension"}, or None
+    slack: dict | None = None
 
 
 def simulate(
@@ -153,10 +170,17 @@ def simulate(
     failed = np.zeros(n + 1)
     signals = {name: np.full(n + 1, np.nan) for name in controller.signal_names}
     x = np.asarray(x_init, dtype=float).copy()
+    slack = None
     t_wall = time.perf_counter()
     for k in range(n + 1):
         t = k * dt
         tau = float(np.asarray(tau_ext(np.array([t]))).ravel()[0])
+        if slack is None:
+            slack = _slack(sim_plant.tensions(x, tau), t)
+            if slack is not None and plant.cable_slack == "stop":
+                X[:, k], U[:, k] = x, U[:, k - 1] if k else 0.0
+                n = k  # the log ends at the first sample outside the model
+                break
         meas = sens.measure(t, x, sim_plant.pressures(x, tau))
         if k == 0:
             controller.reset(meas)
@@ -170,14 +194,25 @@ def simulate(
         if k < n:
             x = sim_plant.advance(x, q, tau_ext, t)
     wall = time.perf_counter() - t_wall
-    U[:, n] = U[:, n - 1]  # DESIGN.md §2: the last row repeats the last applied flow
+    if n > 0:
+        U[:, n] = U[:, n - 1]  # DESIGN.md §2: the last row repeats the last applied flow
+    X, U, Q_cmd, timing, failed = (a[..., : n + 1] for a in (X, U, Q_cmd, timing, failed))
+    signals = {name: v[: n + 1] for name, v in signals.items()}
     t = np.arange(n + 1) * dt
     table = _log_table(sim_plant.model, plant.params, t, X, U, tau_ext, reference)
     table.update({f"{c}_cmd": Q_cmd[i] for i, c in enumerate(INPUT_COLUMNS)})
     table["controller_time"] = timing
     table["controller_failed"] = failed
     table.update(signals)
-    return SimulationResult(table, controller.name, dt, wall, int(failed.sum()))
+    return SimulationResult(table, controller.name, dt, wall, int(failed.sum()), slack)
+
+
+def _slack(tensions: np.ndarray, t: float) -> dict | None:
+    """The record of a cable that would push (tension < 0 beyond round-off), or None."""
+    j = int(np.argmin(tensions))
+    if tensions[j] >= -1e-9:
+        return None
+    return {"time": float(t), "cable": j + 1, "tension": float(tensions[j])}
 
 
 def _log_table(model, params, t, X, U, tau_ext, reference) -> dict[str, np.ndarray]:

@@ -393,6 +393,11 @@ def report_text(sim, cases) -> str:
                 ("K_apparent / K_joint,d", m("K_apparent_ratio")),
                 ("passive stiffness K_joint, mean over the fit [N m/rad]", m("K_joint_mean")),
                 ("K_joint,d, mean over the fit [N m/rad]", m("K_d_mean")),
+                ("log ends at [s]", lambda c: float(c.result.table["t"][-1])),
+                (
+                    "a cable would push at [s] (rigid model left)",
+                    lambda c: None if c.result.slack is None else c.result.slack["time"],
+                ),
                 ("minimum cable tension [N]", m("tension_min")),
                 ("time with a slack cable (T < T_min) [s]", lim("tension_min", "time_outside")),
                 ("torque settling after each step (10 % band)", m("settling_times")),
@@ -516,6 +521,7 @@ def _discussion(sim, cases, paper: bool) -> list[str]:
     """Observations, each computed from the numbers and naming the controllers it holds for;
     for the paper's scenario, framed as agreements and disagreements with the paper."""
     items = [
+        _validity(sim, cases),
         _cables(sim, cases, paper),
         _settling_note(sim, cases, paper),
         _offsets(sim, cases, paper),
@@ -526,6 +532,31 @@ def _discussion(sim, cases, paper: bool) -> list[str]:
         _limits_left(cases),
     ]
     return [f"- {text}" for text in items if text]
+
+
+def _validity(sim, cases) -> str | None:
+    """Which runs left the rigid-cable model (a cable would push), and what that means for
+    their numbers; None when every run stayed inside it."""
+    left = [c for c in cases if c.result.slack is not None]
+    if not left:
+        return None
+    stop = sim.plant.cable_slack == "stop"
+    inside = [c for c in cases if c.result.slack is None]
+    text = "**Rigid-cable model left.** Cables only pull; " + ", ".join(
+        f"in `{c.name}` cable {c.result.slack['cable']} would push at t = "
+        f"{c.result.slack['time']:.4g} s (tension {c.result.slack['tension']:.3g} N)"
+        for c in left
+    )
+    if stop:
+        text += (
+            ": those runs stop there (`plant.cable_slack: stop`), so their numbers cover only "
+            "the time before it and are not comparable with full-length runs."
+        )
+    else:
+        text += ": from there on those logs are outside the model (`plant.cable_slack: flag`)."
+    if inside:
+        text += " Inside the model throughout: " + ", ".join(f"`{c.name}`" for c in inside) + "."
+    return text
 
 
 def _cables(sim, cases, paper: bool) -> str | None:

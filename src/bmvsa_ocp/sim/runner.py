@@ -86,6 +86,13 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
             "tolerance": sim.plant.tolerance,
             "substeps": sim.plant.substeps,
             "valve_saturation": sim.plant.valve_saturation,
+            "cable_slack": sim.plant.cable_slack,
+        },
+        "plant_validity": {
+            "model": "rigid cables: valid while both tensions are ≥ 0",
+            "cable_slack": res.slack,
+            "log_ends_at": float(res.table["t"][-1]),
+            "valid_throughout": res.slack is None,
         },
         "limits": sim.limits.resolved(sim.plant.params).as_dict(),
         "limit_monitor": case.limits,
@@ -125,9 +132,16 @@ def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print
         t0 = time.perf_counter()
         case = run_controller(sim, controller)
         write_controller_case(out_dir, sim, case)
+        slack = case.result.slack
+        stopped = (
+            ""
+            if slack is None
+            else f"; cable {slack['cable']} would push at t = {slack['time']:.4g} s "
+            f"({'run stopped' if sim.plant.cable_slack == 'stop' else 'flagged'})"
+        )
         log(
-            f"{case.name}: simulated {sim.spec.scenario.duration:g} s in "
-            f"{time.perf_counter() - t0:.1f} s, verified={case.verified}"
+            f"{case.name}: simulated {case.result.table['t'][-1]:g} s in "
+            f"{time.perf_counter() - t0:.1f} s, verified={case.verified}{stopped}"
         )
         cases.append(case)
     if sim.spec.scenario.stiffness_probe is not None:
@@ -146,6 +160,8 @@ def write_dynamic_stiffness(out_dir: Path, sim: Simulation, cases: list, plots: 
     from bmvsa_ocp.export import write_summary
 
     rows = dynamic_stiffness_rows(sim, cases)
+    if not rows:  # every run stopped before the analysis window ended
+        return rows
     write_summary(out_dir / "dynamic_stiffness.csv", rows)
     if plots:
         from bmvsa_ocp.sim.stiffness_plots import plot_dynamic_stiffness
@@ -193,6 +209,9 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
                 )
                 or "none"
             )
+            slack = c.result.slack
+            row["cable_slack_at"] = None if slack is None else slack["time"]
+            row["log_ends_at"] = float(c.result.table["t"][-1])
             row["time_outside_total"] = sum(
                 v["time_outside"] for k, v in outside.items() if k != "flow_max"
             )
@@ -220,13 +239,19 @@ def write_comparison(out_dir: Path, rows: list[dict]) -> None:
 
     write_summary(out_dir / "comparison.csv", rows)
     head = ["scenario", "controller", "objective"] + [label for *_, label in COMPARISON_COLUMNS]
-    head += ["limit violations (time outside, worst)", "step median / p99 [ms]", "fallbacks"]
+    head += [
+        "limit violations (time outside, worst)",
+        "cable would push at [s] (rigid model left)",
+        "step median / p99 [ms]",
+        "fallbacks",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in rows:
         cells = [r["scenario"], r["controller"], r["objective"]]
         cells += [_cell(r[col]) for col, *_ in COMPARISON_COLUMNS]
         cells += [
             r["violations"].replace(";", "; "),
+            _cell(r["cable_slack_at"]),
             f"{1e3 * r['step_median']:.3g} / {1e3 * r['step_p99']:.3g}",
             str(r["fallbacks"]),
         ]

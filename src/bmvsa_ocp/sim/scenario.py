@@ -53,6 +53,11 @@ class PlantSpec(BaseModel):
     tolerance: float = Field(1e-9, gt=0, le=1e-3)
     substeps: int = Field(1, ge=1, le=1000)
     valve_saturation: bool = True
+    cable_slack: Literal["stop", "flag"] = Field(
+        "stop",
+        description="when a cable would push (tension < 0, outside the rigid-cable model): "
+        "`stop` the run there, or `flag` it and go on",
+    )
 
     @model_validator(mode="after")
     def _known_scales(self):
@@ -391,6 +396,7 @@ def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
             spec.plant.tolerance,
             spec.plant.substeps,
             spec.plant.valve_saturation,
+            spec.plant.cable_slack,
         ),
         limits=limits,
         sensors=SensorSettings(s.encoder_resolution, s.pressure_noise, s.velocity, s.seed),

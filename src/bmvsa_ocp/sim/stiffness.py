@@ -171,7 +171,8 @@ def passive_dynamic_stiffness(freqs, static_stiffness: float, damping: float, in
 
 def dynamic_stiffness_rows(sim, cases) -> list[dict]:
     """One row per (controller, probe frequency): |K_app|, phase, the passive joint's closed
-    form at the commanded stiffness, and |K_app − K_passive|/K_d (DESIGN.md §5)."""
+    form at the commanded stiffness, and |K_app − K_passive|/K_d (DESIGN.md §5). A run that
+    stopped before the analysis window ended (a cable would have pushed) has no rows."""
     probe = sim.spec.scenario.stiffness_probe
     duration = sim.spec.scenario.duration
     p = sim.plant.params
@@ -179,6 +180,8 @@ def dynamic_stiffness_rows(sim, cases) -> list[dict]:
     for case in cases:
         tab = case.result.table
         t = tab["t"]
+        if t[-1] < duration - 1.5 * case.result.sample_time:  # the run stopped early
+            continue
         freqs, K = dynamic_stiffness(probe, t, tab["theta"] - tab["theta_ref"], probe(t), duration)
         sel = t >= probe.analysis_start(duration) - 1e-9
         k_d = float(np.mean(tab["K_joint_ref"][sel]))

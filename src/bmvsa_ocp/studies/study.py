@@ -39,7 +39,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
 from bmvsa_ocp.params import PARAMETER_NAMES
-from bmvsa_ocp.provenance import check_output_folder, mark_output_folder, provenance_key
+from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
 from bmvsa_ocp.studies.static import static_figures
 
@@ -237,7 +237,6 @@ def run_study(
     out_dir = Path(out_dir)
     check_output_folder(out_dir, force)
     (out_dir / "designs").mkdir(parents=True, exist_ok=True)
-    mark_output_folder(out_dir)
     for stale in ("summary.csv", "metadata.json"):  # no stale summary beside new designs
         (out_dir / stale).unlink(missing_ok=True)
     keys = {design_id(d): design_key(spec, d) for d in designs}
