@@ -205,7 +205,10 @@ def test_cable_sentence_follows_the_limit_monitor(ramp):
     sim, cases = ramp
     cases = [_fake(c, c.name, c.controller_type) for c in cases]
     for c in cases:
-        c.limits["tension_min"]["time_outside"] = 0.1 if c.name == "exact" else 0.0
+        below = c.name == "exact"  # a consistent monitor record: time and first row
+        c.limits["tension_min"].update(
+            time_outside=0.1 if below else 0.0, first_time=0.2 if below else None
+        )
     sentence = _bullet(report_text(sim, cases), "Cable tension")
     below, _, above = sentence.partition("At or above T_min throughout")
     assert _named(below.partition("Below T_min")[2]) == {"exact"}

@@ -42,3 +42,9 @@ def limit_report(table: dict, limits: Limits, params: JointParameters) -> dict[s
             "first_time": float(t[out][0]) if out.any() else None,
         }
     return report
+
+
+def left(record: dict) -> bool:
+    """Whether a log left the limit of this `limit_report` record at any row (also at its last
+    row, which stands for no time: a run stopped there)."""
+    return record["first_time"] is not None

@@ -20,6 +20,7 @@ from bmvsa_ocp.export import atomic_file, save_figure
 from bmvsa_ocp.params import JointParameters
 from bmvsa_ocp.signals import make_signal
 from bmvsa_ocp.sim.metrics import step_like
+from bmvsa_ocp.sim.monitor import left
 
 _STYLES = ("-", "--", "-.", ":")
 _REF = {"color": "k", "linestyle": ":", "linewidth": 1.2}
@@ -537,15 +538,15 @@ def _discussion(sim, cases, paper: bool) -> list[str]:
 def _validity(sim, cases) -> str | None:
     """Which runs left the rigid-cable model (a cable would push), and what that means for
     their numbers; None when every run stayed inside it."""
-    left = [c for c in cases if c.result.slack is not None]
-    if not left:
+    stopped = [c for c in cases if c.result.slack is not None]
+    if not stopped:
         return None
     stop = sim.plant.cable_slack == "stop"
     inside = [c for c in cases if c.result.slack is None]
     text = "**Rigid-cable model left.** Cables only pull; " + ", ".join(
         f"in `{c.name}` cable {c.result.slack['cable']} would push at t = "
         f"{c.result.slack['time']:.4g} s (tension {c.result.slack['tension']:.3g} N)"
-        for c in left
+        for c in stopped
     )
     if stop:
         text += (
@@ -566,8 +567,8 @@ def _cables(sim, cases, paper: bool) -> str | None:
     t = np.asarray(cases[0].result.table["t"], dtype=float)
     moment = np.asarray(sim.spec.scenario.tau_ext(t), dtype=float)
     step = float(np.max(np.abs(np.diff(moment)))) if step_like(sim.spec.scenario.tau_ext, t) else 0
-    slack = [c for c in cases if c.limits["tension_min"]["time_outside"] > 0]
-    taut = [c for c in cases if c.limits["tension_min"]["time_outside"] == 0]
+    slack = [c for c in cases if left(c.limits["tension_min"])]
+    taut = [c for c in cases if not left(c.limits["tension_min"])]
     head = "**Cable tension"
     if paper:
         head += " (Fig. 13): the cables do go slack.**" if slack else " (Fig. 13) agrees.**"
@@ -817,8 +818,8 @@ def _paper_variant(sim, cases, paper: bool) -> str | None:
 
 def _valves(sim, cases) -> str:
     q_max = sim.limits.resolved(sim.plant.params).flow_max
-    over = [c for c in cases if c.limits["flow_max"]["time_outside"] > 0]
-    within = [c for c in cases if c.limits["flow_max"]["time_outside"] == 0]
+    over = [c for c in cases if left(c.limits["flow_max"])]
+    within = [c for c in cases if not left(c.limits["flow_max"])]
     head = f"**Valve limit q_max = {q_max:.3g} m³/s.**"
     if not over:
         return f"{head} No controller commands beyond q_max."
@@ -842,21 +843,21 @@ def _valves(sim, cases) -> str:
 
 def _limits_left(cases) -> str:
     keys = [k for k in cases[0].limits if k != "flow_max"]
-    left = {
-        k: [c for c in cases if c.limits[k]["time_outside"] > 0]
+    outside = {
+        k: [c for c in cases if left(c.limits[k])]
         for k in keys
-        if any(c.limits[k]["time_outside"] > 0 for c in cases)
+        if any(left(c.limits[k]) for c in cases)
     }
-    clean = [c for c in cases if all(c.limits[k]["time_outside"] == 0 for k in keys)]
+    clean = [c for c in cases if all(not left(c.limits[k]) for k in keys)]
     head = "**Limits left (limit monitor; the valve limit above).**"
-    if not left:
+    if not outside:
         return f"{head} Every controller stays within every state limit ({', '.join(keys)})."
     text = (
         f"{head} Outside: "
         + "; ".join(
             f"{k} — "
             + ", ".join(f"`{c.name}` ({c.limits[k]['time_outside']:.3g} s)" for c in group)
-            for k, group in left.items()
+            for k, group in outside.items()
         )
         + "."
     )

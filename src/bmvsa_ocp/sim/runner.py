@@ -20,7 +20,7 @@ from bmvsa_ocp.models.joint import JointModel
 from bmvsa_ocp.provenance import provenance_key
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
-from bmvsa_ocp.sim.monitor import limit_report
+from bmvsa_ocp.sim.monitor import left, limit_report
 from bmvsa_ocp.sim.scenario import Simulation
 from bmvsa_ocp.sim.stiffness import dynamic_stiffness_rows
 from bmvsa_ocp.verify import Tolerances, resimulation_errors, resimulation_ok
@@ -201,7 +201,7 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
                 "objective": c.objective,
             }
             row.update({col: c.metrics.get(key) for col, key, _ in COMPARISON_COLUMNS})
-            outside = {k: v for k, v in c.limits.items() if v["time_outside"] > 0}
+            outside = {k: v for k, v in c.limits.items() if left(v)}
             row["violations"] = (
                 ";".join(
                     f"{k} {v['time_outside']:.3g} s (worst {v['worst_excursion']:.3g} {v['unit']})"
