@@ -2,6 +2,7 @@
 
     bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
     bmvsa-ocp validate FILE                                  check a problem file, solve nothing
+    bmvsa-ocp info FILE [--json]                             the model card of an input file
     bmvsa-ocp simulate FILE [--out DIR] [--no-plots]         closed-loop simulation file
     bmvsa-ocp study FILE [--out DIR] [--executor process|serial|dask] [--workers N]
                     [--scheduler tcp://HOST:PORT]
@@ -62,6 +63,9 @@ def _parser() -> argparse.ArgumentParser:
     _force_option(study)
     validate = sub.add_parser("validate", help="check a problem file without solving")
     validate.add_argument("file", type=Path)
+    info = sub.add_parser("info", help="the model card of an input file (solves nothing)")
+    info.add_argument("file", type=Path, help="problem, simulation or study file (YAML)")
+    info.add_argument("--json", action="store_true", help="the card as JSON")
     simulate = sub.add_parser("simulate", help="run a closed-loop simulation file")
     simulate.add_argument("file", type=Path, help="simulation file (YAML)")
     simulate.add_argument(
@@ -247,6 +251,37 @@ def _cmd_validate(args, out: Console, err: Console) -> int:
     return EXIT_OK
 
 
+def _cmd_info(args, out: Console, err: Console) -> int:
+    """States, inputs, parameters, limits, stiffness range and frequencies of a file."""
+    import json
+
+    from bmvsa_ocp.export import json_safe
+    from bmvsa_ocp.info import model_card
+    from bmvsa_ocp.spec import SpecError
+
+    try:
+        card = model_card(args.file)
+    except SpecError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
+    if args.json:
+        print(json.dumps(json_safe(card), indent=2))
+        return EXIT_OK
+
+    def say(text: str) -> None:
+        out.print(text, markup=False, highlight=False)
+
+    k, f = card["stiffness_range"], card["natural_frequency"]
+    say(f"{args.file}: {card['kind']}")
+    say(f"  states  {', '.join(f'{n} [{u}]' for n, u in card['states'].items())}")
+    say(f"  inputs  {', '.join(f'{n} [{u}]' for n, u in card['inputs'].items())}")
+    say(f"  stiffness range {k['min']:.4g} … {k['max']:.4g} N m/rad")
+    say(f"  natural frequency {f['min']:.3g} … {f['max']:.3g} Hz (passive joint)")
+    for name, what in card["components"].items():
+        say(f"  {name:8s} {what}")
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `bmvsa-ocp` console script."""
     args = _parser().parse_args(argv)
@@ -254,6 +289,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = {
         "solve": _cmd_solve,
         "validate": _cmd_validate,
+        "info": _cmd_info,
         "simulate": _cmd_simulate,
         "study": _cmd_study,
     }

@@ -78,6 +78,25 @@ class JointParameters:
         return self.gas_constant / self.hpa_volume
 
 
+#: SI unit of every `JointParameters` field.
+PARAMETER_UNITS: dict[str, str] = {
+    "pulley_radius": "m",
+    "piston_mass": "kg",
+    "viscous_damping": "N s/m",
+    "piston_area": "m^2",
+    "gas_constant": "Pa m^3",
+    "hpa_volume": "m^3",
+    "polytropic_exponent": "1",
+    "cable_pretension": "N",
+    "link_inertia": "kg m^2",
+    "link_mass": "kg",
+    "link_com_distance": "m",
+    "gravity": "m/s^2",
+    "mid_stroke": "m",
+    "theta_mid": "rad",
+    "link_length": "m",
+}
+
 #: Order of the numeric parameter vector that every symbolic model takes.
 PARAMETER_NAMES: tuple[str, ...] = tuple(
     f.name for f in fields(JointParameters) if f.name != "link_length"
@@ -90,6 +109,9 @@ class Limits:
 
     `None` means "the default that follows from the parameters": gas volume between v0/4
     (a bladder HPA's 4:1 compression) and v0; pressure implied by the gas-volume limit.
+    `gas_pressure_min_ratio` (a bladder's bound in operation, typically 1.1: P ≥ 1.1 P0, so that
+    the bladder never touches the poppet) caps the gas volume at v0 · ratio^(−1/n), the tighter
+    of that and `gas_volume_max`.
     """
 
     gas_volume_min: float | None = None  # v_min [m³], default v0/4
@@ -99,11 +121,17 @@ class Limits:
     flow_max: float = 2.0 * LITRE_PER_MINUTE  # q_max per valve [m³/s], a small proportional valve
     tension_min: float = 0.0  # T_min [N]
     pressure_max: float | None = None  # P_max [Pa], default implied by v_min
+    gas_pressure_min_ratio: float | None = None  # P ≥ ratio × P0 in operation (bladder)
 
     def resolved(self, params: JointParameters) -> Limits:
         """The limits with every default filled in from `params`."""
         v_min = params.hpa_volume / 4.0 if self.gas_volume_min is None else self.gas_volume_min
         v_max = params.hpa_volume if self.gas_volume_max is None else self.gas_volume_max
+        if self.gas_pressure_min_ratio is not None:  # P0 (v0/v)^n ≥ ratio P0
+            bladder = params.hpa_volume * self.gas_pressure_min_ratio ** (
+                -1.0 / params.polytropic_exponent
+            )
+            v_max = min(v_max, bladder)
         p_max = self.pressure_max
         if p_max is None:
             p0 = params.precharge_pressure
@@ -128,6 +156,9 @@ class Limits:
             errors.append(f"tension_min must be ≥ 0 N (cables only pull), got {self.tension_min}")
         if self.pressure_max is not None and self.pressure_max <= 0:
             errors.append(f"pressure_max must be > 0 Pa, got {self.pressure_max}")
+        ratio = self.gas_pressure_min_ratio
+        if ratio is not None and ratio < 1:
+            errors.append(f"gas_pressure_min_ratio must be ≥ 1 (P ≥ ratio × P0), got {ratio}")
         return errors
 
     def as_dict(self) -> dict[str, float | None]:

@@ -95,6 +95,13 @@ class LimitsSpec(BaseModel):
     flow_max: float = Field(Limits().flow_max, gt=0, description="m³/s")
     tension_min: float = Field(0.0, ge=0)
     pressure_max: float | None = Field(None, gt=0, description="Pa, default implied by v_min")
+    gas_pressure_min_ratio: float | None = Field(
+        None,
+        ge=1,
+        le=4,
+        description="bladder bound in operation: P ≥ ratio × P0 (typically 1.1), i.e. "
+        "v ≤ v0 ratio^(−1/n); null: none",
+    )
 
     def limits(self) -> Limits:
         """These limits as a `Limits` object (defaults unresolved)."""
