@@ -3,8 +3,9 @@
 #   paper   — the paper's Section IV scenario (Figs. 7–13), 20 s
 #   stress  — near full stiffness (K_d up to 280 N m/rad, above the reachable 276.8) with a
 #             large, fast motion and 0.5 N m steps at 0.25 Hz: the limits bind
-#   robust  — the paper scenario with plant–model mismatch in the plant only (polytropic gas
-#             n = 1.2, C +10 %, piston mass −20 %) and proprioceptive sensing only: a 16-bit
+#   robust  — the paper scenario with plant–model mismatch in the plant only (gas with heat
+#             transfer, τ_th = 1 s, fast motion adiabatic; C +10 %, piston mass −20 %) and
+#             proprioceptive sensing only: a 16-bit
 #             encoder (the joint rate by differencing it at each controller's sample time) and
 #             5 kPa gauge noise
 # The NMPC sees only the encoder and the gauges and estimates the external moment
@@ -53,7 +54,7 @@ cases:
   - name: robust
     set:
       scenario.duration: 10.0
-      plant.gas_law: polytropic
-      plant.overrides: {polytropic_exponent: 1.2}
+      plant.gas_law: thermal
+      plant.thermal_time_constant: 1.0
       plant.scale: {gas_constant: 1.1, piston_mass: 0.8}
       sensors: {encoder_resolution: 9.587e-5, pressure_noise: 5000.0, velocity: difference, seed: 7}

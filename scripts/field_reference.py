@@ -178,10 +178,11 @@ def _is_signal(annotation) -> bool:
 def _tagged_union(annotation) -> str | None:
     """`kind: a | b | c` for a union of models told apart by a literal `kind` field."""
     models = _model_classes(annotation)
-    if len(models) < 2 or not all("kind" in m.model_fields for m in models):
-        return None
-    tags = [typing.get_args(m.model_fields["kind"].annotation)[0] for m in models]
-    return "section by `kind`: " + " \\| ".join(f"`{t}`" for t in tags)
+    for tag in ("kind", "type"):
+        if len(models) >= 2 and all(tag in m.model_fields for m in models):
+            tags = [typing.get_args(m.model_fields[tag].annotation)[0] for m in models]
+            return f"section by `{tag}`: " + " \\| ".join(f"`{t}`" for t in tags)
+    return None
 
 
 def type_name(annotation) -> str:
@@ -310,6 +311,11 @@ def walk(
             child = default if isinstance(default, BaseModel) else None
             sub = f"{path}[]." if is_list else f"{path}."
             yield from walk(nested[0], sub, stop, seen, child)
+        if len(nested) > 1 and all("type" in m.model_fields for m in nested):
+            for member in nested:  # a section by `type` (the valve): each type's own fields
+                tag = typing.get_args(member.model_fields["type"].annotation)[0]
+                for row in walk(member, f"{path}.", stop, seen, None, skip=("type",)):
+                    yield (row[0], row[1], row[2], f"(`type: {tag}`) {row[3]}", row[4])
 
 
 def _table(rows) -> list[str]:

@@ -34,7 +34,8 @@ def test_model_card_of_table_one(capsys):
     assert f["min"] == pytest.approx(math.sqrt(17.302 / j_eff) / (2 * math.pi), rel=1e-4)
     assert card["states"]["va11"] == "m^3" and card["inputs"]["q11"] == "m^3/s"
     assert card["parameters"]["pulley_radius"] == {"value": 0.0477, "unit": "m"}
-    assert card["components"]["gas"] == "isothermal"
+    assert card["components"]["settings"]["gas_law"] == "isothermal"
+    assert card["components"]["adds"] == {"states": [], "inputs": [], "columns": []}
 
 
 def test_bladder_bound_raises_the_least_stiffness(tmp_path, capsys):

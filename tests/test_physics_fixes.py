@@ -187,8 +187,8 @@ def test_tau_cable_is_eq18_and_balances_the_link(rng):
 
 
 def test_tau_cable_is_a_table_column_with_a_unit():
-    from bmvsa_ocp.models.joint import TABLE_OUTPUTS
-    from bmvsa_ocp.ocp.result import COLUMN_UNITS
+    from bmvsa_ocp.models.joint import TABLE_OUTPUTS, joint_model
+    from bmvsa_ocp.ocp.result import column_units
 
     assert TABLE_OUTPUTS[TABLE_OUTPUTS.index("tau") + 1] == "tau_cable"
-    assert COLUMN_UNITS["tau_cable"] == "N m"
+    assert column_units(joint_model())["tau_cable"] == "N m"

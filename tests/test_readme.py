@@ -34,7 +34,8 @@ import pytest
 import yaml
 
 from bmvsa_ocp import cli
-from bmvsa_ocp.ocp.result import COLUMN_UNITS
+from bmvsa_ocp.models.joint import joint_model
+from bmvsa_ocp.ocp.result import column_units
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -222,7 +223,7 @@ def test_column_table_lists_every_column_with_its_unit():
     for cells in re.findall(r"^\| (`[^|]+`) \| ([^|]+) \|", section, re.M):
         for column in re.findall(r"`([^`]+)`", cells[0]):
             listed[column] = cells[1].strip()
-    assert listed == COLUMN_UNITS
+    assert listed == column_units(joint_model())
 
 
 def _parser_options() -> dict[str, set[str]]:

@@ -374,12 +374,42 @@ VALUE_ERRORS = {
     "unknown_gas_law": (
         mutated(model={"gas_law": "adiabatic"}),
         "model.gas_law",
-        ("'isothermal'", "'polytropic'"),
+        ("'isothermal'", "'thermal'"),
     ),
-    "polytropic_exponent_needs_polytropic_law": (
-        mutated(model={"overrides": {"polytropic_exponent": 1.4}}),
+    "polytropic_law_is_retired": (
+        mutated(model={"gas_law": "polytropic"}),
         "model.gas_law",
-        ("gas_law: polytropic",),
+        ("retired", "adiabatic", "thermal_time_constant"),
+    ),
+    "polytropic_exponent_has_no_law": (
+        mutated(model={"overrides": {"polytropic_exponent": 1.4}}),
+        "model.overrides.polytropic_exponent",
+        ("expected 1", "retired"),
+    ),
+    "thermal_needs_time_constant": (
+        mutated(model={"gas_law": "thermal"}),
+        "model",
+        ("thermal_time_constant",),
+    ),
+    "orifice_valve_needs_supply_pressure": (
+        mutated(model={"valve": {"type": "orifice", "rated_flow": 3.3e-5}}),
+        "model.valve.orifice.supply_pressure",
+        ("required",),
+    ),
+    "friction_breakaway_below_coulomb": (
+        mutated(model={"friction": {"coulomb": 20.0, "stribeck": 10.0}}),
+        "model.friction",
+        ("must be ≥ coulomb",),
+    ),
+    "hose_half_described": (
+        mutated(model={"line": {"length": 1.0}}),
+        "model.line",
+        ("length and diameter",),
+    ),
+    "elastic_cable_needs_link_inertia": (
+        mutated(model={"cable": {"stiffness": 1.0e5}}),
+        "model.cable",
+        ("link_inertia > 0",),
     ),
     "gas_volume_max_above_hpa_volume": (
         mutated(limits={"gas_volume_max": 2e-4}),
@@ -401,10 +431,10 @@ VALUE_ERRORS = {
         "limits.pressure_max",
         ("expected at least", "2e+06"),
     ),
-    "initial_pressure_above_pressure_max": (
-        mutated(limits={"pressure_max": 2.5e6}),
-        "problem.initial",
-        ("pressure_max", "above"),
+    "initial_stiffness_above_the_pressure_cap": (  # P_max caps the reachable stiffness too
+        mutated(limits={"pressure_max": 2.5e6}, problem__initial={"stiffness": 150.0}),
+        "problem.initial.stiffness",
+        ("reachable range",),
     ),
     "initial_stiffness_too_low": (
         mutated(problem__initial={"stiffness": 5.0}),

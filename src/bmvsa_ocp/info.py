@@ -2,11 +2,15 @@
 
 What the file's joint *is*, before anything is solved: its states and inputs with units, the
 parameters and the limits as resolved (every default filled in), the reachable joint stiffness
-range (both actuators, zero net force, every gas volume within its limits, so the bladder bound
-`limits.gas_pressure_min_ratio` included), the natural frequency of the passive joint over that
-range, f = √(K_s/J_eff)/(2π) with K_s = K_joint − m_l g l_c sin θ0, and the model's components.
-For a simulation file the card is that of the controllers' model, with the plant's parameters
-beside it; for a study, that of the base design (the designs vary it).
+range (both actuators, zero net force, every gas volume within its limits and every pressure
+below P_max and the valves' supply pressure, so the bladder bound `limits.gas_pressure_min_ratio`
+and the supply cap 4 r² S² P_s² / C included; elastic cables in series), the natural frequency of
+the rigid-body joint mode over that range, f = √(K_s/J_eff)/(2π) with K_s = K_joint − m_l g l_c
+sin θ0 and J_eff = J_link + 2 r² (m + 2 S² I) (hoses add mass), and the model's components:
+their settings, what each does, and the states, inputs and columns each adds (a thermal gas
+also gives the fast, adiabatic stiffness range, γ times the slow one). For a simulation file
+the card is that of the controllers' model, with the plant's parameters beside it and the
+plant's own card when its components differ; for a study, that of the base design.
 """
 
 from __future__ import annotations
@@ -14,44 +18,63 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from bmvsa_ocp.models.joint import JointModel, stiffness_range
-from bmvsa_ocp.ocp.result import COLUMN_UNITS
+from bmvsa_ocp.models.components import ModelComponents, as_components, thermal
+from bmvsa_ocp.models.components.line import piston_damping_and_mass
+from bmvsa_ocp.models.joint import joint_model, stiffness_range
 from bmvsa_ocp.params import PARAMETER_UNITS, JointParameters, Limits
 
-#: What today's model is made of (each becomes a choice as components are added).
-COMPONENTS = {
-    "valve": "ideal flow source per HPA line, |q| ≤ q_max",
-    "cable": "rigid, pre-tensioned; valid while both tensions are ≥ 0",
-    "friction": "viscous k_v on each piston",
-    "line": "none (HPA on the cylinder)",
-}
+
+def _joint_inertia(params: JointParameters, c: ModelComponents) -> float:
+    """J_eff [kg m²] of the rigid-body joint mode: J_link + 2 r² (m + 2 S² I) (hoses add mass)."""
+    hose_mass = 0.0 if c.line is None else piston_damping_and_mass(c.line, params.piston_area)[1]
+    return params.effective_inertia + 2 * params.pulley_radius**2 * hose_mass
 
 
-def _natural_frequency(params: JointParameters, stiffness: float) -> float:
+def _natural_frequency(params: JointParameters, stiffness: float, c: ModelComponents) -> float:
     k_s = stiffness - params.link_weight_moment * math.sin(params.theta_mid)
-    return math.sqrt(max(k_s, 0.0) / params.effective_inertia) / (2 * math.pi)
+    return math.sqrt(max(k_s, 0.0) / _joint_inertia(params, c)) / (2 * math.pi)
 
 
-def card(params: JointParameters, limits: Limits, gas_law: str) -> dict:
-    """The model card of one parameter set and its limits (module docstring)."""
-    model = JointModel(gas_law)
-    lo, hi = stiffness_range(params, limits)
+def _adds(c: ModelComponents) -> dict[str, list[str]]:
+    """The states, inputs and table columns the components add to the paper's model."""
+    ideal, model = joint_model(), joint_model(c)
     return {
-        "states": {n: COLUMN_UNITS[n] for n in model.state_names},
-        "inputs": {n: COLUMN_UNITS[n] for n in model.input_names},
-        "disturbances": {n: COLUMN_UNITS[n] for n in model.disturbance_names},
+        "states": [n for n in model.state_names if n not in ideal.state_names],
+        "inputs": [n for n in model.input_names if n not in ideal.input_names],
+        "columns": [n for n in model.table_columns if n not in ideal.table_columns],
+    }
+
+
+def card(params: JointParameters, limits: Limits, components: ModelComponents | str) -> dict:
+    """The model card of one parameter set, its limits and components (module docstring)."""
+    c = as_components(components)
+    model = joint_model(c)
+    lo, hi = stiffness_range(params, limits, components=c)
+    units = {v.name: v.unit for v in model.states + model.inputs}
+    out = {
+        "states": {n: units[n] for n in model.state_names},
+        "inputs": {n: units[n] for n in model.input_names},
+        "disturbances": {n: "N m" for n in model.disturbance_names},
         "parameters": {
             k: {"value": v, "unit": PARAMETER_UNITS[k]} for k, v in params.as_dict().items()
         },
-        "limits": limits.resolved(params).as_dict(),
+        "limits": limits.resolved(params, c).as_dict(),
         "stiffness_range": {"min": lo, "max": hi, "unit": "N m/rad"},
         "natural_frequency": {
-            "min": _natural_frequency(params, lo),
-            "max": _natural_frequency(params, hi),
+            "min": _natural_frequency(params, lo, c),
+            "max": _natural_frequency(params, hi, c),
             "unit": "Hz",
         },
-        "components": {"gas": gas_law, **COMPONENTS},
+        "components": {
+            "settings": c.model_dump(mode="json"),
+            "effects": c.describe(),
+            "adds": _adds(c),
+        },
     }
+    if c.gas_law == "thermal":  # fast motion is adiabatic: γ times the slow stiffness
+        gamma = thermal.HEAT_CAPACITY_RATIO
+        out["stiffness_range_fast"] = {"min": gamma * lo, "max": gamma * hi, "unit": "N m/rad"}
+    return out
 
 
 def model_card(path: str | Path) -> dict:
@@ -64,16 +87,19 @@ def model_card(path: str | Path) -> dict:
     raw = _read_yaml(path)
     if "designs" in raw:
         spec, designs = load_study(path)
-        out = card(spec.model.joint_parameters(), spec.limits.limits(), spec.model.gas_law)
+        out = card(spec.model.joint_parameters(), spec.limits.limits(), spec.model.components())
         return {"file": str(path), "kind": "study", "designs": len(designs), **out}
     if "scenario" in raw:
         sim = load_simulations(path)[0]
-        out = card(sim.model_params, sim.limits, sim.spec.model.gas_law)
+        out = card(sim.model_params, sim.limits, sim.model_components)
         plant = {
             k: v for k, v in sim.plant.params.as_dict().items() if v != getattr(sim.model_params, k)
         }
-        return {"file": str(path), "kind": "simulation", **out, "plant_differs": plant}
+        out = {"file": str(path), "kind": "simulation", **out, "plant_differs": plant}
+        if sim.plant.components != sim.model_components:
+            out["plant"] = card(sim.plant.params, sim.limits, sim.plant.components)
+        return out
     batch = load(path)
     ocp = batch.cases[0].ocp
-    out = card(ocp.params, ocp.given_limits, ocp.gas_law)
+    out = card(ocp.params, ocp.given_limits, ocp.components)
     return {"file": str(path), "kind": "problem", "cases": len(batch.cases), **out}

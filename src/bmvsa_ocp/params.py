@@ -123,8 +123,11 @@ class Limits:
     pressure_max: float | None = None  # P_max [Pa], default implied by v_min
     gas_pressure_min_ratio: float | None = None  # P ≥ ratio × P0 in operation (bladder)
 
-    def resolved(self, params: JointParameters) -> Limits:
-        """The limits with every default filled in from `params`."""
+    def resolved(self, params: JointParameters, components=None) -> Limits:
+        """The limits with every default filled in from `params` and, given the model's
+        `components` (`models.components.ModelComponents`), their physical bounds: orifice
+        valves cap the pressure at the supply pressure (a chamber cannot be charged above it)
+        and bound the flow by the valve's full-open flow."""
         v_min = params.hpa_volume / 4.0 if self.gas_volume_min is None else self.gas_volume_min
         v_max = params.hpa_volume if self.gas_volume_max is None else self.gas_volume_max
         if self.gas_pressure_min_ratio is not None:  # P0 (v0/v)^n ≥ ratio P0
@@ -136,7 +139,14 @@ class Limits:
         if p_max is None:
             p0 = params.precharge_pressure
             p_max = p0 * (params.hpa_volume / v_min) ** params.polytropic_exponent
-        return replace(self, gas_volume_min=v_min, gas_volume_max=v_max, pressure_max=p_max)
+        q_max = self.flow_max
+        valve = getattr(components, "orifice", None)
+        if valve is not None:
+            p_max = min(p_max, valve.supply_pressure)
+            q_max = valve.flow_max
+        return replace(
+            self, gas_volume_min=v_min, gas_volume_max=v_max, pressure_max=p_max, flow_max=q_max
+        )
 
     def check(self) -> list[str]:
         """Human-readable problems with these limits (empty when they are consistent)."""

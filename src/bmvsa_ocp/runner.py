@@ -19,9 +19,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
-from bmvsa_ocp.models.joint import JointModel
 from bmvsa_ocp.ocp.codesign import design_report
-from bmvsa_ocp.ocp.result import COLUMN_UNITS, OcpResult, evaluate
+from bmvsa_ocp.ocp.result import OcpResult, column_units, evaluate
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import Batch, Case
 
@@ -79,7 +78,6 @@ class Solver:
     def __init__(self) -> None:
         self._built: dict = {}
         self._last: dict = {}
-        self._models: dict = {}
         self.build_time = 0.0
 
     def transcription(self, case: Case):
@@ -90,12 +88,6 @@ class Solver:
             self._built[key] = case.ocp.build()
             self.build_time += time.perf_counter() - t0
         return key, self._built[key]
-
-    def model(self, gas_law: str) -> JointModel:
-        """The joint model for a gas law (built once)."""
-        if gas_law not in self._models:
-            self._models[gas_law] = JointModel(gas_law)
-        return self._models[gas_law]
 
     def solve(self, case: Case, warm_start: bool = True) -> OcpResult:
         """Solve one case, warm-started from the last solution of the same structure (again from the
@@ -109,7 +101,7 @@ class Solver:
             used_warm = False
         if sol.success:
             self._last[key] = sol
-        model = self.model(case.ocp.gas_law)
+        model = case.ocp.model
         ocp = case.ocp.at_solution(sol)  # itself, or the fixed problem of the design found
         if case.ocp.free_initial:
             data = replace(data, x_init=sol.states[:, 0])  # the initial state it chose
@@ -144,6 +136,7 @@ def case_key(case: Case) -> str:
 def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
     """Everything needed to trust and reproduce one table (DESIGN.md §2)."""
     sol, ocp = result.solution, result.ocp
+    units = column_units(ocp.model)
     return {
         "case": result.name,
         "problem": batch.name,
@@ -158,14 +151,9 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
         "problem_resolved": case.spec.model_dump(mode="json", exclude={"batch"}),
         "parameters": ocp.params.as_dict(),
         "gas_law": ocp.gas_law,
+        "components": ocp.components.model_dump(mode="json"),
         "limits": ocp.limits.as_dict(),
-        "initial_state": dict(
-            zip(
-                ("theta", "omega", "va11", "va12", "va21", "va22"),
-                result.data.x_init.tolist(),
-                strict=True,
-            )
-        ),
+        "initial_state": dict(zip(ocp.model.state_names, result.data.x_init.tolist(), strict=True)),
         "initial_equilibrium": "free (chosen by the solver)" if case.ocp.free_initial else "given",
         "preload_force": (
             float(result.table["F1"][0] + result.table["F2"][0]) / 2
@@ -194,7 +182,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
             **result.resim_errors,
         },
         "tolerances": result.tolerances.__dict__,
-        "units": {k: COLUMN_UNITS[k] for k in result.table},
+        "units": {k: units[k] for k in result.table},
     }
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from bmvsa_ocp.models.components import ModelComponents
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.ocp.codesign import CodesignSettings
@@ -62,13 +63,40 @@ class ParameterOverrides(BaseModel):
     link_length: float | None = Field(None, gt=0)
 
 
-class ModelSpec(BaseModel):
-    """The model section: a named parameter set, overrides, gas law."""
+#: Why `gas_law: polytropic` is not accepted in input files.
+POLYTROPIC_RETIRED = (
+    "gas_law: polytropic is retired in input files: its law P = P0 (v0/v)^n, referenced to the "
+    "precharge, treats slow charging through the valves as adiabatic (at v0/4 it gives 4^n P0 "
+    "instead of 4 P0); expected isothermal, or thermal with thermal_time_constant [s] (fast "
+    "motion adiabatic, slow charging isothermal)"
+)
+
+
+def _no_polytropic(value):
+    if value == "polytropic":
+        raise ValueError(POLYTROPIC_RETIRED)
+    return value
+
+
+class ModelSpec(ModelComponents):
+    """The model section: a named parameter set, overrides, and the physics components
+    (`models.components.ModelComponents`: gas_law, thermal_time_constant, valve, friction,
+    line, cable)."""
 
     model_config = _STRICT
     parameters: str = Field("lugo2019", description="a named parameter set")
     overrides: ParameterOverrides = ParameterOverrides()
-    gas_law: Literal["isothermal", "polytropic"] = "isothermal"
+    gas_law: Literal["isothermal", "thermal"] = Field(
+        "isothermal",
+        description="isothermal (eq. 2), or thermal (gas temperature states, "
+        "`thermal_time_constant`); polytropic is retired",
+    )
+
+    _gas_law_in_files = field_validator("gas_law", mode="before")(_no_polytropic)
+
+    def components(self) -> ModelComponents:
+        """The physics components of this section."""
+        return ModelComponents(**{k: getattr(self, k) for k in ModelComponents.model_fields})
 
     @field_validator("parameters")
     @classmethod
@@ -373,7 +401,7 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
             )
     params = ocp.params
     raw_limits = spec.limits.limits()
-    resolved = raw_limits.resolved(params)
+    resolved = raw_limits.resolved(params, ocp.components)
     for err in resolved.check():
         key = err.split(" ")[0]
         raise SpecError(file, f"{prefix}limits.{key}", err)
@@ -388,7 +416,7 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
         params.gas_constant,
         params.hpa_volume,
         params.polytropic_exponent,
-        spec.model.gas_law,
+        ocp.components.static_gas_law,
     )
     if resolved.pressure_max < p_floor * (1 - 1e-9):
         raise SpecError(
@@ -406,7 +434,7 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
     if not np.all(np.isfinite(x0)):
         raise SpecError(file, f"{prefix}problem.initial", "no finite equilibrium state exists")
     model_out = _initial_outputs(ocp, x0)
-    lo, hi = stiffness_range(params, resolved)
+    lo, hi = stiffness_range(params, raw_limits, components=ocp.components)
     k0 = kind.initial.stiffness
     if k0 is not None and not (lo * (1 - 1e-9) <= k0 <= hi * (1 + 1e-9)):
         raise SpecError(
@@ -487,12 +515,30 @@ def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
             )
 
 
+def check_components(file, where: str, components: ModelComponents, params) -> None:
+    """What the components ask of the parameters: a polytropic exponent only where a law
+    uses it, a link inertia under elastic cables (the link is its own degree of freedom)."""
+    if params.polytropic_exponent != 1.0:
+        raise SpecError(
+            file,
+            f"{where}.overrides.polytropic_exponent",
+            "expected 1 (unset): no gas law of an input file uses it (" + POLYTROPIC_RETIRED + ")",
+        )
+    if components.cable is not None and params.link_inertia <= 0:
+        raise SpecError(
+            file,
+            f"{where}.cable",
+            "elastic cables make the link a degree of freedom of its own: expected "
+            f"{where}.overrides.link_inertia > 0 kg m² (Table I lumps it into the pistons)",
+        )
+
+
 def _initial_outputs(ocp: JointOcp, x0) -> dict[str, float]:
     from bmvsa_ocp.models.joint import JointModel
 
-    model = JointModel(ocp.gas_law)
+    model = JointModel(ocp.components)
     d = ocp.disturbance(0.0)[:, 0]
-    y = np.array(model.outputs(x0, np.zeros(4), d, ocp.params.vector())).ravel()
+    y = np.array(model.outputs(x0, np.zeros(model.nu), d, ocp.params.vector())).ravel()
     return {n: float(y[i]) for i, n in enumerate(model.output_names)}
 
 
@@ -506,10 +552,7 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
     except ValidationError as exc:
         raise _validation_error(file, exc, data, prefix) from None
     params = spec.model.joint_parameters()
-    if spec.model.gas_law == "isothermal" and params.polytropic_exponent != 1.0:
-        raise SpecError(
-            file, f"{prefix}model.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic"
-        )
+    check_components(file, prefix + "model", spec.model.components(), params)
     if spec.codesign is not None:
         _check_codesign(file, prefix, spec)
     try:
@@ -518,7 +561,7 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
             params,
             spec.limits.limits(),
             spec.transcription,
-            spec.model.gas_law,
+            spec.model.components(),
             spec.codesign,
         )
         # under co-design: the design guess, from which the solve starts, must be usable

@@ -17,12 +17,14 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from bmvsa_ocp.excursions import FLOW_COLUMNS, limit_excursions, margin
+from bmvsa_ocp.excursions import GAS_COLUMNS as GAS_COLUMNS
+from bmvsa_ocp.excursions import PRESSURE_COLUMNS as PRESSURE_COLUMNS
 from bmvsa_ocp.params import JointParameters, Limits
 
+#: The paper model's states and inputs (a model's own are `model.state_names`, `input_names`).
 STATE_COLUMNS = ("theta", "omega", "va11", "va12", "va21", "va22")
-INPUT_COLUMNS = ("q11", "q12", "q21", "q22")
-GAS_COLUMNS = ("v11", "v12", "v21", "v22")
-PRESSURE_COLUMNS = ("P11", "P12", "P21", "P22")
+INPUT_COLUMNS = FLOW_COLUMNS  # the valve flows q11, q12, q21, q22
 
 
 @dataclass(frozen=True)
@@ -42,38 +44,27 @@ class Tolerances:
     resim_theta: float = 1e-4
     resim_omega: float = 1e-2
     resim_oil: float = 1e-6
+    resim_other: float = 1e-4
 
 
 def limit_violations(table: dict, limits: Limits, params: JointParameters) -> dict[str, float]:
-    """Worst excursion beyond each limit over all rows, in the limit's own unit (0 = inside)."""
-    lim = limits.resolved(params)
-    v = np.vstack([table[c] for c in GAS_COLUMNS])
-    x = np.vstack([table["x1"], table["x2"]])
-    q = np.vstack([table[c] for c in INPUT_COLUMNS])
-    T = np.vstack([table["T1"], table["T2"]])
-    P = np.vstack([table[c] for c in PRESSURE_COLUMNS])
-    return {
-        "gas_volume_min": max(0.0, float(lim.gas_volume_min - v.min())),
-        "gas_volume_max": max(0.0, float(v.max() - lim.gas_volume_max)),
-        "stroke_min": max(0.0, float(lim.stroke_min - x.min())),
-        "stroke_max": max(0.0, float(x.max() - lim.stroke_max)),
-        "flow_max": max(0.0, float(np.abs(q).max() - lim.flow_max)),
-        "tension_min": max(0.0, float(lim.tension_min - T.min())),
-        "pressure_max": max(0.0, float(P.max() - lim.pressure_max)),
-    }
+    """Worst excursion beyond each limit over all rows, in the limit's own unit (0 = inside);
+    the flows applied (`excursions.limit_excursions`)."""
+    exc = limit_excursions(table, limits.resolved(params))
+    return {name: max(0.0, float(np.max(e))) for name, e in exc.items()}
 
 
 def gas_volume_margin(table: dict, lim: Limits) -> float:
     """Smallest distance of any gas volume to [v_min, v_max] over all rows [m³] (< 0: outside);
     `lim` resolved."""
-    v = np.vstack([table[c] for c in GAS_COLUMNS])
-    return float(min(v.min() - lim.gas_volume_min, lim.gas_volume_max - v.max()))
+    names = ("gas_volume_min", "gas_volume_max")
+    return margin(limit_excursions(table, lim, names), *names)
 
 
 def stroke_margin(table: dict, lim: Limits) -> float:
     """Smallest distance of either piston to [x_min, x_max] over all rows [m]."""
-    x = np.vstack([table["x1"], table["x2"]])
-    return float(min(x.min() - lim.stroke_min, lim.stroke_max - x.max()))
+    names = ("stroke_min", "stroke_max")
+    return margin(limit_excursions(table, lim, names), *names)
 
 
 def limits_hold(violations: dict[str, float], limits: Limits, params, tol: Tolerances) -> bool:
@@ -130,8 +121,7 @@ def _rk4_interval(ode: ca.Function, substeps: int) -> ca.Function:
 
 def _resimulate_rk4(model, table, params, disturbance):
     t = np.asarray(table["t"], dtype=float)
-    X = np.vstack([table[c] for c in STATE_COLUMNS])
-    U = np.vstack([table[c] for c in INPUT_COLUMNS])
+    X, U = _states_and_inputs(model, table)
     h = np.diff(t)
     m = max(1, int(np.ceil(h.max() / RK4_SUBSTEP)))
     c = np.linspace(0.0, 1.0, 2 * m + 1)  # stage fractions of the interval
@@ -149,8 +139,7 @@ def _resimulate_rk4(model, table, params, disturbance):
 
 def _resimulate_dop853(model, table, params, disturbance, rtol: float = 1e-10):
     t = np.asarray(table["t"], dtype=float)
-    X = np.vstack([table[c] for c in STATE_COLUMNS])
-    U = np.vstack([table[c] for c in INPUT_COLUMNS])
+    X, U = _states_and_inputs(model, table)
     p = params.vector()
     ode = model.ode
     atol = np.asarray(model.state_scale, dtype=float) * rtol * 10
@@ -180,16 +169,29 @@ def _resimulate_dop853(model, table, params, disturbance, rtol: float = 1e-10):
     return out
 
 
+def _states_and_inputs(model, table) -> tuple[np.ndarray, np.ndarray]:
+    """The model's states and inputs from a table's columns (the model declares them)."""
+    X = np.vstack([table[c] for c in model.state_names])
+    U = np.vstack([table[c] for c in model.input_names])
+    return X, U
+
+
 def resimulation_errors(model, table, params, disturbance) -> dict[str, float]:
-    """Largest difference between table and re-simulation: θ [rad], θ̇ [rad/s], oil [m³]."""
-    X = np.vstack([table[c] for c in STATE_COLUMNS])
+    """Largest difference between table and re-simulation: θ [rad], θ̇ [rad/s], oil [m³], and
+    for the states the components add (pistons on elastic cables, gas temperatures, spools),
+    the largest relative to each state's declared scale (`resim_other_error`)."""
+    X, _ = _states_and_inputs(model, table)
     R = resimulate(model, table, params, disturbance)
     err = np.abs(R - X)
-    return {
+    out = {
         "resim_theta_error": float(err[0].max()),
         "resim_omega_error": float(err[1].max()),
-        "resim_oil_error": float(err[2:].max()),
+        "resim_oil_error": float(err[2:6].max()),
     }
+    if model.nx > 6:
+        scale = np.asarray(model.state_scale, dtype=float)[6:, None]
+        out["resim_other_error"] = float((err[6:] / scale).max())
+    return out
 
 
 def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tolerances) -> bool:
@@ -198,4 +200,5 @@ def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tole
         errors["resim_theta_error"] <= tol.resim_theta
         and errors["resim_omega_error"] <= tol.resim_omega
         and errors["resim_oil_error"] <= tol.resim_oil * params.hpa_volume
+        and errors.get("resim_other_error", 0.0) <= tol.resim_other
     )

@@ -29,7 +29,8 @@ import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.observer import MomentObserver, OilVolumeObserver, estimate_state
-from bmvsa_ocp.models.joint import JointModel, stiffness_range
+from bmvsa_ocp.models.components import IDEAL, ModelComponents
+from bmvsa_ocp.models.joint import OIL, joint_model, stiffness_range
 from bmvsa_ocp.ocp.collocation import (
     CollocationScheme,
     CollocationSolution,
@@ -204,10 +205,15 @@ class NmpcController:
         settings: NmpcSettings | None = None,
         tau_ext=None,
         name: str = "nmpc",
+        components: ModelComponents = IDEAL,
     ) -> None:
         self.reference = reference  # JointReference: .theta(t), .stiffness(t)
         self.params = params or JointParameters()
-        self.limits = (limits or Limits()).resolved(self.params)
+        self.components = components
+        self.model = joint_model(components)
+        #: what the step returns: the model's inputs (flows, or spool commands of its valves)
+        self.command_names = self.model.input_names
+        self.limits = (limits or Limits()).resolved(self.params, components)
         self.s = settings or NmpcSettings()
         if self.s.disturbance not in ("estimate", "preview"):
             raise ValueError("disturbance must be 'estimate' or 'preview'")
@@ -217,7 +223,7 @@ class NmpcController:
         self.name = name
         self.sample_time = self.s.sample_time
         structure = joint_structure(
-            JointModel(),
+            self.model,
             free_time=False,
             terminal=False,
             stiffness_row=False,
@@ -243,13 +249,19 @@ class NmpcController:
         # the stiffness reference the NMPC tracks: the requested one, clipped to the statically
         # reachable range (Fig. 6) narrowed by `stiffness_margin` — a target beyond it would
         # hold the gas volumes on v_min, where the model is steepest (a reference governor)
-        lo, hi = stiffness_range(self.params, self.limits)
+        lo, hi = stiffness_range(self.params, self.limits, components=components)
         m = self.s.stiffness_margin
         self._reachable = (lo * (1 + m), hi * (1 - m)) if m is not None else (0.0, np.inf)
-        self.observer = MomentObserver(self.params, self.sample_time, self.s.observer_gain)
+        self.observer = MomentObserver(
+            self.params, self.sample_time, self.s.observer_gain, components
+        )
         gain = self.s.oil_observer_gain
-        self.oil_observer = OilVolumeObserver(self.sample_time, gain) if gain else None
-        self._last_flows = np.zeros(4)
+        # the oil observer predicts by the commanded flows: with orifice valves the command is a
+        # spool position, not a flow, and the gauges are used as they are
+        use_oil_observer = gain and components.orifice is None
+        self.oil_observer = OilVolumeObserver(self.sample_time, gain) if use_oil_observer else None
+        self._input_lb, self._input_ub = self.model.input_bounds(self.limits, self.params)
+        self._last_flows = np.zeros(self.model.nu)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         backoff = self.s.gas_volume_margin  # the gas rows are v / v0 (`path_bounds`)
         for i, row in enumerate(structure.path_names):
@@ -258,7 +270,7 @@ class NmpcController:
             if row in ("v11", "v12", "v21", "v22"):
                 lb[i], ub[i] = lb[i] + backoff, ub[i] - backoff
         self._data = OcpData(
-            x_init=np.zeros(6),
+            x_init=np.zeros(self.model.nx),
             params=self.params.vector(),
             weights=np.array(self.s.cost_weights),
             duration=self.s.horizon * self.sample_time,
@@ -266,8 +278,8 @@ class NmpcController:
             reference=None,
             path_lb=lb,
             path_ub=ub,
-            input_lb=np.full(4, -self.limits.flow_max),
-            input_ub=np.full(4, self.limits.flow_max),
+            input_lb=self._input_lb,
+            input_ub=self._input_ub,
             soft_weight=self.s.soft_weight,
         )
         self._bounds = self.dc.solver_bounds(self._data)
@@ -284,7 +296,7 @@ class NmpcController:
         self.observer.reset()
         if self.oil_observer is not None:
             self.oil_observer.reset()
-        self._last_flows = np.zeros(4)
+        self._last_flows = np.zeros(self.model.nu)
         self._start, self._plan, self._plan_age = None, None, 0
         self.failures = self._consecutive = 0
         self._prepare(measurement)
@@ -308,7 +320,10 @@ class NmpcController:
         N, d = self.dc.N, self.dc.scheme.degree
         xs = np.repeat(x[:, None], N + 1, axis=1)
         return self.dc.pack_guess(
-            xs, np.repeat(xs[:, :N, None], d, axis=2), np.zeros((4, N)), self._data.duration
+            xs,
+            np.repeat(xs[:, :N, None], d, axis=2),
+            np.zeros((self.model.nu, N)),
+            self._data.duration,
         )
 
     def _disturbance(self, t0: float, tau_hat: float):
@@ -329,13 +344,19 @@ class NmpcController:
         """State estimate, disturbance and references of this sample into the OCP data."""
         tau_hat = self.observer.update(m)
         data = self._data
-        x = estimate_state(self.params, m)
+        x = estimate_state(self.params, m, self.components, self._predicted_state())
         if self.oil_observer is not None:
-            x[2:] = self.oil_observer.update(x[2:], self._last_flows)
+            x[OIL] = self.oil_observer.update(x[OIL], self._last_flows)
         data.x_init = x
         data.disturbance = self._disturbance(m.t, tau_hat)
         data.reference = self._reference(m.t)
         return tau_hat
+
+    def _predicted_state(self) -> np.ndarray | None:
+        """The last plan's state at this sample (for what no sensor measures), if any."""
+        if self.components.ideal or self._plan is None:
+            return None
+        return self._plan.states[:, min(self._plan_age + 1, self.dc.N)]
 
     def step(self, m: Measurement) -> ControlOutput:
         """One NMPC sample: update the moment estimate, solve the horizon warm-started from the
@@ -376,7 +397,7 @@ class NmpcController:
             "nmpc_safe_hold": float(hold),
             "nmpc_slack_max": sol.max_slack if ok else np.nan,
         }
-        q = np.clip(q, -self.limits.flow_max, self.limits.flow_max)
+        q = np.clip(q, self._input_lb, self._input_ub)
         self._last_flows = q
         return ControlOutput(q, signals, failed=not ok)
 
@@ -398,5 +419,5 @@ class NmpcController:
             and self._consecutive <= self.s.fallback_steps
         )
         if not usable:
-            return np.zeros(4), True
+            return np.zeros(self.model.nu), True
         return self._plan.inputs[:, self._plan_age], False

@@ -17,31 +17,90 @@ from __future__ import annotations
 import numpy as np
 
 from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.models.components import IDEAL, ModelComponents, thermal
+from bmvsa_ocp.models.components.friction import force as friction_force
+from bmvsa_ocp.models.components.line import piston_damping_and_mass
+from bmvsa_ocp.models.description import CHAMBERS
 from bmvsa_ocp.models.gas import gas_volume
+from bmvsa_ocp.models.joint import state_variables
+from bmvsa_ocp.models.kinematics import (
+    added_oil,
+    joint_moment,
+    piston_positions,
+    piston_velocities,
+)
 from bmvsa_ocp.params import JointParameters
 
 
-def estimate_state(params: JointParameters, m: Measurement) -> np.ndarray:
-    """[θ, θ̇, va11, va12, va21, va22] from one measurement (the controller's model)."""
-    p = params
-    S, C, v0 = p.piston_area, p.gas_constant, p.hpa_volume
-    dx = p.pulley_radius * (m.theta - p.theta_mid)
-    pos = (dx, -dx)  # x_j − x0 (eq. 17)
-    v = [gas_volume(P, C, v0, 1.0) for P in m.pressures]
-    va = [
-        v0 - v[0] - S * pos[0],
-        v0 - v[1] + S * pos[0],
-        v0 - v[2] - S * pos[1],
-        v0 - v[3] + S * pos[1],
-    ]
-    return np.array([m.theta, m.omega, *va])
+def estimate_state(
+    params: JointParameters,
+    m: Measurement,
+    components: ModelComponents = IDEAL,
+    predicted: np.ndarray | None = None,
+) -> np.ndarray:
+    """The state of the controller's model from one measurement: θ and θ̇ measured, the
+    pistons' positions from the encoder (eq. 17; on elastic cables shifted by the stretch
+    F_j/k_c that carries the gauges' force), the gas volumes from the gauges through the gas
+    law, the oil added from both (eq. 3). What no sensor sees — gas temperatures, spool
+    positions — is taken from `predicted` (the model's prediction of this sample, e.g. the
+    last plan's next state), or the state at rest without one."""
+    p = params.vector()
+    C, v0 = params.gas_constant, params.hpa_volume
+    c = components
+    names = state_variables(c) if not c.ideal else ()
+    prior = (
+        dict(zip((v.name for v in names), predicted, strict=True))
+        if predicted is not None and names
+        else {}
+    )
+    P = m.pressures
+    if c.gas_law == "thermal":
+        temps = [prior.get(f"Tg{k}", thermal.WALL_TEMPERATURE) for k in CHAMBERS]
+        v = [C * T / (thermal.WALL_TEMPERATURE * Pi) for T, Pi in zip(temps, P, strict=True)]
+    else:
+        v = [gas_volume(Pi, C, v0, 1.0) for Pi in P]
+    x1, x2 = piston_positions(m.theta, p)
+    if c.cable is not None:
+        S = params.piston_area
+        x1 += S * (P[1] - P[0]) / c.cable.stiffness
+        x2 += S * (P[3] - P[2]) / c.cable.stiffness
+    va1 = added_oil(x1, v[0], v[1], p)
+    va2 = added_oil(x2, v[2], v[3], p)
+    base = np.array([m.theta, m.omega, *va1, *va2])
+    if not names:
+        return base
+    xd1, xd2 = piston_velocities(m.omega, p)
+    values = {"x1": x1, "x2": x2, "xd1": xd1, "xd2": xd2}
+    values.update(
+        {f"Tg{k}": T for k, T in zip(CHAMBERS, temps, strict=True)}
+        if c.gas_law == "thermal"
+        else {}
+    )
+    values.update({f"spool{k}": prior.get(f"spool{k}", 0.0) for k in CHAMBERS})
+    return np.concatenate([base, [values[v.name] for v in names[6:]]])
 
 
 class MomentObserver:
     """Generalised-momentum observer of τ_ext (module docstring), discretised at `dt`."""
 
-    def __init__(self, params: JointParameters, dt: float, gain: float = 50.0) -> None:
+    def __init__(
+        self,
+        params: JointParameters,
+        dt: float,
+        gain: float = 50.0,
+        components: ModelComponents = IDEAL,
+    ) -> None:
         self.p, self.dt, self.gain = params, dt, gain
+        self._p = params.vector()
+        # hoses add mass and damping to each piston; seal friction is a known moment: both are
+        # in the model's momentum balance, so that τ̂ is the external moment alone
+        self._friction = components.friction
+        hose = (0.0, 0.0)
+        if components.line is not None:
+            hose = piston_damping_and_mass(components.line, params.piston_area)
+        r2 = 2 * params.pulley_radius**2
+        self._inertia = params.effective_inertia + r2 * hose[1]
+        self._damping = params.joint_damping + r2 * hose[0]
         self.reset()
 
     def reset(self) -> None:
@@ -54,13 +113,19 @@ class MomentObserver:
         """Advance the generalised-momentum observer by one sample and return the estimated external
         moment τ_ext [N m]."""
         p = self.p
-        r, S = p.pulley_radius, p.piston_area
+        S = p.piston_area
         P = m.pressures
-        tau = r * S * ((P[1] - P[0]) - (P[3] - P[2]))  # r (F1 − F2), F = S (P2 − P1)
-        momentum = p.effective_inertia * m.omega
+        tau = joint_moment(S * (P[1] - P[0]), S * (P[3] - P[2]), self._p)  # F = S (P2 − P1)
+        momentum = self._inertia * m.omega
         if self._p0 is None:
             self._p0 = momentum
-        damping = p.joint_damping * m.omega
+        damping = self._damping * m.omega
+        if self._friction is not None:  # −r (F_f(ẋ1) − F_f(ẋ2)), ẋ1 = −ẋ2 = r θ̇
+            damping += (
+                2
+                * p.pulley_radius
+                * float(friction_force(self._friction, p.pulley_radius * m.omega))
+            )
         tau_g = p.gravity_moment(m.theta)  # the link's weight, as the model has it
         self.estimate = self.gain * (momentum - self._p0 - self._integral)
         self._integral += self.dt * (tau - damping + tau_g + self.estimate)

@@ -51,6 +51,7 @@ import numpy as np
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.models.actuator import actuator_state
 from bmvsa_ocp.models.gas import gas_volume
+from bmvsa_ocp.models.kinematics import added_oil, piston_positions, piston_velocities
 from bmvsa_ocp.ocp.kinds import OBJECTIVES
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, PaperGains
 
@@ -145,11 +146,10 @@ class PaperController:
     # ------------------------------------------------------------------- RJC
     def _rjc(self, m: Measurement):
         """Per-actuator references: x*, ẋ*, K*, K̇*, F*, Ḟ* (tuples over j = 1, 2)."""
-        p = self.params
-        r, x0, th0 = p.pulley_radius, p.mid_stroke, p.theta_mid
+        r = self.params.pulley_radius
         th_d, thd_d, k_d, kd_d = self.reference.values(m.t)
-        x_ref = (x0 + r * (th_d - th0), x0 - r * (th_d - th0))
-        xd_ref = (r * thd_d, -r * thd_d)
+        x_ref = piston_positions(th_d, self._p)  # eq. 17
+        xd_ref = piston_velocities(thd_d, self._p)
         k_ref, kd_ref = k_d / (2 * r**2), kd_d / (2 * r**2)
         # the virtual springs' gain K_E: the paper's constant, or (`equilibrium`) the actuator
         # stiffness target K_j* itself, so that their joint moment is −K_d (θ − θ_d)
@@ -190,9 +190,9 @@ class PaperController:
         Where that floor binds — a low K*, or F*² ≥ 2 K* C — the force has priority (it balances
         the load and keeps the cables taut) and the stiffness obtained is above K*."""
         p, g = self.params, self.gains
-        S, C, v0, x0 = p.piston_area, p.gas_constant, p.hpa_volume, p.mid_stroke
+        S, C, v0 = p.piston_area, p.gas_constant, p.hpa_volume
         v1, v2 = gas_volume(P1, C, v0, 1.0), gas_volume(P2, C, v0, 1.0)
-        va1, va2 = v0 - v1 - S * (x - x0), v0 - v2 + S * (x - x0)
+        va1, va2 = added_oil(x, v1, v2, self._p)  # eq. 3
         dp, dpd = us / S, usd / S
         p_stiff = np.sqrt(max(k_ref * C / (2 * S**2) - dp**2 / 4, 0.0))
         p_floor = abs(dp) / 2 + p.precharge_pressure
@@ -207,11 +207,10 @@ class PaperController:
     def step(self, m: Measurement) -> ControlOutput:
         """One sample of the paper's controller: the RJC's piston and stiffness references, then the
         position and mean-pressure loops (eq. 5–15) give the four flows."""
-        p = self.params
-        r, x0, th0, S = p.pulley_radius, p.mid_stroke, p.theta_mid, p.piston_area
+        S = self.params.piston_area
         x_ref, _, k_ref, kd_ref, f_ref, fd_ref = self._rjc(m)
-        pos = (x0 + r * (m.theta - th0), x0 - r * (m.theta - th0))  # eq. 17
-        vel = (r * m.omega, -r * m.omega)
+        pos = piston_positions(m.theta, self._p)  # eq. 17
+        vel = piston_velocities(m.omega, self._p)
         flows, sig = [], {}
         if self.variant == "exact":
             z = np.array(

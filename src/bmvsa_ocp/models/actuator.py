@@ -11,16 +11,12 @@ import numpy as np
 
 from bmvsa_ocp.models.base import OdeModel
 from bmvsa_ocp.models.gas import gas_pressure, gas_stiffness_term
+from bmvsa_ocp.models.kinematics import gas_volumes, param
 from bmvsa_ocp.params import PARAMETER_NAMES
 
 #: Typical magnitudes used for scaling: oil volumes ~1e-5 m³, flows ~1e-5 m³/s.
 OIL_VOLUME_SCALE = 1e-5
 FLOW_SCALE = 1e-5
-
-
-def param(p, name: str):
-    """Entry `name` of the parameter vector `p` (order `PARAMETER_NAMES`)."""
-    return p[PARAMETER_NAMES.index(name)]
 
 
 def actuator_state(position, added_oil_1, added_oil_2, p, law: str) -> dict:
@@ -31,9 +27,8 @@ def actuator_state(position, added_oil_1, added_oil_2, p, law: str) -> dict:
     K  = −∂F/∂x = S² (−dP1/dv1 − dP2/dv2) = C S² (1/v1² + 1/v2²)    (eq. 4, isothermal)
     """
     S, C, v0 = param(p, "piston_area"), param(p, "gas_constant"), param(p, "hpa_volume")
-    n, x0 = param(p, "polytropic_exponent"), param(p, "mid_stroke")
-    v1 = v0 - added_oil_1 - S * (position - x0)
-    v2 = v0 - added_oil_2 + S * (position - x0)
+    n = param(p, "polytropic_exponent")
+    v1, v2 = gas_volumes(position, added_oil_1, added_oil_2, p)
     P1 = gas_pressure(v1, C, v0, n, law)
     P2 = gas_pressure(v2, C, v0, n, law)
     K = S**2 * (gas_stiffness_term(v1, C, v0, n, law) + gas_stiffness_term(v2, C, v0, n, law))

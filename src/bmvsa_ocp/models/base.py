@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -27,6 +27,17 @@ class OdeModel:
     outputs: ca.Function  # (x, u, d, p) -> y (column vector, order of output_names)
     state_scale: np.ndarray
     input_scale: np.ndarray
+    #: the declarations (name, unit, scale) of states and inputs, and the outputs' units
+    states: tuple = ()
+    inputs: tuple = ()
+    output_units: dict = field(default_factory=dict)
+
+    def state_index(self, name: str) -> int:
+        """Row of state `name` in the state vector."""
+        try:
+            return self.state_names.index(name)
+        except ValueError:
+            raise KeyError(f"model {self.name!r} has no state {name!r}") from None
 
     @property
     def nx(self) -> int:

@@ -9,6 +9,12 @@ point of the discretisation: the boundaries X_1..X_N and the interior collocatio
 (for Radau the last collocation point *is* the boundary). Running costs use the collocation
 quadrature. Soft path rows get one non-negative slack per point with an exact (L1) penalty.
 
+The constraint vector g is a sequence of named blocks (`ConstraintBlock`, in the order of
+`DirectCollocation.constraint_layout`: initial, defect, continuity, path, soft_lower, soft_upper,
+terminal, duration_chain). g, its bounds, its equality rows, the receding-horizon shift of its
+multipliers and fatrop's stage-wise order are all generated from that one list, so that the
+order is written down once.
+
 Everything numeric — initial state, parameters, weights, references, disturbances, bounds, the
 horizon length — is a call-time argument, so a solver is built once per structure and reused
 (batches, sweeps, receding horizon). Variables and constraints are scaled by the model's and
@@ -27,6 +33,7 @@ initial state.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Literal
@@ -180,6 +187,51 @@ class SolverBounds:
     ubx: ca.DM
     lbg: ca.DM
     ubg: ca.DM
+
+
+#: Where a block's rows go in the stage-wise (fatrop) order of g, per interval k: "lead" rows
+#: open stage k (the continuity gap: fatrop reads x_{k+1} − F(x_k, u_k) as the dynamics),
+#: "start" rows follow them in stage 0 only (the initial condition), "stage" rows come last,
+#: block after block in layout order. None: the block has no place in that order.
+StageRule = Literal["lead", "start", "stage"] | None
+
+
+@dataclass(frozen=True)
+class ConstraintBlock:
+    """One block of the constraint vector g in the block layout (`DirectCollocation.
+    constraint_layout`): the single description from which g, its bounds, its equality rows,
+    the receding-horizon shift of its multipliers and the stage-wise order are all generated.
+
+    A block is `columns` columns of `rows` rows each, stored column after column. An
+    interval-indexed block (`intervals` = N > 0) holds `groups` groups of N columns, column
+    c = group · N + k belonging to interval k, then `extra` columns that belong to no interval
+    (the path rows at a free X_0); the receding-horizon shift moves its interval columns one
+    interval earlier. A block with `intervals` = 0 has `groups` columns and does not shift.
+    """
+
+    name: str
+    rows: int  # rows per column (per point, interval or chain link)
+    groups: int = 1  # point-groups of N columns (interval-indexed), else the number of columns
+    intervals: int = 0  # N if the block is indexed by interval (and shifts), else 0
+    equality: bool = False  # lbg = ubg by construction, whatever the data
+    stage: StageRule = None  # its place in the stage-wise order (`StageRule`)
+    extra: int = 0  # columns after the interval-indexed ones, not indexed by an interval
+
+    @property
+    def columns(self) -> int:
+        """Number of columns (points, intervals or links) of the block."""
+        return self.groups * max(self.intervals, 1) + self.extra
+
+    @property
+    def size(self) -> int:
+        """Number of rows of g in the block."""
+        return self.rows * self.columns
+
+    @property
+    def shifts(self) -> bool:
+        """Whether the block is interval-indexed: its multipliers move one interval ahead in
+        the receding horizon (the others are left where they are)."""
+        return self.intervals > 0
 
 
 @dataclass
@@ -361,6 +413,68 @@ class DirectCollocation:
             self._poffsets[key] = (start, start + size)
             start += size
         self.n_par = start
+        self._constraints = self._constraint_blocks()
+        self._g_slices = {}
+        start = 0
+        for block in self._constraints:
+            self._g_slices[block.name] = slice(start, start + block.size)
+            start += block.size
+        self._n_g = start
+
+    def _constraint_blocks(self) -> tuple[ConstraintBlock, ...]:
+        """The blocks of g in order (see `constraint_layout`)."""
+        s, N, d = self.structure, self.N, self.scheme.degree
+        groups = 1 + self.n_int  # point columns per interval: its boundary, then interior points
+        extra = 1 if self.free_initial else 0  # X_0's column, after the interval-indexed ones
+        blocks = [
+            # x(0) = x_init, or the `initial` rows when the initial state is free
+            ConstraintBlock("initial", self.n_init, equality=s.initial is None, stage="start"),
+            ConstraintBlock("defect", self.nx * d, intervals=N, equality=True, stage="stage"),
+            ConstraintBlock("continuity", self.nx, intervals=N, equality=True, stage="lead"),
+            ConstraintBlock("path", self.n_hard, groups, N, stage="stage", extra=extra),
+        ]
+        if self.n_soft:  # Gs + s ≥ lb and Gs − s ≤ ub, on the same point columns as `path`
+            blocks += [
+                ConstraintBlock(name, self.n_soft, groups, N, stage="stage", extra=extra)
+                for name in ("soft_lower", "soft_upper")
+            ]
+        if self.nT:
+            blocks.append(ConstraintBlock("terminal", self.nT))
+        if s.free_time:  # T_k = T_{k+1}: one row per link of neighbouring intervals
+            blocks.append(ConstraintBlock("duration_chain", 1, N - 1, equality=True))
+        return tuple(blocks)
+
+    def constraint_layout(self) -> tuple[ConstraintBlock, ...]:
+        """The blocks of the constraint vector g in the block layout, in order: initial,
+        defect, continuity, path (hard rows), soft_lower, soft_upper, terminal, duration_chain
+        (the last four only when present). The solver's g, its bounds, its equality rows, the
+        dual shift and the stage-wise order are all generated from it."""
+        return self._constraints
+
+    def block_slice(self, name: str) -> slice:
+        """The rows of block `name` in the block-layout g (and lam_g: `CollocationSolution.
+        lam_g`)."""
+        try:
+            return self._g_slices[name]
+        except KeyError:
+            raise KeyError(
+                f"no constraint block {name!r} in this transcription; it has {list(self._g_slices)}"
+            ) from None
+
+    def _in_layout(self, parts: dict, size: Callable[[object], int] = ca.MX.numel) -> list:
+        """The values of `parts` (block name -> the block's rows: expressions or arrays) in
+        layout order, each checked to have the block's size (`size` measures one value): the
+        one place where g and its bounds are put in order."""
+        names = [b.name for b in self._constraints]
+        if set(parts) != set(names):
+            raise ValueError(f"constraint blocks {sorted(parts)} do not match the layout {names}")
+        for block in self._constraints:
+            if size(parts[block.name]) != block.size:
+                raise ValueError(
+                    f"constraint block {block.name!r} has {size(parts[block.name])} rows, "
+                    f"the layout {block.size}"
+                )
+        return [parts[name] for name in names]
 
     def _stage_variable_order(self) -> np.ndarray:
         """Positions in the block layout of the stage-wise variables x_0, u_0, x_1, u_1, …, x_N
@@ -378,34 +492,32 @@ class DirectCollocation:
         return np.array(order, dtype=int)
 
     def _stage_constraint_order(self) -> np.ndarray:
-        """Block-layout rows of g in stage order: the initial condition, then per interval its
-        defects, path and soft rows, and last its continuity (the gap to x_{k+1})."""
-        N, nx, d, ng, ns = self.N, self.nx, self.scheme.degree, self.n_hard, self.n_soft
-        defect = nx
-        cont = defect + nx * d * N
-        path = cont + nx * N
-        soft = (path + ng * self.n_points, path + (ng + ns) * self.n_points)
+        """Block-layout rows of g in stage order, from the blocks' `stage` rules: per interval
+        k, the continuity gap of k first (x_{k+1} − F(x_k, u_k), fatrop's dynamics), then in
+        stage 0 the initial condition, then the defects of k and, point column after point
+        column, the path and the soft rows of k."""
+        blocks = self._constraints
+        # "start" blocks are taken whole, "lead" and "stage" ones column by interval column
+        unplaced = [
+            b.name for b in blocks if b.stage is None or b.extra or (b.stage == "start") == b.shifts
+        ]
+        if unplaced:
+            raise ValueError(f"constraint blocks {unplaced} have no place in the stage order")
         order = []
-        for k in range(N):
-            order += list(cont + k * nx + np.arange(nx))  # the gap first
-            if k == 0:
-                order += list(range(nx))
-            order += list(defect + k * nx * d + np.arange(nx * d))
-            cols = [g * N + k for g in range(1 + self.n_int)]
-            for c in cols:
-                order += list(path + c * ng + np.arange(ng))
-            for start in soft if ns else ():
-                for c in cols:
-                    order += list(start + c * ns + np.arange(ns))
+        for k in range(self.N):
+            for rule in ("lead", "start", "stage"):
+                for b in (b for b in blocks if b.stage == rule):
+                    start = self.block_slice(b.name).start
+                    if rule == "start":  # not interval-indexed: the whole block, in stage 0
+                        order += list(range(start, start + b.size)) if k == 0 else []
+                    else:  # its columns of interval k, group after group
+                        for g in range(b.groups):
+                            order += list(start + (g * self.N + k) * b.rows + np.arange(b.rows))
         return np.array(order, dtype=int)
 
     def _equality_rows(self) -> np.ndarray:
-        """True for the rows of g (block layout) that are equalities."""
-        n_eq = self.nx + self.nx * self.scheme.degree * self.N + self.nx * self.N
-        n_all = n_eq + (self.n_hard + 2 * self.n_soft) * self.n_points
-        eq = np.zeros(n_all, dtype=bool)
-        eq[:n_eq] = True
-        return eq
+        """True for the rows of g (block layout) that are equalities by construction."""
+        return np.concatenate([np.full(b.size, b.equality, dtype=bool) for b in self._constraints])
 
     def _slice(self, vec, key, offsets=None):
         a, b = (offsets or self._offsets)[key]
@@ -517,19 +629,20 @@ class DirectCollocation:
         else:
             g0 = X[:, 0] / xs - x_init / xs
 
-        g = [
-            g0,
-            ca.vec(defect),
-            ca.vec(continuity),
-            ca.vec(G[list(self.hard_rows), :]),
-        ]
+        parts = {
+            "initial": g0,
+            "defect": ca.vec(defect),
+            "continuity": ca.vec(continuity),
+            "path": ca.vec(G[list(self.hard_rows), :]),
+        }
         obj = ca.sum2(cost)
         if z is not None:
             obj += pp("wz")[0] * s.design.cost(z, p_call)
         if self.n_soft:
             rows = list(s.soft_rows)
             Gs = G[rows, :]
-            g += [ca.vec(Gs + SL), ca.vec(Gs - SL)]  # Gs + s ≥ lb,  Gs − s ≤ ub
+            parts["soft_lower"] = ca.vec(Gs + SL)  # Gs + s ≥ lb
+            parts["soft_upper"] = ca.vec(Gs - SL)  # Gs − s ≤ ub
             hp = ca.repmat(h if s.free_time else ca.repmat(h, 1, N), self.n_soft, 1 + self.n_int)
             if self.free_initial:  # X_0's slack weighs like one boundary point
                 hp = ca.horzcat(hp, ca.repmat(h[0] if s.free_time else h, self.n_soft, 1))
@@ -537,12 +650,11 @@ class DirectCollocation:
         if self.nT:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
             gT = s.terminal(X[:, N], U[:, N - 1], Db[:, N], Rb[:, N], p) / tscale
-            g.append(gT)
+            parts["terminal"] = gT
         if s.free_time:
             obj += T
-            g.append(TT[:-1] - TT[1:])
-        self._g_sizes = [int(gi.numel()) for gi in g]
-        gall = ca.vertcat(*g)
+            parts["duration_chain"] = TT[:-1] - TT[1:]
+        gall = ca.vertcat(*self._in_layout(parts))  # the order of `constraint_layout`
         opts = self._solver_options(solver, options)
         if self.stagewise:
             self._gperm = self._stage_constraint_order()
@@ -552,7 +664,6 @@ class DirectCollocation:
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
         self.solver = jit.nlpsol("ocp", solver, nlp, opts)
-        self._n_g = int(gall.numel())
         zout = z if z is not None else ca.DM.zeros(0, 1)
         self._model_parameters = ca.Function("model_parameters", [W, P], [zout, p])
         if not self.free_initial:  # the receding-horizon shift assumes a fixed initial state
@@ -675,29 +786,29 @@ class DirectCollocation:
             zs = np.asarray(s.design.scale, dtype=float)
             lbx[a:b] = np.asarray(data.design_lb, dtype=float) / zs
             ubx[a:b] = np.asarray(data.design_ub, dtype=float) / zs
+        # the equality blocks are = 0: x(0) − x_init, defects, continuity, the duration chain
+        eq = [b for b in self._constraints if b.equality]
+        parts = {b.name: (np.zeros(b.size), np.zeros(b.size)) for b in eq}
         if s.initial is not None:
             i_scale = np.asarray(s.initial_scale, dtype=float)
-            lb0 = np.asarray(data.initial_lb, dtype=float) / i_scale
-            ub0 = np.asarray(data.initial_ub, dtype=float) / i_scale
-        else:
-            lb0 = ub0 = np.zeros(self.nx)
-        n0 = self.nx * self.scheme.degree * N + self.nx * N
-        lbg = [lb0, np.zeros(n0), np.tile(hard_lb, self.n_points)]
-        ubg = [ub0, np.zeros(n0), np.tile(hard_ub, self.n_points)]
+            parts["initial"] = (
+                np.asarray(data.initial_lb, dtype=float) / i_scale,
+                np.asarray(data.initial_ub, dtype=float) / i_scale,
+            )
+        parts["path"] = (np.tile(hard_lb, self.n_points), np.tile(hard_ub, self.n_points))
         if self.n_soft:
             rows = list(s.soft_rows)
-            lbg += [
-                np.tile(plb[rows], self.n_points),
-                np.full(self.n_soft * self.n_points, -np.inf),
-            ]
-            ubg += [np.full(self.n_soft * self.n_points, np.inf), np.tile(pub[rows], self.n_points)]
+            free = np.full(self.n_soft * self.n_points, np.inf)
+            parts["soft_lower"] = (np.tile(plb[rows], self.n_points), free)  # Gs + s ≥ lb
+            parts["soft_upper"] = (-free, np.tile(pub[rows], self.n_points))  # Gs − s ≤ ub
         if self.nT:
             ts = np.asarray(s.terminal_scale, dtype=float)
-            lbg.append(np.asarray(data.terminal_lb, dtype=float) / ts)
-            ubg.append(np.asarray(data.terminal_ub, dtype=float) / ts)
-        if s.free_time:
-            lbg.append(np.zeros(N - 1))
-            ubg.append(np.zeros(N - 1))
+            parts["terminal"] = (
+                np.asarray(data.terminal_lb, dtype=float) / ts,
+                np.asarray(data.terminal_ub, dtype=float) / ts,
+            )
+        lbg = self._in_layout({name: lb for name, (lb, _) in parts.items()}, np.size)
+        ubg = self._in_layout({name: ub for name, (_, ub) in parts.items()}, np.size)
         return {
             "lbx": lbx,
             "ubx": ubx,
@@ -762,22 +873,15 @@ class DirectCollocation:
         return out
 
     def shift_dual(self, lam_g: np.ndarray) -> np.ndarray:
-        """Constraint multipliers moved one interval ahead (same layout as `_build`'s g)."""
-        N, d = self.N, self.scheme.degree
+        """Constraint multipliers (block layout) moved one interval ahead: the interval columns
+        of each interval-indexed block (`ConstraintBlock.shifts`) one interval earlier, the
+        last kept; the other blocks and columns (initial, terminal, chain, X_0's) as they are."""
         out = np.array(lam_g, dtype=float).copy()
-        blocks = [
-            (self.n_init, 1, 0),
-            (self.nx * d, 1, N),
-            (self.nx, 1, N),
-            (self.n_hard, 1 + self.n_int, N),
-        ]
-        blocks += [(self.n_soft, 1 + self.n_int, N)] * (2 if self.n_soft else 0)
-        start = 0
-        for rows, groups, n in blocks:
-            size = rows * groups * max(n, 1)
-            if n:
-                out[start : start + size] = self._shift(out[start : start + size], rows, groups, n)
-            start += size
+        for block in self._constraints:
+            if block.shifts:
+                start = self.block_slice(block.name).start
+                cols = slice(start, start + block.rows * block.groups * block.intervals)
+                out[cols] = self._shift(out[cols], block.rows, block.groups, block.intervals)
         return out
 
     # ----------------------------------------------------------------- solve

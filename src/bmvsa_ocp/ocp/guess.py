@@ -13,7 +13,8 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from bmvsa_ocp.models.joint import equilibrium_state, stiffness_range
+from bmvsa_ocp.models.components.valve import spool_for_flow
+from bmvsa_ocp.models.joint import OIL, equilibrium_state, stiffness_range
 
 
 def min_jerk(s) -> np.ndarray:
@@ -44,7 +45,7 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     h = data.duration / N
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau
-    q_max = np.asarray(data.input_ub, dtype=float)
+    q_min, q_max = np.asarray(data.input_lb, dtype=float), np.asarray(data.input_ub, dtype=float)
     refs_b = ocp.reference(tb)
     dist_b = ocp.disturbance(tb)
     lo, hi = _reachable(ocp)
@@ -53,9 +54,9 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     def target(k: int) -> np.ndarray:
         stiffness = float(np.clip(refs_b[1, k], lo, hi))
         eq = equilibrium_state(
-            ocp.params, refs_b[0, k], stiffness, preload, dist_b[0, k], ocp.gas_law
+            ocp.params, refs_b[0, k], stiffness, preload, dist_b[0, k], ocp.components
         )
-        return eq[2:]
+        return eq[OIL]
 
     xs_b = np.zeros((dc.nx, N + 1))
     xs_c = np.zeros((dc.nx, N, d))
@@ -63,7 +64,8 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     x = np.asarray(data.x_init, dtype=float).copy()
     xs_b[:, 0] = x
     for k in range(N):
-        q = np.clip((target(k + 1) - x[2:]) / h, -q_max, q_max)
+        q = valve_input(ocp, x, (target(k + 1) - x[OIL]) / h, dist_b[:, k], data.params)
+        q = np.clip(q, q_min, q_max)
         us[:, k] = q
         for j in range(1, d + 1):
             span = (tau[j] - tau[j - 1]) * h
@@ -80,7 +82,19 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     return xs_b, xs_c, us
 
 
+def valve_input(ocp, x, flows, disturbance, params) -> np.ndarray:
+    """The model's input that passes `flows` [m³/s] into the four lines at state `x`: the
+    flows themselves for ideal valves, the steady spool commands of orifice valves."""
+    valve = ocp.components.orifice
+    if valve is None:
+        return flows
+    model = ocp.model
+    pressures = model.output_function(("P11", "P12", "P21", "P22"))
+    P = np.array(pressures(x, np.zeros(model.nu), disturbance, params)).ravel()
+    return spool_for_flow(valve, flows, P)
+
+
 def _reachable(ocp) -> tuple[float, float]:
-    lo, hi = stiffness_range(ocp.params, ocp.limits)
+    lo, hi = stiffness_range(ocp.params, ocp.limits, components=ocp.components)
     margin = 1e-3 * (hi - lo)
     return lo + margin, hi - margin

@@ -28,12 +28,14 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from bmvsa_ocp.models.actuator import FLOW_SCALE
+from bmvsa_ocp.models.components import ModelComponents, as_components
 from bmvsa_ocp.models.joint import (
+    OIL,
     JointModel,
     deflected_state,
     equilibrium_errors,
     equilibrium_state,
+    joint_model,
     stiffness_range,
 )
 from bmvsa_ocp.ocp.codesign import (
@@ -144,7 +146,7 @@ def joint_structure(
     )
     rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
-    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / FLOW_SCALE)
+    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / model.input_scale)
     if rate_cost:
         cost += w[3] * x[1] ** 2
     args = [x, u, d, r, p]
@@ -183,7 +185,7 @@ def angle_and_stiffness_errors(objective: str, model: JointModel, x, r, p, out: 
     if objective == "position":
         return x[0] - r[0], out["K_joint"] / r[1] - 1
     if objective == "equilibrium":
-        e_theta, k_eq = equilibrium_errors(r[0], x[2:6], p, model.gas_law)
+        e_theta, k_eq = equilibrium_errors(r[0], x[OIL], p, model.components)
         return e_theta, k_eq / r[1] - 1
     raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
 
@@ -214,13 +216,25 @@ class JointOcp:
     params: JointParameters = field(default_factory=JointParameters)
     limits: Limits = field(default_factory=Limits)
     transcription: TranscriptionSettings = field(default_factory=TranscriptionSettings)
-    gas_law: str = "isothermal"
+    #: the model's physics components (`ModelComponents`; a gas-law name is accepted)
+    components: ModelComponents | str = "isothermal"
     codesign: CodesignSettings | None = None
     given_limits: Limits = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self.components = as_components(self.components)
         self.given_limits = self.limits  # defaults still open: they follow a design's v0
-        self.limits = self.limits.resolved(self.params)
+        self.limits = self.limits.resolved(self.params, self.components)
+
+    @property
+    def gas_law(self) -> str:
+        """The gas law of the model."""
+        return self.components.gas_law
+
+    @property
+    def model(self) -> JointModel:
+        """The joint model of this problem (built once per set of components)."""
+        return joint_model(self.components)
 
     # --------------------------------------------------------------- structure
     @property
@@ -237,7 +251,7 @@ class JointOcp:
         """Problems with equal keys share one built solver."""
         t = self.transcription
         return (
-            self.gas_law,
+            self.components,
             self.free_time,
             self.has_terminal,
             self.pressure_limited,
@@ -282,7 +296,7 @@ class JointOcp:
         """The transcription of this problem's structure; `ipopt` adds solver options."""
         t = self.transcription
         structure = joint_structure(
-            JointModel(self.gas_law),
+            self.model,
             self.free_time,
             self.has_terminal,
             self.pressure_limited,
@@ -364,7 +378,7 @@ class JointOcp:
         target = k.stiffness_start if self.free_time else float(self.stiffness_reference(0.0))
         if self.codesign is not None:  # the design is chosen to reach it
             return target
-        lo, hi = stiffness_range(self.params, self.limits)
+        lo, hi = stiffness_range(self.params, self.limits, components=self.components)
         margin = 1e-4 * (hi - lo)
         return float(np.clip(target, lo + margin, hi - margin))
 
@@ -381,9 +395,9 @@ class JointOcp:
             self.initial_stiffness(),
             mean_force=self.preload_force(),
             tau_ext=0.0 if compliant else tau0,
-            gas_law=self.gas_law,
+            gas_law=self.components,
         )
-        return deflected_state(self.params, x, tau0, self.gas_law) if compliant else x
+        return deflected_state(self.params, x, tau0, self.components) if compliant else x
 
     # ------------------------------------------------------------------- data
     def stiffness_tolerance(self) -> float | None:
@@ -404,7 +418,7 @@ class JointOcp:
     def at_design(self, z) -> JointOcp:
         """The fixed-parameter problem of the design z (its limits resolved for that v0)."""
         params = design_parameters(self.params, self.codesign, z)
-        return JointOcp(self.kind, params, self.given_limits, self.transcription, self.gas_law)
+        return JointOcp(self.kind, params, self.given_limits, self.transcription, self.components)
 
     def at_solution(self, sol: CollocationSolution) -> JointOcp:
         """This problem with the parameters a solution used (itself without co-design)."""
@@ -444,9 +458,9 @@ class JointOcp:
             term_lb = np.array([0.0, 0.0, 0.0, -k_free])
             term_ub = np.array([0.0, 0.0, 0.0, k_free])
         w = self.kind.weights
-        q = lim.flow_max
+        input_lb, input_ub = self.model.input_bounds(self.limits, self.params)
         data = OcpData(
-            x_init=self.initial_state() if self.codesign is None else np.zeros(6),
+            x_init=self.initial_state() if self.codesign is None else np.zeros(self.model.nx),
             params=self.params.vector(),
             weights=np.array([getattr(w, name) for name in WEIGHT_NAMES]),
             duration=self.duration,
@@ -454,8 +468,8 @@ class JointOcp:
             reference=self.reference,
             path_lb=lb,
             path_ub=ub,
-            input_lb=np.full(4, -q),
-            input_ub=np.full(4, q),
+            input_lb=input_lb,
+            input_ub=input_ub,
             terminal_lb=term_lb,
             terminal_ub=term_ub,
             soft_weight=SOFT_WEIGHT,

@@ -16,13 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bmvsa_ocp.models.joint import TABLE_OUTPUTS
+from bmvsa_ocp.excursions import limit_excursions, margin
 from bmvsa_ocp.ocp.collocation import CollocationSolution, OcpData
 from bmvsa_ocp.ocp.problems import JointOcp
 from bmvsa_ocp.verify import (
-    GAS_COLUMNS,
     INPUT_COLUMNS,
-    STATE_COLUMNS,
     Tolerances,
     gas_volume_margin,
     limit_violations,
@@ -34,33 +32,13 @@ from bmvsa_ocp.verify import (
 
 VALID_STATUSES = ("optimal", "target_missed")
 
-#: Units of every table column (DESIGN.md §2), written into metadata.json.
-COLUMN_UNITS = {
-    "t": "s",
-    "theta": "rad",
-    "omega": "rad/s",
-    **{c: "m^3" for c in ("va11", "va12", "va21", "va22", *GAS_COLUMNS)},
-    **{c: "m^3/s" for c in INPUT_COLUMNS},
-    "x1": "m",
-    "x2": "m",
-    "xd1": "m/s",
-    "xd2": "m/s",
-    **{c: "Pa" for c in ("P11", "P12", "P21", "P22")},
-    "F1": "N",
-    "F2": "N",
-    "T1": "N",
-    "T2": "N",
-    "tau": "N m",
-    "tau_cable": "N m",
-    "tau_ext": "N m",
-    "K1": "N/m",
-    "K2": "N/m",
-    "K_joint": "N m/rad",
-    "theta_eq": "rad",
-    "K_joint_eq": "N m/rad",
-    "theta_ref": "rad",
-    "K_joint_ref": "N m/rad",
-}
+#: Units of the columns a table adds to its model's (`JointModel.column_units`).
+TIME_AND_REFERENCE_UNITS = {"t": "s", "theta_ref": "rad", "K_joint_ref": "N m/rad"}
+
+
+def column_units(model) -> dict[str, str]:
+    """Unit of every column of a table of `model`, written into metadata.json."""
+    return {**TIME_AND_REFERENCE_UNITS, **model.column_units()}
 
 
 #: The columns that θ_ref and K_joint_ref refer to, per objective (`JointOcp.kind.objective`).
@@ -74,9 +52,9 @@ def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str
     D = ocp.disturbance(t)
     y = model.evaluate_outputs(sol.states, U, D, ocp.params.vector())
     table = {"t": t}
-    table.update({n: sol.states[i] for i, n in enumerate(STATE_COLUMNS)})
-    table.update({n: U[i] for i, n in enumerate(INPUT_COLUMNS)})
-    table.update({n: y[n] for n in TABLE_OUTPUTS})
+    table.update({n: sol.states[i] for i, n in enumerate(model.state_names)})
+    table.update({n: U[i] for i, n in enumerate(model.input_names)})
+    table.update({n: y[n] for n in model.table_outputs})
     ref = ocp.reference(t)
     table["theta_ref"], table["K_joint_ref"] = ref[0], ref[1]
     return table
@@ -118,18 +96,17 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
 
 
 def active_limits(ocp: JointOcp, table: dict, rel: float = 1e-4) -> list[str]:
-    """Limits that bind somewhere (margin below `rel` of the limit's scale)."""
+    """Limits that bind somewhere (margin below `rel` of the limit's scale; the flows applied,
+    `excursions.limit_excursions`)."""
     lim, v0 = ocp.limits, ocp.params.hpa_volume
-    v = np.vstack([table[c] for c in GAS_COLUMNS])
-    x = np.vstack([table["x1"], table["x2"]])
-    q = np.abs(np.vstack([table[c] for c in INPUT_COLUMNS]))
-    T = np.minimum(table["T1"], table["T2"])
+    gas, stroke = ("gas_volume_min", "gas_volume_max"), ("stroke_min", "stroke_max")
+    exc = limit_excursions(table, lim, (*gas, *stroke, "flow_max", "tension_min"))
     checks = {
-        "gas_volume_min": v.min() - lim.gas_volume_min < rel * v0,
-        "gas_volume_max": lim.gas_volume_max - v.max() < rel * v0,
-        "stroke": min(x.min() - lim.stroke_min, lim.stroke_max - x.max()) < rel * 0.1,
-        "flow_max": lim.flow_max - q.max() < rel * lim.flow_max,
-        "tension_min": T.min() - lim.tension_min < rel * 10,
+        "gas_volume_min": margin(exc, "gas_volume_min") < rel * v0,
+        "gas_volume_max": margin(exc, "gas_volume_max") < rel * v0,
+        "stroke": margin(exc, *stroke) < rel * 0.1,
+        "flow_max": margin(exc, "flow_max") < rel * lim.flow_max,
+        "tension_min": margin(exc, "tension_min") < rel * 10,
     }
     return [k for k, hit in checks.items() if hit]
 

@@ -33,9 +33,13 @@ import casadi as ca
 import numpy as np
 
 from bmvsa_ocp.control.base import Controller, Measurement
-from bmvsa_ocp.models.joint import TABLE_OUTPUTS, JointModel
+from bmvsa_ocp.models.components import IDEAL, ModelComponents, as_components
+from bmvsa_ocp.models.components.valve import spool_for_flow
+from bmvsa_ocp.models.joint import FLOW_INPUTS, joint_model
 from bmvsa_ocp.params import JointParameters, Limits
-from bmvsa_ocp.verify import INPUT_COLUMNS, STATE_COLUMNS
+
+#: What a controller commands unless it says otherwise (`command_names`): the valve flows.
+FLOW_NAMES = tuple(v.name for v in FLOW_INPUTS)
 
 
 @dataclass(frozen=True)
@@ -51,10 +55,11 @@ class SensorSettings:
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """The plant: its own parameters and gas law (plant–model mismatch lives here)."""
+    """The plant: its own parameters and physics components (plant–model mismatch lives here;
+    a gas-law name is accepted for `components`)."""
 
     params: JointParameters = field(default_factory=JointParameters)
-    gas_law: str = "isothermal"
+    components: ModelComponents | str = IDEAL
     integrator: Literal["cvodes", "rk4"] = "cvodes"
     tolerance: float = 1e-9
     substeps: int = 1
@@ -62,15 +67,23 @@ class PlantSettings:
     #: at a cable tension < 0 (outside the rigid-cable model): `stop` the run there, or `flag`
     cable_slack: Literal["stop", "flag"] = "stop"
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "components", as_components(self.components))
+
+    @property
+    def gas_law(self) -> str:
+        """The plant's gas law."""
+        return self.components.gas_law
+
 
 class Plant:
     """One controller sample of the plant, built once: x_{k+1} = Φ(x_k, q_k, τ_ext)."""
 
     def __init__(self, settings: PlantSettings, sample_time: float) -> None:
         self.settings = settings
-        self.model = JointModel(settings.gas_law)
-        x = ca.SX.sym("x", 6)
-        u = ca.SX.sym("u", 4)
+        self.model = joint_model(settings.components)
+        x = ca.SX.sym("x", self.model.nx)
+        u = ca.SX.sym("u", self.model.nu)
         d = ca.SX.sym("d", 2)  # τ_ext at the substep's start and (just before) its end
         time = ca.SX.sym("t")
         p = ca.DM(settings.params.vector())
@@ -99,12 +112,25 @@ class Plant:
 
     def tensions(self, x: np.ndarray, tau: float) -> np.ndarray:
         """Cable tensions [T1, T2] [N] at state `x` under moment `tau` (eq. 16)."""
-        return np.array(self._tensions(x, np.zeros(4), [tau], self._p)).ravel()
+        return np.array(self._tensions(x, np.zeros(self.model.nu), [tau], self._p)).ravel()
 
     def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:
         """The plant's outputs (pressures among them) at state `x` under moment `tau`, for the
         sensors."""
-        return np.array(self._outputs(x, np.zeros(4), [tau], self._p)).ravel()
+        return np.array(self._outputs(x, np.zeros(self.model.nu), [tau], self._p)).ravel()
+
+    def input_for(self, command: np.ndarray, names: tuple[str, ...], pressures) -> np.ndarray:
+        """The plant's input for a controller's command: the command itself when the
+        controller commands what the plant takes; flows commanded to orifice valves go through
+        a valve driver that inverts the orifice law at the measured pressures."""
+        if names == self.model.input_names:
+            return np.asarray(command, dtype=float)
+        valve = self.settings.components.orifice
+        if valve is not None and names == FLOW_NAMES:
+            return spool_for_flow(valve, command, pressures)
+        raise ValueError(
+            f"the controller commands {names}, the plant takes {self.model.input_names}"
+        )
 
 
 class Sensors:
@@ -162,10 +188,12 @@ def simulate(
     n = round(duration / dt)
     sim_plant = Plant(plant, dt)
     sens = Sensors(sensors or SensorSettings(), dt)
-    q_max = limits.resolved(plant.params).flow_max
-    X = np.zeros((6, n + 1))
-    U = np.zeros((4, n + 1))
-    Q_cmd = np.zeros((4, n + 1))
+    model = sim_plant.model
+    lo, hi = model.input_bounds(limits, plant.params)
+    commands = getattr(controller, "command_names", FLOW_NAMES)
+    X = np.zeros((model.nx, n + 1))
+    U = np.zeros((model.nu, n + 1))
+    Q_cmd = np.zeros((len(commands), n + 1))
     timing = np.zeros(n + 1)
     failed = np.zeros(n + 1)
     signals = {name: np.full(n + 1, np.nan) for name in controller.signal_names}
@@ -181,13 +209,15 @@ def simulate(
                 X[:, k], U[:, k] = x, U[:, k - 1] if k else 0.0
                 n = k  # the log ends at the first sample outside the model
                 break
-        meas = sens.measure(t, x, sim_plant.pressures(x, tau))
+        gauges = sim_plant.pressures(x, tau)
+        meas = sens.measure(t, x, gauges)
         if k == 0:
             controller.reset(meas)
         t0 = time.perf_counter()
         out = controller.step(meas)
         timing[k] = time.perf_counter() - t0
-        q = np.clip(out.flows, -q_max, q_max) if plant.valve_saturation else out.flows
+        q = sim_plant.input_for(out.flows, commands, meas.pressures)
+        q = np.clip(q, lo, hi) if plant.valve_saturation else q
         X[:, k], U[:, k], Q_cmd[:, k], failed[k] = x, q, out.flows, out.failed
         for name, value in out.signals.items():
             signals[name][k] = value
@@ -200,7 +230,7 @@ def simulate(
     signals = {name: v[: n + 1] for name, v in signals.items()}
     t = np.arange(n + 1) * dt
     table = _log_table(sim_plant.model, plant.params, t, X, U, tau_ext, reference)
-    table.update({f"{c}_cmd": Q_cmd[i] for i, c in enumerate(INPUT_COLUMNS)})
+    table.update({f"{c}_cmd": Q_cmd[i] for i, c in enumerate(commands)})
     table["controller_time"] = timing
     table["controller_failed"] = failed
     table.update(signals)
@@ -219,9 +249,9 @@ def _log_table(model, params, t, X, U, tau_ext, reference) -> dict[str, np.ndarr
     D = np.atleast_2d(np.asarray(tau_ext(t), dtype=float))
     y = model.evaluate_outputs(X, U, D, params.vector())
     table = {"t": t}
-    table.update({c: X[i] for i, c in enumerate(STATE_COLUMNS)})
-    table.update({c: U[i] for i, c in enumerate(INPUT_COLUMNS)})
-    table.update({c: y[c] for c in TABLE_OUTPUTS})
+    table.update({c: X[i] for i, c in enumerate(model.state_names)})
+    table.update({c: U[i] for i, c in enumerate(model.input_names)})
+    table.update({c: y[c] for c in model.table_outputs})
     ref = np.asarray(reference(t), dtype=float)
     table["theta_ref"], table["K_joint_ref"] = ref[0], ref[1]
     return table

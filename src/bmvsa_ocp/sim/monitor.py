@@ -5,26 +5,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from bmvsa_ocp.excursions import LIMIT_UNITS, LIMITS_BY_NAME, limit_excursions
 from bmvsa_ocp.params import JointParameters, Limits
-from bmvsa_ocp.verify import GAS_COLUMNS, INPUT_COLUMNS, PRESSURE_COLUMNS
 
 
 def _excursions(table: dict, lim: Limits) -> dict[str, tuple[np.ndarray, str]]:
-    """Per limit: the excursion at every row (≤ 0 inside) and its unit."""
-    v = np.vstack([table[c] for c in GAS_COLUMNS])
-    x = np.vstack([table["x1"], table["x2"]])
-    q_cmd = np.vstack([table.get(f"{c}_cmd", table[c]) for c in INPUT_COLUMNS])
-    T = np.vstack([table["T1"], table["T2"]])
-    P = np.vstack([table[c] for c in PRESSURE_COLUMNS])
-    return {
-        "gas_volume_min": ((lim.gas_volume_min - v).max(axis=0), "m^3"),
-        "gas_volume_max": ((v - lim.gas_volume_max).max(axis=0), "m^3"),
-        "stroke_min": ((lim.stroke_min - x).max(axis=0), "m"),
-        "stroke_max": ((x - lim.stroke_max).max(axis=0), "m"),
-        "flow_max": ((np.abs(q_cmd) - lim.flow_max).max(axis=0), "m^3/s (commanded)"),
-        "tension_min": ((lim.tension_min - T).max(axis=0), "N"),
-        "pressure_max": ((P - lim.pressure_max).max(axis=0), "Pa"),
-    }
+    """Per limit: the excursion at every row (≤ 0 inside) and its unit; the flow limit on the
+    flows commanded where the log has them (`excursions.limit_excursions`)."""
+    exc = limit_excursions(table, lim, commanded=True)
+    return {name: (e, _unit(name)) for name, e in exc.items()}
+
+
+def _unit(name: str) -> str:
+    commanded = LIMITS_BY_NAME[name].commanded is not None
+    return LIMIT_UNITS[name] + (" (commanded)" if commanded else "")
 
 
 def limit_report(table: dict, limits: Limits, params: JointParameters) -> dict[str, dict]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
-from bmvsa_ocp.models.joint import JointModel
+from bmvsa_ocp.models.joint import joint_model
 from bmvsa_ocp.provenance import provenance_key
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
@@ -54,7 +54,7 @@ def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
         sim.limits,
         sim.sensors,
     )
-    model = JointModel(sim.plant.gas_law)
+    model = joint_model(sim.plant.components)
     resim = resimulation_errors(model, res.table, sim.plant.params, sim.tau_ext)
     verified = resimulation_ok(resim, sim.plant.params, Tolerances())
     limits = limit_report(res.table, sim.limits, sim.plant.params)
@@ -80,8 +80,10 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         "scenario_resolved": sim.spec.model_dump(mode="json"),
         "model_parameters": sim.model_params.as_dict(),
         "plant_parameters": sim.plant.params.as_dict(),
+        "model_components": sim.model_components.model_dump(mode="json"),
         "plant": {
             "gas_law": sim.plant.gas_law,
+            "components": sim.plant.components.model_dump(mode="json"),
             "integrator": sim.plant.integrator,
             "tolerance": sim.plant.tolerance,
             "substeps": sim.plant.substeps,
@@ -89,7 +91,11 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
             "cable_slack": sim.plant.cable_slack,
         },
         "plant_validity": {
-            "model": "rigid cables: valid while both tensions are ≥ 0",
+            "model": (
+                "rigid cables: valid while both tensions are ≥ 0"
+                if sim.plant.components.cable is None
+                else "elastic pull-only cables: valid throughout (a slack cable is modelled)"
+            ),
             "cable_slack": res.slack,
             "log_ends_at": float(res.table["t"][-1]),
             "valid_throughout": res.slack is None,

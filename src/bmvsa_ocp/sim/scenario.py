@@ -14,12 +14,23 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
-from bmvsa_ocp.models.joint import JointModel, equilibrium_state
+from bmvsa_ocp.models.components import ModelComponents, Valve
+from bmvsa_ocp.models.components.cable import ElasticCable
+from bmvsa_ocp.models.components.friction import SealFriction
+from bmvsa_ocp.models.components.line import HoseLine
+from bmvsa_ocp.models.joint import equilibrium_state, joint_model
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
@@ -31,8 +42,10 @@ from bmvsa_ocp.spec import (
     OutputSpec,
     ParameterOverrides,
     SpecError,
+    _no_polytropic,
     _set_path,
     _validation_error,
+    check_components,
     read_file,
 )
 
@@ -48,7 +61,14 @@ class PlantSpec(BaseModel):
     scale: dict[str, float] = Field(
         default_factory=dict, description="parameter name -> factor on the model's value"
     )
-    gas_law: Literal["isothermal", "polytropic"] | None = None
+    gas_law: Literal["isothermal", "thermal"] | None = Field(
+        None, description="the plant's gas law; null: the model's"
+    )
+    thermal_time_constant: float | None = Field(None, gt=0, description="τ_th [s]")
+    valve: Valve | None = Field(None, description="the plant's valves; null: the model's")
+    friction: SealFriction | None = Field(None, description="null: the model's")
+    line: HoseLine | None = Field(None, description="null: the model's")
+    cable: ElasticCable | None = Field(None, description="null: the model's")
     integrator: Literal["cvodes", "rk4"] = "cvodes"
     tolerance: float = Field(1e-9, gt=0, le=1e-3)
     substeps: int = Field(1, ge=1, le=1000)
@@ -58,6 +78,20 @@ class PlantSpec(BaseModel):
         description="when a cable would push (tension < 0, outside the rigid-cable model): "
         "`stop` the run there, or `flag` it and go on",
     )
+
+    _gas_law_in_files = field_validator("gas_law", mode="before")(_no_polytropic)
+
+    def components(self, model: ModelComponents) -> ModelComponents:
+        """The plant's components: the model's, with those this section names replaced (the
+        plant may carry more physics than the controllers' model)."""
+        given = {k: getattr(self, k) for k in ModelComponents.model_fields}
+        given = {k: v for k, v in given.items() if v is not None}
+        if "gas_law" in given and given["gas_law"] != "thermal":
+            given.setdefault("thermal_time_constant", None)
+        merged = {**{k: getattr(model, k) for k in ModelComponents.model_fields}, **given}
+        if merged["gas_law"] != "thermal":
+            merged["thermal_time_constant"] = None
+        return ModelComponents(**merged)
 
     @model_validator(mode="after")
     def _known_scales(self):
@@ -281,6 +315,7 @@ class Simulation:
     source: Path
     spec: SimulationFile
     model_params: JointParameters
+    model_components: ModelComponents
     plant: PlantSettings
     limits: Limits
     sensors: SensorSettings
@@ -312,7 +347,13 @@ class Simulation:
         if c.type == "nmpc":
             settings = c.nmpc.settings(c.dt, c.resolved_objective)
             return NmpcController(
-                ref, self.model_params, self.limits, settings, self.tau_ext, c.name
+                ref,
+                self.model_params,
+                self.limits,
+                settings,
+                self.tau_ext,
+                c.name,
+                self.model_components,
             )
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
         return PaperController(
@@ -368,35 +409,33 @@ def _validate(path: Path, raw: dict, prefix: str) -> SimulationFile:
 
 def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
     nominal = spec.model.joint_parameters()
-    if spec.model.gas_law != "isothermal":
-        raise SpecError(
-            path,
-            "model.gas_law",
-            "the paper's controllers assume an isothermal "
-            "model (a polytropic plant is set in plant.gas_law)",
-        )
+    model_components = spec.model.components()
+    check_components(path, "model", model_components, nominal)
     plant_params = _plant_parameters(spec, nominal)
-    gas_law = spec.plant.gas_law or spec.model.gas_law
-    if gas_law == "isothermal" and plant_params.polytropic_exponent != 1.0:
-        raise SpecError(path, "plant.gas_law", "polytropic_exponent ≠ 1 needs gas_law: polytropic")
+    try:
+        plant_components = spec.plant.components(model_components)
+    except ValidationError as exc:
+        raise SpecError(path, "plant", str(exc.errors()[0]["msg"])) from None
+    check_components(path, "plant", plant_components, plant_params)
     limits = spec.limits.limits()
-    for err in limits.resolved(plant_params).check():
+    for err in limits.resolved(plant_params, plant_components).check():
         raise SpecError(path, f"limits.{err.split(' ')[0]}", err)
-    x_init = _initial_state(path, spec, plant_params, gas_law)
+    x_init = _initial_state(path, spec, plant_params, plant_components)
     s = spec.sensors
     return Simulation(
         name=name,
         source=path,
         spec=spec,
         model_params=nominal,
+        model_components=model_components,
         plant=PlantSettings(
-            plant_params,
-            gas_law,
-            spec.plant.integrator,
-            spec.plant.tolerance,
-            spec.plant.substeps,
-            spec.plant.valve_saturation,
-            spec.plant.cable_slack,
+            params=plant_params,
+            components=plant_components,
+            integrator=spec.plant.integrator,
+            tolerance=spec.plant.tolerance,
+            substeps=spec.plant.substeps,
+            valve_saturation=spec.plant.valve_saturation,
+            cable_slack=spec.plant.cable_slack,
         ),
         limits=limits,
         sensors=SensorSettings(s.encoder_resolution, s.pressure_noise, s.velocity, s.seed),
@@ -404,7 +443,7 @@ def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
     )
 
 
-def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, law: str):
+def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, law):
     """The plant starts at rest in the static equilibrium of the references at t = 0."""
     sc = spec.scenario
     theta = sc.initial.theta if sc.initial.theta is not None else float(sc.theta_ref(0.0))
@@ -415,8 +454,9 @@ def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, la
     except (ValueError, RuntimeError) as exc:
         raise SpecError(path, "scenario.initial", f"no equilibrium state: {exc}") from None
     lim = spec.limits.limits().resolved(params)
-    y = JointModel(law).output_function(("v11", "v12", "v21", "v22", "x1", "x2"))
-    out = np.array(y(x0, np.zeros(4), [float(sc.tau_ext(0.0))], params.vector())).ravel()
+    model = joint_model(law)
+    y = model.output_function(("v11", "v12", "v21", "v22", "x1", "x2"))
+    out = np.array(y(x0, np.zeros(model.nu), [float(sc.tau_ext(0.0))], params.vector())).ravel()
     v, x = out[:4], out[4:]
     if min(v) < lim.gas_volume_min * (1 - 1e-9) or max(v) > lim.gas_volume_max * (1 + 1e-9):
         raise SpecError(

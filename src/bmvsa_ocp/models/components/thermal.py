@@ -1,0 +1,56 @@
+"""Gas with heat transfer to the accumulator wall (`model.gas_law: thermal`).
+
+The gas temperature T of each chamber is a state (Pourmovahed & Otis' thermal time constant
+model; docs/physics.md, "Gas with heat transfer"):
+
+    dT/dt = (T_w − T)/τ_th − (γ − 1) (T / v) dv/dt,     P = C T / (T_w v)
+
+with C = P0 v0 at the wall temperature T_w (so that at T = T_w the law is the paper's eq. 2)
+and γ = 1.4 for nitrogen. τ_th → 0 gives the isothermal law (T stays T_w), τ_th → ∞ the
+adiabatic one (P v^γ constant). Slow charging through the valves is then isothermal and fast
+piston motion adiabatic: the fast stiffness is γ times the slow one, the slow one is eq. 4.
+The energy stored is the gas's internal energy C T / (T_w (γ − 1)); the heat it gives to the
+wall is C (T − T_w) / (T_w (γ − 1) τ_th) per second (`heat_flow`).
+"""
+
+from __future__ import annotations
+
+from bmvsa_ocp.models.description import per_chamber
+
+#: Ratio of specific heats of nitrogen, the precharge gas.
+HEAT_CAPACITY_RATIO = 1.4
+#: Wall (and precharge) temperature [K]: the temperature at which C = P0 v0 holds.
+WALL_TEMPERATURE = 293.15
+
+
+def states():
+    """The four gas temperatures, one per chamber."""
+    return per_chamber("Tg", "K", 300.0, "gas temperature")
+
+
+def pressure(volume, temperature, C):
+    """P = C T / (T_w v) [Pa]."""
+    return C * temperature / (WALL_TEMPERATURE * volume)
+
+
+def stiffness_term(volume, temperature, C):
+    """−∂P/∂v at constant temperature [Pa/m³] (the slow, heat-exchanging stiffness)."""
+    return C * temperature / (WALL_TEMPERATURE * volume**2)
+
+
+def temperature_rate(volume, volume_rate, temperature, time_constant):
+    """dT/dt [K/s] of one chamber (module docstring)."""
+    relax = (WALL_TEMPERATURE - temperature) / time_constant
+    return relax - (HEAT_CAPACITY_RATIO - 1) * temperature * volume_rate / volume
+
+
+def internal_energy(temperature, C):
+    """U = m c_v T = C T / (T_w (γ − 1)) [J], up to a constant."""
+    return C * temperature / (WALL_TEMPERATURE * (HEAT_CAPACITY_RATIO - 1))
+
+
+def heat_flow(temperature, C, time_constant):
+    """Heat the gas gives to the wall [W]: −dU/dt of the relaxation term."""
+    return (
+        C * (temperature - WALL_TEMPERATURE) / (WALL_TEMPERATURE * (HEAT_CAPACITY_RATIO - 1))
+    ) / time_constant
