@@ -71,9 +71,21 @@ def card(params: JointParameters, limits: Limits, components: ModelComponents | 
             "adds": _adds(c),
         },
     }
-    if c.gas_law == "thermal":  # fast motion is adiabatic: γ times the slow stiffness
-        gamma = thermal.HEAT_CAPACITY_RATIO
-        out["stiffness_range_fast"] = {"min": gamma * lo, "max": gamma * hi, "unit": "N m/rad"}
+    if c.gas_law == "thermal":  # fast motion is adiabatic: the gas springs γ times stiffer
+        fast = c.model_copy(update={"cable": None})
+        lo_gas, hi_gas = stiffness_range(params, limits, components=fast)
+        gamma, k_c = thermal.HEAT_CAPACITY_RATIO, c.cable.stiffness if c.cable else None
+
+        def side(k):  # one side's joint stiffness, the gas spring γ k in series with the cable
+            k_gas = gamma * k
+            return k_gas if k_c is None else k_gas * k_c * r2 / (k_gas + k_c * r2)
+
+        r2 = params.pulley_radius**2
+        out["stiffness_range_fast"] = {
+            "min": 2 * side(lo_gas / 2),
+            "max": 2 * side(hi_gas / 2),
+            "unit": "N m/rad",
+        }
     return out
 
 

@@ -329,7 +329,10 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
             T_gas = xs[f"Tg{k}"]
             rates[f"Tg{k}"] = thermal.temperature_rate(vols[i], vol_rates[i], T_gas, tau_th)
             loss += thermal.heat_flow(T_gas, C, tau_th)
-        out["K_joint_fast"] = thermal.HEAT_CAPACITY_RATIO * r**2 * (K[0] + K[1])
+        fast = tuple(thermal.HEAT_CAPACITY_RATIO * K[j] for j in range(2))  # adiabatic springs
+        if c.cable is not None:
+            fast = tuple(cable_mod.series(k, c.cable) for k in fast)
+        out["K_joint_fast"] = r**2 * (fast[0] + fast[1])
     rates.update(spool_rates)
     theta_eq = equilibrium_angle(theta, oil, p, c)
     out.update(
