@@ -673,5 +673,6 @@ def test_resimulation_sees_a_wrong_component_state(full_table):
     bad = {k: v.copy() for k, v in table.items()}
     bad["Tg12"][55] += 1.0
     errors = verify.resimulation_errors(model, bad, ELASTIC, _disturbance)
-    assert errors["resim_other_error"] == pytest.approx(1.0 / 300.0, rel=1e-3)
+    scale = model.state_scale[model.state_index("Tg12")]  # 1 K against the declared scale
+    assert errors["resim_other_error"] == pytest.approx(1.0 / scale, rel=1e-3)
     assert not verify.resimulation_ok(errors, ELASTIC, verify.Tolerances())

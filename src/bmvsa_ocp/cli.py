@@ -165,7 +165,12 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
 def _cmd_simulate(args, out: Console, err: Console) -> int:
     from bmvsa_ocp.export import atomic_directory
     from bmvsa_ocp.provenance import check_output_folder
-    from bmvsa_ocp.sim.runner import comparison_rows, run_simulation, write_comparison
+    from bmvsa_ocp.sim.runner import (
+        comparison_rows,
+        run_simulation,
+        write_case_tables,
+        write_comparison,
+    )
     from bmvsa_ocp.sim.scenario import load_simulations
     from bmvsa_ocp.spec import SpecError
 
@@ -185,6 +190,7 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
             results.append((sim.name, cases))
         rows = comparison_rows(results)
         write_comparison(tmp, rows)
+        write_case_tables(tmp, sims, rows)
     out.print(f"wrote {len(rows)} closed-loop run(s) and comparison.csv to {out_dir}")
     bad = [f"{s}/{c.name}" for s, cases in results for c in cases if not c.verified]
     if bad:

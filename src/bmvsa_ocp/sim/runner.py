@@ -264,3 +264,104 @@ def write_comparison(out_dir: Path, rows: list[dict]) -> None:
         lines.append("| " + " | ".join(cells) + " |")
     with atomic_file(out_dir / "comparison.md") as handle:
         handle.write("# Closed-loop comparison\n\n" + "\n".join(lines) + "\n")
+
+
+#: What `changes.csv` compares between a case and its baseline, per controller: (column of
+#: comparison.csv, heading); the difference is case − baseline.
+CHANGE_COLUMNS = (
+    ("theta_rms_error", "Δ θ RMS [rad]"),
+    ("theta_eq_rms_error", "Δ θ_eq RMS [rad]"),
+    ("stiffness_rms_error", "Δ K RMS [N m/rad]"),
+    ("K_joint", "Δ K_joint [N m/rad]"),
+    ("K_apparent", "Δ K_apparent [N m/rad]"),
+    ("gas_volume_margin_min", "Δ min gas margin / v0"),
+    ("tension_min", "Δ min tension [N]"),
+    ("time_outside_total", "Δ time outside limits [s]"),
+    ("oil_moved", "Δ oil moved [m³]"),
+    ("step_median", "Δ step median [s]"),
+)
+
+
+def change_rows(sims: list[Simulation], rows: list[dict]) -> list[dict]:
+    """For every case with a baseline and every controller run in both: the case's figures
+    minus the baseline's (`CHANGE_COLUMNS`), beside the plant components that differ."""
+    by_key = {(r["scenario"], r["controller"]): r for r in rows}
+    plants = {s.name: s.plant.components for s in sims}
+    out = []
+    for sim in sims:
+        if sim.baseline is None:
+            continue
+        base = plants[sim.baseline].model_dump(mode="json")
+        own = sim.plant.components.model_dump(mode="json")
+        differs = ";".join(k for k in own if own[k] != base[k]) or "none"
+        for (case, controller), row in by_key.items():
+            ref = by_key.get((sim.baseline, controller))
+            if case != sim.name or ref is None:
+                continue
+            change = {"case": case, "baseline": sim.baseline, "controller": controller}
+            change["plant_components_changed"] = differs
+            for col, _ in CHANGE_COLUMNS:
+                a, b = row.get(col), ref.get(col)
+                change[col] = None if a is None or b is None else float(a) - float(b)
+            out.append(change)
+    return out
+
+
+def stiffness_range_rows(sims: list[Simulation]) -> list[dict]:
+    """Per case: the static joint stiffness range of its plant (both actuators, zero net
+    force, every limit and component bound), against the same plant without them: the ideal
+    valves and rigid cables within v0/4 … v0 (Fig. 6)."""
+    from bmvsa_ocp.models.joint import stiffness_range
+    from bmvsa_ocp.params import Limits
+
+    out = []
+    for sim in sims:
+        c, p = sim.plant.components, sim.plant.params
+        lo, hi = stiffness_range(p, sim.limits, components=c)
+        lo0, hi0 = stiffness_range(p, Limits(), components=c.static_gas_law)
+        valve = c.orifice
+        out.append(
+            {
+                "case": sim.name,
+                "supply_pressure": None if valve is None else valve.supply_pressure,
+                "gas_pressure_min_ratio": sim.limits.gas_pressure_min_ratio,
+                "cable_stiffness": None if c.cable is None else c.cable.stiffness,
+                "K_min": lo,
+                "K_max": hi,
+                "K_min_ideal": lo0,
+                "K_max_ideal": hi0,
+            }
+        )
+    return out
+
+
+def write_case_tables(out_dir: Path, sims: list[Simulation], rows: list[dict]) -> None:
+    """changes.csv/.md (cases against their baselines) and stiffness_ranges.csv/.md, for a
+    file with cases."""
+    from bmvsa_ocp.export import write_summary
+
+    if len(sims) < 2:
+        return
+    ranges = stiffness_range_rows(sims)
+    write_summary(out_dir / "stiffness_ranges.csv", ranges)
+    head = ["case", "P_s [Pa]", "P ≥ ratio P0", "k_c [N/m]", "K_min", "K_max"]
+    head += ["K_min ideal", "K_max ideal"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for r in ranges:
+        cells = [r["case"]] + [_cell(r[k]) for k in list(r)[1:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    text = "# Static stiffness range of each case's plant [N m/rad]\n\n" + "\n".join(lines)
+    (out_dir / "stiffness_ranges.md").write_text(text + "\n", encoding="utf-8")
+    changes = change_rows(sims, rows)
+    if not changes:
+        return
+    write_summary(out_dir / "changes.csv", changes)
+    head = ["case", "baseline", "controller", "plant components changed"]
+    head += [label for _, label in CHANGE_COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for r in changes:
+        cells = [r["case"], r["baseline"], r["controller"], r["plant_components_changed"]]
+        cells += [_cell(r[col]) for col, _ in CHANGE_COLUMNS]
+        lines.append("| " + " | ".join(cells).replace(";", ", ") + " |")
+    text = "# What each case changes against its baseline (case − baseline)\n\n"
+    (out_dir / "changes.md").write_text(text + "\n".join(lines) + "\n", encoding="utf-8")

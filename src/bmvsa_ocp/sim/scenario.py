@@ -278,6 +278,15 @@ class ControllerSpec(BaseModel):
         return 5e-3 if self.type == "nmpc" else 1e-3
 
 
+class SimulationCase(BatchCase):
+    """A scenario variant: a name, dotted-path overrides and, optionally, the case it is
+    compared with (`changes.csv` lists what this case changes against that one)."""
+
+    baseline: str | None = Field(
+        None, description="another case's name: changes.csv lists the differences from it"
+    )
+
+
 class SimulationFile(FileHeader):
     """A closed-loop simulation file (see the module docstring)."""
 
@@ -285,7 +294,7 @@ class SimulationFile(FileHeader):
     scenario: ScenarioSpec
     sensors: SensorSpec = SensorSpec()
     controllers: list[ControllerSpec] = Field(min_length=1)
-    cases: list[BatchCase] = Field(
+    cases: list[SimulationCase] = Field(
         default_factory=list, description="scenario variants: name + dotted-path overrides"
     )
     output: OutputSpec = OutputSpec()
@@ -295,6 +304,17 @@ class SimulationFile(FileHeader):
         names = [c.name for c in self.controllers]
         if len(set(names)) != len(names):
             raise ValueError(f"controller names must be unique, got {names}")
+        return self
+
+    @model_validator(mode="after")
+    def _known_baselines(self):
+        names = [c.name for c in self.cases]
+        for c in self.cases:
+            if c.baseline is not None and (c.baseline not in names or c.baseline == c.name):
+                raise ValueError(
+                    f"case {c.name!r}: baseline {c.baseline!r} must name another case, one of "
+                    f"{names}"
+                )
         return self
 
     @model_validator(mode="after")
@@ -320,6 +340,8 @@ class Simulation:
     limits: Limits
     sensors: SensorSettings
     x_init: np.ndarray
+    #: the case this one is compared with (`SimulationCase.baseline`), if any
+    baseline: str | None = None
 
     def reference(self, t) -> np.ndarray:
         """The references [θ_ref; K_joint_ref] at times `t`."""
@@ -388,7 +410,9 @@ def load_simulations(path: str | Path) -> list[Simulation]:
         prefix = f"case {case.name!r}: "
         for key, value in case.set.items():
             _set_path(data, key, value, path, prefix + key)
-        sims.append(_resolve(path, _validate(path, data, prefix), case.name))
+        sim = _resolve(path, _validate(path, data, prefix), case.name)
+        sim.baseline = case.baseline
+        sims.append(sim)
     return sims
 
 

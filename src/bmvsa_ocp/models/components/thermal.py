@@ -24,8 +24,10 @@ WALL_TEMPERATURE = 293.15
 
 
 def states():
-    """The four gas temperatures, one per chamber."""
-    return per_chamber("Tg", "K", 300.0, "gas temperature")
+    """The four gas temperatures, one per chamber. Scaled by 10 K, the size of their
+    excursions, not by their level (~300 K): scaled by the level, the SQP-RTI NMPC's first
+    QP fails on a thermal model (measured, eigen-clip convexification)."""
+    return per_chamber("Tg", "K", 10.0, "gas temperature")
 
 
 def pressure(volume, temperature, C):
