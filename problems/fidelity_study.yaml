@@ -11,6 +11,9 @@
 # piston (2 r F_c ≈ 0.95 N m at the joint); a 0.5 m hose of 8 mm bore per line; N2 with
 # τ_th = 2 s; steel rope 1e6 N/m. The link is given 1e-3 kg m² of inertia in every case (elastic
 # cables make it a degree of freedom of its own), so the cases differ by their components only.
+# The paper's controller co-contracts by 5 N (preload_force, as exact_preload in
+# nmpc_vs_paper.yaml): without it a cable would go slack at the first moment step (5 s) and the
+# rigid plant's run would stop there, leaving nothing to compare the components on.
 name: fidelity_study
 description: The paper's controller and the NMPC on plants with valves, friction, hoses, heat and elastic cables.
 model:
@@ -23,7 +26,7 @@ scenario:
   stiffness_ref: {type: sine, offset: 50.0, amplitude: 25.0, frequency: 0.1}
   tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.1, phase: 0.5}
 controllers:
-  - {name: paper, type: paper, sample_time: 0.001}
+  - {name: paper, type: paper, sample_time: 0.001, preload_force: 5.0}
   - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
 cases:
   - {name: paper_ideal, set: {}}
@@ -51,7 +54,7 @@ cases:
     baseline: paper_all
     set: &all_model
       controllers:   # the SQP-RTI NMPC, and the same NMPC converged by IPOPT (not real time)
-        - {name: paper, type: paper, sample_time: 0.001}
+        - {name: paper, type: paper, sample_time: 0.001, preload_force: 5.0}
         - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
         - {name: nmpc_ipopt, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20, solver: ipopt, jit: false}}
       model.valve: {type: orifice, supply_pressure: 6.0e6, rated_flow: 3.3333e-5,

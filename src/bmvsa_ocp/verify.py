@@ -82,17 +82,32 @@ def limits_hold(violations: dict[str, float], limits: Limits, params, tol: Toler
     return all(violations[k] <= allowed[k] for k in allowed)
 
 
-def resimulate(model, table: dict, params: JointParameters, disturbance, method: str = "rk4"):
+def resimulate(
+    model,
+    table: dict,
+    params: JointParameters,
+    disturbance,
+    method: str = "rk4",
+    per_interval: bool = False,
+):
     """States at the table's times from an independent integration (see module docstring).
 
     `disturbance(t)` gives τ_ext at any time (the problem's signal, not the sampled column).
     A signal step at t_k+1 belongs to the next control interval [t_k+1, t_k+2).
+
+    `per_interval` (RK4 only): every interval starts again from the table's own state at its
+    start, so that row k+1 is checked against one interval integrated from row k. That is the
+    check of a closed-loop log: each row was reached from the logged one before it under the
+    logged input, and a replay of the whole run open loop would instead measure how the
+    joint's dynamics amplify round-off over seconds (a correct log would fail it).
     """
     if method == "dop853":
+        if per_interval:
+            raise ValueError("per_interval re-simulation is RK4 only")
         return _resimulate_dop853(model, table, params, disturbance)
     if method != "rk4":
         raise ValueError(f"method must be 'rk4' or 'dop853', got {method!r}")
-    return _resimulate_rk4(model, table, params, disturbance)
+    return _resimulate_rk4(model, table, params, disturbance, per_interval)
 
 
 #: Longest RK4 substep of the re-simulation [s]: local error ~(ω h)^5/120 < 1e-10 for the
@@ -119,7 +134,7 @@ def _rk4_interval(ode: ca.Function, substeps: int) -> ca.Function:
     return ca.Function("rk4_interval", [x, u, ca.vec(D), p, h], [xs])
 
 
-def _resimulate_rk4(model, table, params, disturbance):
+def _resimulate_rk4(model, table, params, disturbance, per_interval: bool = False):
     t = np.asarray(table["t"], dtype=float)
     X, U = _states_and_inputs(model, table)
     h = np.diff(t)
@@ -131,9 +146,13 @@ def _resimulate_rk4(model, table, params, disturbance):
     D = np.atleast_2d(np.asarray(disturbance(times.ravel()), dtype=float))
     nd = model.nd
     D = D.reshape(nd, len(h), 3 * m).transpose(0, 2, 1).reshape(nd * 3 * m, len(h), order="F")
-    step = _rk4_interval(model.ode, m).mapaccum(len(h))
     P = np.repeat(params.vector()[:, None], len(h), axis=1)
-    traj = np.array(step(X[:, 0], U[:, :-1], D, P, h[None, :]))
+    if per_interval:
+        step = _rk4_interval(model.ode, m).map(len(h))
+        traj = np.array(step(X[:, :-1], U[:, :-1], D, P, h[None, :]))
+    else:
+        step = _rk4_interval(model.ode, m).mapaccum(len(h))
+        traj = np.array(step(X[:, 0], U[:, :-1], D, P, h[None, :]))
     return np.hstack([X[:, :1], traj])
 
 
@@ -176,12 +195,14 @@ def _states_and_inputs(model, table) -> tuple[np.ndarray, np.ndarray]:
     return X, U
 
 
-def resimulation_errors(model, table, params, disturbance) -> dict[str, float]:
+def resimulation_errors(
+    model, table, params, disturbance, per_interval: bool = False
+) -> dict[str, float]:
     """Largest difference between table and re-simulation: θ [rad], θ̇ [rad/s], oil [m³], and
     for the states the components add (pistons on elastic cables, gas temperatures, spools),
     the largest relative to each state's declared scale (`resim_other_error`)."""
     X, _ = _states_and_inputs(model, table)
-    R = resimulate(model, table, params, disturbance)
+    R = resimulate(model, table, params, disturbance, per_interval=per_interval)
     err = np.abs(R - X)
     out = {
         "resim_theta_error": float(err[0].max()),

@@ -55,7 +55,8 @@ def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
         sim.sensors,
     )
     model = joint_model(sim.plant.components)
-    resim = resimulation_errors(model, res.table, sim.plant.params, sim.tau_ext)
+    # each logged sample interval from its own logged state (`verify.resimulate`)
+    resim = resimulation_errors(model, res.table, sim.plant.params, sim.tau_ext, per_interval=True)
     verified = resimulation_ok(resim, sim.plant.params, Tolerances())
     limits = limit_report(res.table, sim.limits, sim.plant.params)
     metrics = closed_loop_metrics(res.table, sim)
@@ -103,7 +104,8 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         "limits": sim.limits.resolved(sim.plant.params).as_dict(),
         "limit_monitor": case.limits,
         "resimulation": {
-            "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify)",
+            "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify), every sample "
+            "interval from its logged state",
             **case.resim_errors,
             "verified": case.verified,
         },
@@ -300,6 +302,8 @@ def change_rows(sims: list[Simulation], rows: list[dict]) -> list[dict]:
                 continue
             change = {"case": case, "baseline": sim.baseline, "controller": controller}
             change["plant_components_changed"] = differs
+            change["log_ends_at"] = row.get("log_ends_at")
+            change["baseline_log_ends_at"] = ref.get("log_ends_at")
             for col, _ in CHANGE_COLUMNS:
                 a, b = row.get(col), ref.get(col)
                 change[col] = None if a is None or b is None else float(a) - float(b)
@@ -357,11 +361,12 @@ def write_case_tables(out_dir: Path, sims: list[Simulation], rows: list[dict]) -
         return
     write_summary(out_dir / "changes.csv", changes)
     head = ["case", "baseline", "controller", "plant components changed"]
-    head += [label for _, label in CHANGE_COLUMNS]
+    head += [label for _, label in CHANGE_COLUMNS] + ["log ends at (case / baseline) [s]"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in changes:
         cells = [r["case"], r["baseline"], r["controller"], r["plant_components_changed"]]
         cells += [_cell(r[col]) for col, _ in CHANGE_COLUMNS]
+        cells.append(f"{_cell(r['log_ends_at'])} / {_cell(r['baseline_log_ends_at'])}")
         lines.append("| " + " | ".join(cells).replace(";", ", ") + " |")
     text = "# What each case changes against its baseline (case − baseline)\n\n"
     (out_dir / "changes.md").write_text(text + "\n".join(lines) + "\n", encoding="utf-8")

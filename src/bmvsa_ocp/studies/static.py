@@ -6,19 +6,40 @@ from __future__ import annotations
 
 import numpy as np
 
-from bmvsa_ocp.models.gas import gas_pressure
+from bmvsa_ocp.models.components import IDEAL, ModelComponents
+from bmvsa_ocp.models.gas import gas_pressure, gas_volume
 from bmvsa_ocp.models.joint import stiffness_range, symmetric_actuator_stiffness
 from bmvsa_ocp.params import JointParameters, Limits
 
 
-def static_figures(params: JointParameters, limits: Limits, deflections=()) -> dict:
+def static_figures(
+    params: JointParameters,
+    limits: Limits,
+    deflections=(),
+    components: ModelComponents = IDEAL,
+) -> dict:
     """One summary row: stiffness ranges (one actuator, joint with one and with two actuators),
-    the largest passive deflection any stiffness survives, volumes and pressures."""
-    lim = limits.resolved(params)
+    the largest passive deflection any stiffness survives, volumes and pressures. The model's
+    components bound them too: a supply pressure caps the pressure (so the gas volume's floor
+    rises to the volume at P_s), a bladder bound caps the gas volume, elastic cables are in
+    series with the joint's springs."""
+    lim = limits.resolved(params, components)
     r, S = params.pulley_radius, params.piston_area
-    k_act = symmetric_actuator_stiffness(params, np.array([lim.gas_volume_max, lim.gas_volume_min]))
-    lo, hi = stiffness_range(params, lim)
-    room = (lim.gas_volume_max - lim.gas_volume_min) / (2 * S * r)
+    v_floor = max(
+        lim.gas_volume_min,
+        float(
+            gas_volume(
+                lim.pressure_max,
+                params.gas_constant,
+                params.hpa_volume,
+                params.polytropic_exponent,
+                components.static_gas_law,
+            )
+        ),
+    )
+    k_act = symmetric_actuator_stiffness(params, np.array([lim.gas_volume_max, v_floor]))
+    lo, hi = stiffness_range(params, lim, components=components)
+    room = (lim.gas_volume_max - v_floor) / (2 * S * r)
     x_room = min(params.mid_stroke - lim.stroke_min, lim.stroke_max - params.mid_stroke) / r
     row = {
         "actuator_stiffness_min": float(k_act[0]),
@@ -33,7 +54,7 @@ def static_figures(params: JointParameters, limits: Limits, deflections=()) -> d
         "precharge_pressure": params.precharge_pressure,
         "pressure_peak": float(
             gas_pressure(
-                lim.gas_volume_min,
+                v_floor,
                 params.gas_constant,
                 params.hpa_volume,
                 params.polytropic_exponent,
@@ -42,7 +63,7 @@ def static_figures(params: JointParameters, limits: Limits, deflections=()) -> d
         ),
     }
     for delta in deflections:
-        d_lo, d_hi = stiffness_range(params, lim, delta)
+        d_lo, d_hi = stiffness_range(params, lim, delta, components)
         row[f"joint_stiffness_min@{delta:g}rad"] = d_lo
         row[f"joint_stiffness_max@{delta:g}rad"] = d_hi
     return row

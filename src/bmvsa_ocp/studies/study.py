@@ -165,12 +165,13 @@ def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) 
     deflections = list(spec.static.get("deflections", []))
     if spec.requirement is not None and spec.requirement.deflection not in deflections:
         deflections.append(spec.requirement.deflection)
-    row = static_figures(params, limits, deflections)
+    components = spec.model.components()
+    row = static_figures(params, limits, deflections, components)
     req = spec.requirement
     if req is not None:
         from bmvsa_ocp.models.joint import stiffness_range
 
-        lo, hi = stiffness_range(params, limits, req.deflection)
+        lo, hi = stiffness_range(params, limits, req.deflection, components)
         row["meets_requirement"] = bool(
             np.isfinite(lo) and lo <= req.stiffness_min and hi >= req.stiffness_max
         )
@@ -202,7 +203,7 @@ def _task_figures(task: TaskSpec, params, design: dict, table_dir: str | None) -
         if sp.codesign is not None:
             initial = kind.initial.model_copy(update={"free": True})
             kind = kind.model_copy(update={"initial": initial})
-        ocp = JointOcp(kind, params, sp.limits.limits(), sp.transcription, sp.model.gas_law)
+        ocp = JointOcp(kind, params, sp.limits.limits(), sp.transcription, sp.model.components())
         mine = Case(case.name, sp, ocp, case.overrides)
         res = solver.solve(mine, warm_start=False)  # deterministic whatever the order
         if table_dir is not None:
