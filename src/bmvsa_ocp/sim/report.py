@@ -68,12 +68,24 @@ def is_paper_scenario(sim) -> bool:
         getattr(sc, "stiffness_probe", None) is None
         and sim.model_params == table1
         and sim.plant.params == table1
+        and sim.plant.components.ideal
+        and sim.model_components.ideal
         and sim.plant.gas_law == "isothermal"
         and all(
             _same_dump(getattr(sc, key).model_dump(), sig.model_dump())
             for key, sig in PAPER_SIGNALS.items()
         )
     )
+
+
+def _plant_words(sim) -> str:
+    """The plant's physics in words: its gas law, and each component beyond the paper's."""
+    c = sim.plant.components
+    if c.ideal:
+        return sim.plant.gas_law
+    effects = c.describe()
+    ideal = type(c)().describe()
+    return "; ".join(v for k, v in effects.items() if k == "gas" or v != ideal[k])
 
 
 def _spec(sim, case):
@@ -362,7 +374,7 @@ def report_text(sim, cases) -> str:
         f"K_joint,d = {_describe(sc.stiffness_ref, 'N m/rad')}; "
         f"τ_ext = {_describe(sc.tau_ext, 'N m')}. "
         + ("The paper's Section IV scenario, Table I parameters. " if paper else "")
-        + f"Plant: {sim.plant.gas_law}, {sim.plant.integrator} (tol {sim.plant.tolerance:g}); "
+        + f"Plant: {_plant_words(sim)}, {sim.plant.integrator} (tol {sim.plant.tolerance:g}); "
         "controllers: " + ", ".join(controller(c) for c in sim.spec.controllers) + ".",
         "",
         "## Numbers",
