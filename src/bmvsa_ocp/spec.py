@@ -16,11 +16,18 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+)
 
 from bmvsa_ocp.models.components import ModelComponents
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
@@ -513,6 +520,25 @@ def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
                 "under co-design the initial equilibrium is a decision (within all limits and "
                 "the stiffness band); expected it unset",
             )
+
+
+def _optional_components() -> dict:
+    """Every component field of `ModelSpec` (as files spell it), optional: null = the model's."""
+    fields = {}
+    for name in ModelComponents.model_fields:
+        info = ModelSpec.model_fields[name]
+        ann = info.annotation
+        if info.discriminator is not None:
+            ann = Annotated[ann, Field(discriminator=info.discriminator)]
+        ann = Annotated[(ann | None, *info.metadata)] if info.metadata else ann | None
+        fields[name] = (ann, Field(None, description=f"the plant's `{name}`; null: the model's"))
+    return fields
+
+
+#: The components of a simulation's plant (`plant:`): the same keys as `model:`, each null by
+#: default (the model's), derived from `ModelComponents` so that a new component is a plant key
+#: without being listed again.
+PlantComponents = create_model("PlantComponents", __config__=_STRICT, **_optional_components())
 
 
 def check_components(file, where: str, components: ModelComponents, params) -> None:

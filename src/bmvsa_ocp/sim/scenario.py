@@ -26,10 +26,7 @@ from pydantic import (
 from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
-from bmvsa_ocp.models.components import ModelComponents, Valve
-from bmvsa_ocp.models.components.cable import ElasticCable
-from bmvsa_ocp.models.components.friction import SealFriction
-from bmvsa_ocp.models.components.line import HoseLine
+from bmvsa_ocp.models.components import ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
@@ -41,6 +38,7 @@ from bmvsa_ocp.spec import (
     FileHeader,
     OutputSpec,
     ParameterOverrides,
+    PlantComponents,
     SpecError,
     _no_polytropic,
     _set_path,
@@ -53,7 +51,7 @@ _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 _NMPC = NmpcSettings()  # the defaults of the file's nmpc section
 
 
-class PlantSpec(BaseModel):
+class PlantSpec(PlantComponents):
     """The simulated joint. Defaults: the controllers' model, exactly (no mismatch)."""
 
     model_config = _STRICT
@@ -61,14 +59,6 @@ class PlantSpec(BaseModel):
     scale: dict[str, float] = Field(
         default_factory=dict, description="parameter name -> factor on the model's value"
     )
-    gas_law: Literal["isothermal", "thermal"] | None = Field(
-        None, description="the plant's gas law; null: the model's"
-    )
-    thermal_time_constant: float | None = Field(None, gt=0, description="τ_th [s]")
-    valve: Valve | None = Field(None, description="the plant's valves; null: the model's")
-    friction: SealFriction | None = Field(None, description="null: the model's")
-    line: HoseLine | None = Field(None, description="null: the model's")
-    cable: ElasticCable | None = Field(None, description="null: the model's")
     integrator: Literal["cvodes", "rk4"] = "cvodes"
     tolerance: float = Field(1e-9, gt=0, le=1e-3)
     substeps: int = Field(1, ge=1, le=1000)
