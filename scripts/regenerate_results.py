@@ -30,6 +30,7 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("paper_lugo2019", "simulate", "problems/paper_lugo2019.yaml"),
     ("nmpc_vs_paper", "simulate", "problems/nmpc_vs_paper.yaml"),
     ("felt_stiffness", "simulate", "problems/felt_stiffness.yaml"),
+    ("fidelity_study", "simulate", "problems/fidelity_study.yaml"),
     ("hpa_sizing", "study", "problems/hpa_sizing.yaml"),
     ("lugo2019_fig5_fig6", "study", "problems/lugo2019_fig5_fig6.yaml"),
     ("hpa_codesign", "solve", "problems/hpa_codesign.yaml"),
