@@ -2,7 +2,8 @@
 
 `resimulate` integrates the model from the table's first state with the table's piecewise-
 constant flows, independently of the collocation equations and of the closed-loop plant's
-CVODES: by default with classical RK4 in substeps of at most 50 µs (stage-exact disturbance,
+CVODES: by default with classical RK4 in substeps of at most 50 µs, shorter where the model is
+stiffer (`stable_substep`: a sharp friction law, a stiff cable) (stage-exact disturbance,
 one compiled `mapaccum` call for the whole table), or with scipy's DOP853 (order 8, rtol 1e-10,
 restarted at every control switch; slower, `method="dop853"`).
 The tables' columns follow DESIGN.md §2.
@@ -115,6 +116,31 @@ def resimulate(
 RK4_SUBSTEP = 5e-5
 
 
+#: RK4 is stable for h |λ| up to 2.78 on the negative real axis; substeps keep h ρ ≤ this.
+RK4_STABLE_STEP = 1.5
+
+
+@cache
+def _jacobian(ode: ca.Function) -> ca.Function:
+    x, u = ca.SX.sym("x", ode.size1_in(0)), ca.SX.sym("u", ode.size1_in(1))
+    d, p = ca.SX.sym("d", ode.size1_in(2)), ca.SX.sym("p", ode.size1_in(3))
+    return ca.Function("ode_jacobian", [x, u, d, p], [ca.jacobian(ode(x, u, d, p), x)])
+
+
+def stable_substep(model, X, U, D, params, samples: int = 25) -> float:
+    """The RK4 substep: `RK4_SUBSTEP`, or shorter where the model is stiffer (a sharp friction
+    law, a stiff cable): h ρ ≤ `RK4_STABLE_STEP` with ρ the largest |eigenvalue| of ∂f/∂x at
+    `samples` rows of the table. For the paper's joint (ρ ≈ 250 1/s) it is `RK4_SUBSTEP`."""
+    jac = _jacobian(model.ode)
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    p = params.vector()
+    rho = 0.0
+    for k in np.unique(np.linspace(0, X.shape[1] - 1, samples).astype(int)):
+        J = np.array(jac(X[:, k], U[:, k], D[:, k], p))
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(J)))))
+    return min(RK4_SUBSTEP, RK4_STABLE_STEP / rho) if rho > 0 else RK4_SUBSTEP
+
+
 @cache
 def _rk4_interval(ode: ca.Function, substeps: int) -> ca.Function:
     """x_{k+1} from x_k over one control interval: `substeps` classical RK4 steps, the
@@ -138,7 +164,7 @@ def _resimulate_rk4(model, table, params, disturbance, per_interval: bool = Fals
     t = np.asarray(table["t"], dtype=float)
     X, U = _states_and_inputs(model, table)
     h = np.diff(t)
-    m = max(1, int(np.ceil(h.max() / RK4_SUBSTEP)))
+    m = max(1, int(np.ceil(h.max() / stable_substep(model, X, U, disturbance(t), params))))
     c = np.linspace(0.0, 1.0, 2 * m + 1)  # stage fractions of the interval
     stages = np.concatenate([[c[2 * s], c[2 * s + 1], c[2 * s + 2]] for s in range(m)])
     stages = np.minimum(stages, 1.0 - 1e-9)  # the interval's own side of a step at t_k+1
