@@ -11,7 +11,7 @@ The tables' columns follow DESIGN.md §2.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 
 import casadi as ca
@@ -46,6 +46,17 @@ class Tolerances:
     resim_omega: float = 1e-2
     resim_oil: float = 1e-6
     resim_other: float = 1e-4
+
+    def per_interval(self, factor: float = 0.1) -> Tolerances:
+        """The re-simulation tolerances of an interval-by-interval check (one sample from each
+        logged state: no error accumulates, so `factor` times the whole-trajectory ones)."""
+        return replace(
+            self,
+            resim_theta=self.resim_theta * factor,
+            resim_omega=self.resim_omega * factor,
+            resim_oil=self.resim_oil * factor,
+            resim_other=self.resim_other * factor,
+        )
 
 
 def limit_violations(table: dict, limits: Limits, params: JointParameters) -> dict[str, float]:
@@ -239,6 +250,27 @@ def resimulation_errors(
         scale = np.asarray(model.state_scale, dtype=float)[6:, None]
         out["resim_other_error"] = float((err[6:] / scale).max())
     return out
+
+
+def worst_interval(model, table, params, disturbance, tol: Tolerances) -> dict:
+    """Where an interval-by-interval re-simulation disagrees most with a log, relative to the
+    tolerances: {"row", "time", "state", "error"} (the row reached at the end of that interval).
+    A corrupted row shows up here, at its own time."""
+    X, _ = _states_and_inputs(model, table)
+    R = resimulate(model, table, params, disturbance, per_interval=True)
+    allowed = np.full(model.nx, tol.resim_oil * params.hpa_volume)
+    allowed[0], allowed[1] = tol.resim_theta, tol.resim_omega
+    if model.nx > 6:
+        allowed[6:] = tol.resim_other * np.asarray(model.state_scale, dtype=float)[6:]
+    ratio = np.abs(R - X) / allowed[:, None]
+    i, k = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    return {
+        "row": int(k),
+        "time": float(np.asarray(table["t"])[k]),
+        "state": model.state_names[i],
+        "error": float(np.abs(R - X)[i, k]),
+        "error_over_tolerance": float(ratio[i, k]),
+    }
 
 
 def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tolerances) -> bool:

@@ -23,7 +23,7 @@ from bmvsa_ocp.sim.metrics import closed_loop_metrics
 from bmvsa_ocp.sim.monitor import left, limit_report
 from bmvsa_ocp.sim.scenario import Simulation
 from bmvsa_ocp.sim.stiffness import dynamic_stiffness_rows
-from bmvsa_ocp.verify import Tolerances, resimulation_errors, resimulation_ok
+from bmvsa_ocp.verify import Tolerances, resimulation_errors, resimulation_ok, worst_interval
 
 
 @dataclass
@@ -55,9 +55,14 @@ def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
         sim.sensors,
     )
     model = joint_model(sim.plant.components)
-    # each logged sample interval from its own logged state (`verify.resimulate`)
-    resim = resimulation_errors(model, res.table, sim.plant.params, sim.tau_ext, per_interval=True)
-    verified = resimulation_ok(resim, sim.plant.params, Tolerances())
+    # the verdict: each logged sample interval from its own logged state (`verify.resimulate`);
+    # the whole-run open-loop replay is kept as a figure (`replay`), not as the verdict
+    p, tol = sim.plant.params, Tolerances().per_interval()
+    resim = resimulation_errors(model, res.table, p, sim.tau_ext, per_interval=True)
+    verified = resimulation_ok(resim, p, tol)
+    if not verified:
+        resim["worst_interval"] = worst_interval(model, res.table, p, sim.tau_ext, tol)
+    resim["replay"] = resimulation_errors(model, res.table, p, sim.tau_ext)
     limits = limit_report(res.table, sim.limits, sim.plant.params)
     metrics = closed_loop_metrics(res.table, sim)
     spec = next(c for c in sim.spec.controllers if c.name == controller.name)
@@ -105,7 +110,10 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         "limit_monitor": case.limits,
         "resimulation": {
             "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify), every sample "
-            "interval from its logged state",
+            "interval from its logged state; `replay`: the whole run open loop (informative)",
+            "tolerances": {
+                k: v for k, v in vars(Tolerances().per_interval()).items() if k.startswith("resim")
+            },
             **case.resim_errors,
             "verified": case.verified,
         },
