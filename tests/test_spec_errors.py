@@ -376,6 +376,11 @@ VALUE_ERRORS = {
         "model.gas_law",
         ("'isothermal'", "'thermal'"),
     ),
+    "grid_typo_is_refused_before_building": (  # issue 13: step 1e-8 is 10^8 intervals
+        mutated(transcription={"step": 1e-8}),
+        "transcription.step",
+        ("intervals", "variables", "max_variables"),
+    ),
     "polytropic_law_is_retired": (
         mutated(model={"gas_law": "polytropic"}),
         "model.gas_law",

@@ -394,8 +394,30 @@ def _expand(raw: dict, batch: BatchSpec | None) -> list[tuple[str, dict]]:
     return variants
 
 
+def _check_size(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) -> None:
+    """The NLP's size from the grid, before anything is built: above
+    `transcription.max_variables`, a clear error naming the field that sets the grid."""
+    t = spec.transcription
+    n = ocp.intervals
+    model = ocp.model
+    count = t.variable_count(n, model.nx, model.nu)
+    if count <= t.max_variables:
+        return
+    field = "step" if t.step is not None and not ocp.free_time else "intervals"
+    given = f"step = {t.step:g} s over {ocp.duration:g} s" if field == "step" else f"N = {n}"
+    memory = count * 8 * 60 / 1e9  # ~60 doubles of KKT and work per variable (measured order)
+    raise SpecError(
+        file,
+        f"{prefix}transcription.{field}",
+        f"{given} gives {n:,} intervals, an NLP of about {count:,.0f} variables "
+        f"(~{memory:.3g} GB), above transcription.max_variables = {t.max_variables:,}; "
+        "expected a coarser grid (or a larger max_variables)",
+    )
+
+
 def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) -> None:
     """Cross-field checks pydantic cannot make on one field: limits and the initial state."""
+    _check_size(file, prefix, spec, ocp)
     kind = spec.problem
     for key in ("stiffness", "stiffness_ref"):
         target = getattr(kind, key, None)

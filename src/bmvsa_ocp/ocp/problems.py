@@ -91,6 +91,12 @@ class TranscriptionSettings(BaseModel):
         None, gt=0, description="longest interval [s]: N = ceil(duration / step), fixed time only"
     )
     solver: Literal["ipopt"] = "ipopt"
+    max_variables: int = Field(
+        2_000_000,
+        ge=1,
+        description="bound on the NLP's variables, checked before anything is built (a grid "
+        "typo such as step: 1e-8 is refused instead of hanging)",
+    )
     max_iter: int = Field(1000, ge=1)
     tol: float = Field(1e-8, gt=0)
     print_level: int = Field(0, ge=0, le=12)
@@ -99,6 +105,11 @@ class TranscriptionSettings(BaseModel):
     def scheme(self) -> CollocationScheme:
         """The collocation scheme (points and degree) of these settings."""
         return CollocationScheme(self.points, self.degree)
+
+    def variable_count(self, intervals: int, states: int, inputs: int) -> int:
+        """NLP variables of a grid: N (nx (1 + d) + nu) + nx (slacks and horizon copies
+        aside, a few per cent)."""
+        return intervals * (states * (1 + self.degree) + inputs) + states
 
     def interval_count(self, duration: float, free_time: bool) -> int:
         """N: `intervals`, or enough intervals of at most `step` seconds."""
