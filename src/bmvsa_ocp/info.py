@@ -8,7 +8,8 @@ and the supply cap 4 r² S² P_s² / C included; elastic cables in series), the 
 the rigid-body joint mode over that range, f = √(K_s/J_eff)/(2π) with K_s = K_joint − m_l g l_c
 sin θ0 and J_eff = J_link + 2 r² (m + 2 S² I) (hoses add mass), and the model's components:
 their settings, what each does, and the states, inputs and columns each adds (a thermal gas
-also gives the fast, adiabatic stiffness range, γ times the slow one). For a simulation file
+also gives the fast, adiabatic stiffness range, γ times the slow one), and the ideal gas's
+error against real nitrogen at the highest pressure (CoolProp, optional). For a simulation file
 the card is that of the controllers' model, with the plant's parameters beside it and the
 plant's own card when its components differ; for a study, that of the base design.
 """
@@ -21,6 +22,7 @@ from pathlib import Path
 from bmvsa_ocp.models.components import ModelComponents, as_components, thermal
 from bmvsa_ocp.models.components.line import piston_damping_and_mass
 from bmvsa_ocp.models.joint import joint_model, stiffness_range
+from bmvsa_ocp.models.real_gas import ideal_gas_error
 from bmvsa_ocp.params import PARAMETER_UNITS, JointParameters, Limits
 
 
@@ -71,6 +73,8 @@ def card(params: JointParameters, limits: Limits, components: ModelComponents | 
             "adds": _adds(c),
         },
     }
+    # the ideal gas against real nitrogen at the highest pressure the limits allow
+    out["real_gas"] = ideal_gas_error(out["limits"]["pressure_max"])
     if c.gas_law == "thermal":  # fast motion is adiabatic: the gas springs γ times stiffer
         fast = c.model_copy(update={"cable": None})
         lo_gas, hi_gas = stiffness_range(params, limits, components=fast)
