@@ -1,7 +1,7 @@
 # The paper's Section IV scenario (Figs. 7–13): θ_d = π/2 + (π/4) sin(2π·0.1 t),
 # K_joint,d = 50 + 25 sin(2π·0.1 t) N m/rad, τ_ext a 0.5 N m square wave on a 0 baseline at
 # 0.1 Hz (phase 0.5: off for the first 5 s, on from 5 s to 10 s, ...), Table I, 20 s.
-# Both variants of the paper's controller (DESIGN.md §1, src/bmvsa_ocp/control/paper.py).
+# Both variants of the paper's controller (docs/physics.md#the-papers-controller, src/bmvsa_ocp/control/paper.py).
 name: paper_lugo2019
 description: Lugo et al. 2019, Section IV, with the paper's controller as printed and exact.
 model:

@@ -1,5 +1,5 @@
 # Rest-to-rest moves of the joint, π/2 → π/2 + π/8 rad, each holding one joint stiffness.
-# The levels span the reachable range with Table I (17.30 to 276.8 N m/rad, DESIGN.md §1),
+# The levels span the reachable range with Table I (17.30 to 276.8 N m/rad, docs/physics.md#table-i-parameters),
 # plus one level below and one above it: those cases cannot hold their stiffness and report
 # by how much they miss. Each level is moved in 1 s (relaxed) and in 0.3 s (the valve flow
 # then works at up to ~90 % of its limit and the gas-volume limits bind at the range's ends).

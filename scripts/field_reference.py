@@ -32,7 +32,7 @@ NOTES: dict[str, str] = {
     "FileHeader.name": "output folder `results/<name>/`; default: the file's stem",
     "FileHeader.description": "free text",
     "FileHeader.model": "the joint's parameters and gas law",
-    "FileHeader.limits": "the limits every trajectory must respect (DESIGN.md §1)",
+    "FileHeader.limits": "the limits every trajectory must respect ([physics](physics.md#limits))",
     "ModelSpec.overrides": "any `JointParameters` field, SI units (below)",
     "ModelSpec.gas_law": "`polytropic` needs `overrides.polytropic_exponent`",
     "LimitsSpec.stroke_min": "x_min [m]",

@@ -1,4 +1,5 @@
-"""An independent NumPy implementation of the joint model, written from DESIGN.md §1 alone.
+"""An independent NumPy implementation of the joint model, written from docs/physics.md#the-joint
+alone.
 
 The tests compare the library's CasADi model against it; nothing here imports bmvsa_ocp's
 model code.

@@ -102,8 +102,8 @@ def test_closed_loop_log_is_consistent_with_its_flows():
 
 def test_limit_monitor_reports_a_slack_cable():
     """A 0.5 N m step on the paper's controller without co-contraction: cable 1 goes slack by
-    τ/(2r) − T_pre = 4.24 N (DESIGN.md) before the actuators respond; the monitor shows it
-    (the plant flags the slack and goes on: `cable_slack: flag`)."""
+    τ/(2r) − T_pre = 4.24 N (docs/physics.md#cable-pre-load) before the actuators respond; the
+    monitor shows it (the plant flags the slack and goes on: `cable_slack: flag`)."""
     step = {"type": "step", "time": 0.2, "before": 0.0, "after": 0.5}
     table = run("paper", np.pi / 2, 50.0, step, 0.5, plant=PlantSettings(cable_slack="flag"))
     report = limit_report(table, Limits(), P)

@@ -1,5 +1,6 @@
-"""Felt stiffness (DESIGN.md §5 as documented in sim/stiffness.py): what an external moment
-meets, per controller and objective, quasi-static and over frequency; the objective in OCPs."""
+"""Felt stiffness (docs/physics.md#felt-stiffness as documented in sim/stiffness.py): what an
+external moment meets, per controller and objective, quasi-static and over frequency; the objective
+in OCPs."""
 
 from __future__ import annotations
 

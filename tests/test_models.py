@@ -65,7 +65,8 @@ def test_actuator_stiffness_closed_form(actuator, params, rng):
 
 
 def test_fig5_actuator_stiffness_range(actuator):
-    """DESIGN.md / Fig. 5: one actuator spans 3802 N/m (va = 0) to 60835 N/m (va = ¾ v0)."""
+    """docs/physics.md#table-i-parameters / Fig. 5: one actuator spans 3802 N/m (va = 0) to 60835
+    N/m (va = ¾ v0)."""
     v0 = JointParameters().hpa_volume
     k_low = outputs(actuator, np.array([0.075, 0, 0, 0]))["K"]
     k_high = outputs(actuator, np.array([0.075, 0, 0.75 * v0, 0.75 * v0]))["K"]
@@ -127,7 +128,7 @@ def test_torque_eq18_and_joint_stiffness_eq19(joint, params, rng):
 
 def test_cable_tensions_balance_the_link(joint, params, rng):
     """Eq. 16 with the Lagrange dynamics: the massless link sees r (T1 − T2) + τ_ext = 0,
-    and the tensions are T_pre + (F1 + F2)/2 ∓ τ_ext/(2r) (DESIGN.md §1)."""
+    and the tensions are T_pre + (F1 + F2)/2 ∓ τ_ext/(2r) (docs/physics.md#cable-pre-load)."""
     r = params.pulley_radius
     for _ in range(10):
         state = random_state(rng, params)
@@ -139,7 +140,8 @@ def test_cable_tensions_balance_the_link(joint, params, rng):
 
 
 def test_preload_needed_for_half_newton_metre():
-    """DESIGN.md: carrying 0.5 N m takes (F1 + F2)/2 ≥ 4.24 N of co-contraction."""
+    """docs/physics.md#cable-pre-load: carrying 0.5 N m takes (F1 + F2)/2 ≥ 4.24 N of
+    co-contraction."""
     p = JointParameters()
     assert 0.5 / (2 * p.pulley_radius) - p.cable_pretension == pytest.approx(4.24, abs=0.01)
 

@@ -1,6 +1,7 @@
 """The main job: every exported table of problems/stiffness_sweep.yaml, re-simulated by CasADi's
 CVODES (not the collocation equations, and not the DOP853 the library itself uses), and every
-limit re-checked at every row from the table's own columns with DESIGN.md's formulas.
+limit re-checked at every row from the table's own columns with the formulas of
+docs/physics.md#limits.
 
 Stated tolerances: θ within 1e-4 rad, θ̇ within 1e-2 rad/s, oil volumes within 1e-6 v0 of the
 re-simulation; limits within 1e-6 v0 (gas), 1e-6 m (stroke), 1e-6 q_max (flow), 1e-4 N (tension).

@@ -1,8 +1,9 @@
 """The limits checked on a trajectory table, declared once, and their excursion at every row.
 
-`LIMIT_CHECKS` says, for every limit of DESIGN.md §1 checked on a table (named as the `Limits`
-field that holds its bound), which table columns it reads (DESIGN.md §2), its unit and on which
-side the bound is; `limit_excursions` gives, per limit, the signed excursion at every row:
+`LIMIT_CHECKS` says, for every limit of docs/physics.md#limits checked on a table (named as the
+`Limits` field that holds its bound), which table columns it reads
+(docs/outputs.md#trajectory-tables), its unit and on which side the bound is; `limit_excursions`
+gives, per limit, the signed excursion at every row:
 the worst over the limit's columns, positive outside the limit, zero exactly on it, negative
 inside (its negative is the margin). Everything that reports limits is built on it: the trust
 checks (`verify.limit_violations`, `gas_volume_margin`, `stroke_margin`), the closed-loop limit

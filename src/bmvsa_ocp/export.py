@@ -1,4 +1,4 @@
-"""Reference tables in and out (DESIGN.md §2), written atomically.
+"""Reference tables in and out (docs/outputs.md#trajectory-tables), written atomically.
 
 A case directory is assembled in a hidden temporary sibling and renamed into place only when
 every file is complete, so an interrupted run leaves either the previous complete case or

@@ -1,4 +1,4 @@
-"""Physical parameter sets and the limits every problem must respect (DESIGN.md §1).
+"""Physical parameter sets and the limits every problem must respect (docs/physics.md#limits).
 
 Parameters are plain frozen dataclasses in SI units. The symbolic models take them as one
 numeric vector (`JointParameters.vector()`), in the order of `PARAMETER_NAMES`, so that a design
@@ -105,7 +105,7 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(
 
 @dataclass(frozen=True)
 class Limits:
-    """Physical limits (DESIGN.md §1, "Limits that every problem must respect").
+    """Physical limits (docs/physics.md#limits).
 
     `None` means "the default that follows from the parameters": gas volume between v0/4
     (a bladder HPA's 4:1 compression) and v0; pressure implied by the gas-volume limit.

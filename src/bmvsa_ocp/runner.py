@@ -134,7 +134,7 @@ def case_key(case: Case) -> str:
 
 
 def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
-    """Everything needed to trust and reproduce one table (DESIGN.md §2)."""
+    """Everything needed to trust and reproduce one table (docs/outputs.md#metadata)."""
     sol, ocp = result.solution, result.ocp
     units = column_units(ocp.model)
     return {

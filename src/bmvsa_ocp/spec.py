@@ -119,8 +119,8 @@ class ModelSpec(ModelComponents):
 
 
 class LimitsSpec(BaseModel):
-    """The limits section (DESIGN.md §1); unset gas-volume and pressure limits follow from the
-    parameters."""
+    """The limits section (docs/physics.md#limits); unset gas-volume and pressure limits follow from
+    the parameters."""
 
     model_config = _STRICT
     gas_volume_min: float | None = Field(None, gt=0, description="m³, default v0/4")

@@ -6,7 +6,7 @@ CVODES: by default with classical RK4 in substeps of at most 50 µs, shorter whe
 stiffer (`stable_substep`: a sharp friction law, a stiff cable) (stage-exact disturbance,
 one compiled `mapaccum` call for the whole table), or with scipy's DOP853 (order 8, rtol 1e-10,
 restarted at every control switch; slower, `method="dop853"`).
-The tables' columns follow DESIGN.md §2.
+The tables' columns follow docs/outputs.md#trajectory-tables.
 """
 
 from __future__ import annotations

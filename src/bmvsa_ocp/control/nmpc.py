@@ -43,8 +43,8 @@ from bmvsa_ocp.params import JointParameters, Limits
 
 log = logging.getLogger(__name__)
 
-#: State limits softened in closed loop (DESIGN.md: tension, like the others, is soft and its
-#: violation reported).
+#: State limits softened in closed loop (docs/physics.md#cable-pre-load: tension, like the others,
+#: is soft and its violation reported).
 SOFT_STATE_ROWS = BASE_ROWS
 #: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
@@ -105,7 +105,8 @@ class NmpcSettings:
     #: to the gauges' value; None: the gauges' value as it is (no filtering of their noise)
     oil_observer_gain: float | None = 20.0
     #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
-    #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N, DESIGN.md)
+    #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N,
+    #: docs/physics.md#cable-pre-load)
     tension_margin: float = 5.0
     #: the stiffness reference is clipped to the reachable range narrowed by this fraction at
     #: each end (None: tracked as given, even beyond reach)

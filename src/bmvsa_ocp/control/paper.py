@@ -1,5 +1,5 @@
 """The paper's controllers: the actuator-level model-based law (eq. 5–15) under the revolute
-joint controller (RJC, Section IV), in two variants (DESIGN.md §1).
+joint controller (RJC, Section IV), in two variants (docs/physics.md#the-papers-controller).
 
 Both variants share the RJC and the design:
   • RJC: θ_d → x_j* by eq. 17 (x1* = x0 + r(θ_d − θ0), x2* = x0 − r(θ_d − θ0));
@@ -17,7 +17,7 @@ Both variants share the RJC and the design:
 `paper` — eq. 10–15 as printed, with the smallest corrections that make them run:
   C1 (eq. 7, 9, Table I): γ = −70 and λ = −100 with ė = −γ e diverge; |γ|, |λ| are used.
   C2 (eq. 4, 12–14, sign convention): the paper's K = ∂F_p/∂x_p > 0 only holds for
-     F_p = S (P1 − P2), which with eq. 1 would be an anti-restoring spring. With DESIGN.md's
+     F_p = S (P1 − P2), which with eq. 1 would be an anti-restoring spring. With docs/physics.md's
      u = F = S (P2 − P1) (restoring, pulls the cable), the ẋ term of w_xp (eq. 14) changes
      sign and the first column of eq. 10 becomes [−P1², P2²]ᵀ.
   C3 (eq. 15, dimension): S² ẋ (P1² + P2²)/(2C) is not homogeneous with Ṗ_ref; S ẋ is used.

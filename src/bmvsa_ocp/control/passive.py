@@ -2,8 +2,8 @@
 
 With every valve shut the oil volumes are fixed, so the joint is the gas springs alone: it
 rests at the equilibrium angle of its initial oil and meets an external moment with its passive
-dynamic stiffness K_joint + jωB − ω²J_eff (DESIGN.md §5). Run beside the real controllers it is
-the baseline of the felt-stiffness figures.
+dynamic stiffness K_joint + jωB − ω²J_eff (docs/physics.md#felt-stiffness). Run beside the real
+controllers it is the baseline of the felt-stiffness figures.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """One biphasic-media variable stiffness actuator (eq. 1–4), symbolic.
 
-Sign convention (DESIGN.md §1): x is the piston position from the left end of the cylinder,
-pointing away from the pulley; a positive net pressure force F = S (P2 − P1) pulls the cable.
+Sign convention (docs/physics.md#sign-conventions): x is the piston position from the left end of
+the cylinder, pointing away from the pulley; a positive net pressure force F = S (P2 − P1)
+pulls the cable.
 """
 
 from __future__ import annotations

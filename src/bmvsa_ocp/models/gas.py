@@ -37,7 +37,8 @@ def gas_stiffness_term(volume, C, v0, n, law: str = "isothermal"):
 def gas_energy(volume, C, v0, n, law: str = "isothermal"):
     """Potential energy stored in the gas, U(v) with dU/dv = −P, up to a constant [J].
 
-    Isothermal: U = −C ln v (DESIGN.md §1); polytropic (n ≠ 1): U = C v0^(n−1) v^(1−n) / (n − 1).
+    Isothermal: U = −C ln v (docs/physics.md#one-actuator); polytropic (n ≠ 1): U = C v0^(n−1)
+    v^(1−n) / (n − 1).
     """
     _check(law)
     if law == "isothermal":

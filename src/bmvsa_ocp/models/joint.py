@@ -1,5 +1,5 @@
-"""The cable-driven revolute joint of two BMVSAs (eq. 16–19, docs/physics.md), composed from
-its physics components (`models/components`).
+"""The cable-driven revolute joint of two BMVSAs (eq. 16–19, docs/physics.md#the-joint), composed
+from its physics components (`models/components`).
 
 The paper's model (all components ideal, the default):
 State  x = [θ, θ̇, va11, va12, va21, va22]   (6)

@@ -5,8 +5,8 @@ initial-guess and equilibrium solvers — calls these functions; nothing re-deri
 work on CasADi symbols and on floats alike. `p` is the numeric parameter vector in
 `PARAMETER_NAMES` order (`JointParameters.vector()`), or anything indexable the same way.
 
-Sign convention (docs/physics.md): x is the piston position from the cylinder's left end,
-pointing away from the pulley; chamber 1 shrinks and chamber 2 grows as x increases.
+Sign convention (docs/physics.md#sign-conventions): x is the piston position from the cylinder's
+left end, pointing away from the pulley; chamber 1 shrinks and chamber 2 grows as x increases.
 """
 
 from __future__ import annotations

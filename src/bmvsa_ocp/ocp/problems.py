@@ -189,9 +189,9 @@ def angle_and_stiffness_errors(objective: str, model: JointModel, x, r, p, out: 
 
     `position`: θ − θ_ref and K_joint/K_ref − 1 at the actual angle — the joint is held on
     θ_ref, an external moment is rejected (a stiff position servo, whatever K_joint is).
-    `equilibrium` (DESIGN.md §5, the VSA meaning): θ_eq − θ_ref and K_joint(θ_eq)/K_ref − 1,
-    functions of the oil alone (`models.joint.equilibrium_errors`) — the joint rests at θ_ref
-    with stiffness K_ref and deflects by ≈ τ_ext/K_ref under a slow moment.
+    `equilibrium` (docs/physics.md#felt-stiffness, the VSA meaning): θ_eq − θ_ref and
+    K_joint(θ_eq)/K_ref − 1, functions of the oil alone (`models.joint.equilibrium_errors`) — the
+    joint rests at θ_ref with stiffness K_ref and deflects by ≈ τ_ext/K_ref under a slow moment.
     """
     if objective == "position":
         return x[0] - r[0], out["K_joint"] / r[1] - 1
@@ -363,7 +363,8 @@ class JointOcp:
     # ----------------------------------------------------------- initial state
     def preload_force(self) -> float:
         """Co-contraction (F1 + F2)/2 that keeps both cables at T_min plus 1 N under the
-        largest external moment of the horizon (DESIGN.md §1: 4.24 N for 0.5 N m)."""
+        largest external moment of the horizon (docs/physics.md#cable-pre-load: 4.24 N
+        for 0.5 N m)."""
         if self.kind.initial.preload_force is not None:
             return self.kind.initial.preload_force
         t = np.linspace(0, self.duration, 2001)

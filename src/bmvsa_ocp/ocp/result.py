@@ -46,7 +46,8 @@ TRACKED_COLUMNS = {"position": ("theta", "K_joint"), "equilibrium": ("theta_eq",
 
 
 def trajectory_table(ocp: JointOcp, model, sol: CollocationSolution) -> dict[str, np.ndarray]:
-    """Columns of DESIGN.md §2 at the boundary times; the last row repeats the last input."""
+    """Columns of docs/outputs.md#trajectory-tables at the boundary times; the last row repeats the
+    last input."""
     t = sol.times
     U = np.hstack([sol.inputs, sol.inputs[:, -1:]])
     D = ocp.disturbance(t)

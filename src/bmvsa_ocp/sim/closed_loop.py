@@ -18,9 +18,10 @@ goes on and the log is marked outside the model's validity from that sample on. 
 lets link and pistons separate needs the elastic-cable model with pistons as their own degrees
 of freedom, and a link with inertia: not the rigid Table I joint.)
 
-The log is a reference table (DESIGN.md §2 columns, row k holds the flow applied on
-[t_k, t_k+1)) plus `controller_time` (wall time of the controller's step) and the controller's
-own signals, so the same exporter and the same independent re-simulation check apply to it.
+The log is a reference table (docs/outputs.md#trajectory-tables columns, row k holds the flow
+applied on [t_k, t_k+1)) plus `controller_time` (wall time of the controller's step) and the
+controller's own signals, so the same exporter and the same independent re-simulation check
+apply to it.
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class Plant:
 
 
 class Sensors:
-    """Encoder and pressure gauges (DESIGN.md: proprioceptive sensing only)."""
+    """Encoder and pressure gauges (docs/physics.md#sensors: proprioceptive only)."""
 
     def __init__(self, settings: SensorSettings, sample_time: float) -> None:
         self.settings = settings
@@ -225,7 +226,7 @@ def simulate(
             x = sim_plant.advance(x, q, tau_ext, t)
     wall = time.perf_counter() - t_wall
     if n > 0:
-        U[:, n] = U[:, n - 1]  # DESIGN.md §2: the last row repeats the last applied flow
+        U[:, n] = U[:, n - 1]  # the last row repeats the last applied flow (docs/outputs.md)
     X, U, Q_cmd, timing, failed = (a[..., : n + 1] for a in (X, U, Q_cmd, timing, failed))
     signals = {name: v[: n + 1] for name, v in signals.items()}
     t = np.arange(n + 1) * dt

@@ -1,5 +1,5 @@
-"""Limit monitor: for every limit of DESIGN.md, the time a log spends outside it and the worst
-excursion. The paper's controller has no constraint handling; this is where that shows."""
+"""Limit monitor: for every limit (docs/physics.md#limits), the time a log spends outside it and the
+worst excursion. The paper's controller has no constraint handling; this is where that shows."""
 
 from __future__ import annotations
 

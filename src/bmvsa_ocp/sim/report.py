@@ -437,7 +437,8 @@ def report_text(sim, cases) -> str:
         "",
         "## Limit monitor",
         "",
-        "Time outside and worst excursion of every limit of DESIGN.md (commanded flow for q_max).",
+        "Time outside and worst excursion of every limit (docs/physics.md#limits; commanded flow "
+        "for q_max).",
         "",
         *_limit_rows(cases),
         "",
@@ -595,7 +596,8 @@ def _cables(sim, cases, paper: bool) -> str | None:
             f"cable's tension by Δτ/(2r) = {drop:.3g} N at once — from T_pre = {t_pre:g} N without "
             f"co-contraction to {t_pre - drop:.3g} N"
             + (
-                f"; keeping it taut needs (F1 + F2)/2 ≥ {drop - t_pre:.3g} N (DESIGN.md §1)."
+                f"; keeping it taut needs (F1 + F2)/2 ≥ {drop - t_pre:.3g} N "
+                "(docs/physics.md#cable-pre-load)."
                 if drop > t_pre
                 else "."
             )

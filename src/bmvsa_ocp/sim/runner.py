@@ -1,8 +1,8 @@
 """Run a simulation file: every controller in closed loop, checked, written, compared.
 
-Per controller: the log table (trajectory.csv, DESIGN.md §2 columns + controller timing and
-signals), metadata.json (scenario as resolved, plant and model parameters, limit monitor,
-re-simulation errors, figures of merit), written atomically like OCP tables. Then the
+Per controller: the log table (trajectory.csv, docs/outputs.md#trajectory-tables columns +
+controller timing and signals), metadata.json (scenario as resolved, plant and model parameters,
+limit monitor, re-simulation errors, figures of merit), written atomically like OCP tables. Then the
 comparison figures and the reproduction report (`sim/report.py`).
 """
 

@@ -255,7 +255,7 @@ class ControllerSpec(BaseModel):
     def resolved_objective(self) -> str:
         """The objective, or the type's default: `position` for the paper's controller as
         printed (the reproduction), `equilibrium` for the others (a joint that shows the world
-        the stiffness it is asked for, DESIGN.md §5)."""
+        the stiffness it is asked for, docs/physics.md#felt-stiffness)."""
         if self.objective is not None:
             return self.objective
         return "position" if self.type == "paper" else "equilibrium"

@@ -1,4 +1,5 @@
-"""Felt stiffness: what an external moment meets, measured from a closed-loop log (DESIGN.md §5).
+"""Felt stiffness: what an external moment meets, measured from a closed-loop log
+(docs/physics.md#felt-stiffness).
 
 Sign convention. τ_ext is the moment the world applies to the link, positive along θ, so a
 restoring joint deflects *along* the moment: K_app = dτ_ext/dθ > 0 (the paper-style expression
@@ -171,8 +172,8 @@ def passive_dynamic_stiffness(freqs, static_stiffness: float, damping: float, in
 
 def dynamic_stiffness_rows(sim, cases) -> list[dict]:
     """One row per (controller, probe frequency): |K_app|, phase, the passive joint's closed
-    form at the commanded stiffness, and |K_app − K_passive|/K_d (DESIGN.md §5). A run that
-    stopped before the analysis window ended (a cable would have pushed) has no rows."""
+    form at the commanded stiffness, and |K_app − K_passive|/K_d (docs/physics.md#felt-stiffness). A
+    run that stopped before the analysis window ended (a cable would have pushed) has no rows."""
     probe = sim.spec.scenario.stiffness_probe
     duration = sim.spec.scenario.duration
     p = sim.plant.params

@@ -15,7 +15,8 @@ _MARKERS = ("o", "s", "^", "v", "D", "x")
 
 def plot_dynamic_stiffness(sim, rows: list[dict], path: Path) -> None:
     """Magnitude (log–log) and phase of every controller's measured K_app(jω), the commanded
-    K_d, and the passive joint's K_d + jωB − ω²J_eff (DESIGN.md §5) on a fine grid."""
+    K_d, and the passive joint's K_d + jωB − ω²J_eff (docs/physics.md#felt-stiffness) on a fine
+    grid."""
     p = sim.plant.params
     names = list(dict.fromkeys(r["controller"] for r in rows))
     k_d = rows[0]["K_d"]

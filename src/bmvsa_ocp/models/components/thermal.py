@@ -1,7 +1,7 @@
 """Gas with heat transfer to the accumulator wall (`model.gas_law: thermal`).
 
 The gas temperature T of each chamber is a state (Pourmovahed & Otis' thermal time constant
-model; docs/physics.md, "Gas with heat transfer"):
+model; docs/physics.md#gas-with-heat-transfer):
 
     dT/dt = (T_w − T)/τ_th − (γ − 1) (T / v) dv/dt,     P = C T / (T_w v)
 
