@@ -124,6 +124,12 @@ def _summary_table(report) -> Table:
     return table
 
 
+def _say(out: Console, text: str) -> None:
+    """One line as it is, ending with a newline: no markup read from file names, no colours,
+    no wrapping at the terminal's width."""
+    out.print(text, markup=False, highlight=False, soft_wrap=True)
+
+
 def _print_error(err: Console, exc: Exception) -> None:
     """One line naming the file, the key path and what was expected (no markup from input)."""
     err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
@@ -165,6 +171,7 @@ def _cmd_solve(args, out: Console, err: Console) -> int:
 def _cmd_simulate(args, out: Console, err: Console) -> int:
     from bmvsa_ocp.export import atomic_directory
     from bmvsa_ocp.provenance import check_output_folder
+    from bmvsa_ocp.runner import progress_bar
     from bmvsa_ocp.sim.runner import (
         comparison_rows,
         run_simulation,
@@ -182,11 +189,22 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
     out_dir = args.out or Path("results") / (sims[0].spec.name or args.file.stem)
     check_output_folder(out_dir, args.force)
     results = []
-    with atomic_directory(out_dir) as tmp:  # replaced as a whole when every run is written
+    # the bar counts simulated seconds: every controller of every case runs the scenario
+    total = sum(s.spec.scenario.duration * len(s.spec.controllers) for s in sims)
+    bar = progress_bar(err, counter="{task.completed:.1f}/{task.total:.1f} s simulated")
+    # replaced as a whole when every run is written
+    with atomic_directory(out_dir) as tmp, bar:
+        task = bar.add_task(sims[0].spec.name or args.file.stem, total=total)
         for sim in sims:
             sim_dir = tmp if len(sims) == 1 else tmp / sim.name
             plots = sim.spec.output.plots and not args.no_plots
-            cases = run_simulation(sim, sim_dir, plots=plots, log=lambda msg: err.print(msg))
+            cases = run_simulation(
+                sim,
+                sim_dir,
+                plots=plots,
+                log=lambda msg: err.print(msg),
+                progress=lambda seconds: bar.advance(task, seconds),
+            )
             results.append((sim.name, cases))
         rows = comparison_rows(results)
         write_comparison(tmp, rows)
@@ -236,12 +254,12 @@ def _cmd_validate(args, out: Console, err: Console) -> int:
         raw = _read_yaml(args.file)
         if "designs" in raw:
             _, designs = load_study(args.file)
-            out.print(f"{args.file}: valid study, {len(designs)} design(s)")
+            _say(out, f"{args.file}: valid study, {len(designs)} design(s)")
             return EXIT_OK
         if "scenario" in raw:
             sims = load_simulations(args.file)
             n = len(sims[0].spec.controllers)
-            out.print(f"{args.file}: valid simulation, {len(sims)} case(s), {n} controller(s)")
+            _say(out, f"{args.file}: valid simulation, {len(sims)} case(s), {n} controller(s)")
             return EXIT_OK
     except SpecError as exc:
         _print_error(err, exc)
@@ -251,9 +269,8 @@ def _cmd_validate(args, out: Console, err: Console) -> int:
         return EXIT_BAD_INPUT
     cd = batch.spec.codesign
     design = f", co-design of {' and '.join(cd.names)}" if cd is not None else ""
-    out.print(
-        f"{args.file}: valid, {len(batch.cases)} case(s) of kind {batch.spec.problem.kind}{design}"
-    )
+    kind = batch.spec.problem.kind
+    _say(out, f"{args.file}: valid, {len(batch.cases)} case(s) of kind {kind}{design}")
     return EXIT_OK
 
 

@@ -202,11 +202,13 @@ def write_case(out_dir: Path, result: OcpResult, case: Case, batch: Batch, plots
             plot_case(result.table, result.ocp.limits, tmp / "plots.png", title[:160])
 
 
-def _progress(console: Console) -> Progress:
+def progress_bar(console: Console, counter: str = "{task.completed}/{task.total}") -> Progress:
+    """The progress bar of `solve` and `simulate`: description, bar, `counter`, time elapsed and
+    ETA; shown only on a terminal (a log or a pipe gets none)."""
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
+        TextColumn(counter),
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
@@ -234,7 +236,7 @@ def run_batch(
     solver = Solver()
     results, rows, failures = [], [], []
     t0 = time.perf_counter()
-    with atomic_directory(out_dir) as tmp, _progress(console) as progress:
+    with atomic_directory(out_dir) as tmp, progress_bar(console) as progress:
         task = progress.add_task(batch.name, total=len(batch.cases))
         for case in batch.cases:
             result = solver.solve(case, warm_start)

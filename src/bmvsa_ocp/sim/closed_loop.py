@@ -112,7 +112,7 @@ class Plant:
         return x
 
     def tensions(self, x: np.ndarray, tau: float) -> np.ndarray:
-        """Cable tensions [T1, T2] [N] at state `x` under moment `tau` (eq. 16)."""
+        """Cable tensions (T1, T2) [N] at state `x` under moment `tau` (eq. 16)."""
         return np.array(self._tensions(x, np.zeros(self.model.nu), [tau], self._p)).ravel()
 
     def pressures(self, x: np.ndarray, tau: float) -> np.ndarray:
@@ -183,8 +183,10 @@ def simulate(
     reference,
     limits: Limits,
     sensors: SensorSettings | None = None,
+    progress=None,
 ) -> SimulationResult:
-    """Run the loop for `duration` seconds; `reference(t)` gives θ_ref and K_joint_ref rows."""
+    """Run the loop for `duration` seconds; `reference(t)` gives θ_ref and K_joint_ref rows.
+    `progress(seconds)`, if given, is told the simulated time of every sample as it is done."""
     dt = controller.sample_time
     n = round(duration / dt)
     sim_plant = Plant(plant, dt)
@@ -224,6 +226,8 @@ def simulate(
             signals[name][k] = value
         if k < n:
             x = sim_plant.advance(x, q, tau_ext, t)
+            if progress is not None:
+                progress(dt)
     wall = time.perf_counter() - t_wall
     if n > 0:
         U[:, n] = U[:, n - 1]  # the last row repeats the last applied flow (docs/outputs.md)

@@ -40,9 +40,10 @@ class ClosedLoopCase:
     metrics: dict[str, float]
 
 
-def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
+def run_controller(sim: Simulation, controller, progress=None) -> ClosedLoopCase:
     """Simulate one controller in closed loop and check it: limit monitor, independent re-
-    simulation, figures of merit."""
+    simulation, figures of merit. `progress(seconds)` is told the simulated time as it passes,
+    the whole `scenario.duration` by the end (also when the run stops early)."""
     sc = sim.spec.scenario
     res = simulate(
         controller,
@@ -53,7 +54,10 @@ def run_controller(sim: Simulation, controller) -> ClosedLoopCase:
         sim.reference,
         sim.limits,
         sim.sensors,
+        progress=progress,
     )
+    if progress is not None:  # what a run that stopped early (a slack cable) did not simulate
+        progress(max(sc.duration - float(res.table["t"][-1]), 0.0))
     model = joint_model(sim.plant.components)
     # the verdict: each logged sample interval from its own logged state (`verify.resimulate`);
     # the whole-run open-loop replay is kept as a figure (`replay`), not as the verdict
@@ -139,14 +143,18 @@ def write_controller_case(out_dir: Path, sim: Simulation, case: ClosedLoopCase) 
             write_json(handle, _metadata(sim, case))
 
 
-def run_simulation(sim: Simulation, out_dir: Path, plots: bool = True, log=print) -> list:
-    """Simulate every controller, write its case, then the figures and the report."""
+def run_simulation(
+    sim: Simulation, out_dir: Path, plots: bool = True, log=print, progress=None
+) -> list:
+    """Simulate every controller, write its case, then the figures and the report.
+    `progress(seconds)` is told the simulated time as it passes: `scenario.duration` per
+    controller in all (`bmvsa-ocp simulate` draws its progress bar from it)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cases = []
     for controller in sim.controllers():
         t0 = time.perf_counter()
-        case = run_controller(sim, controller)
+        case = run_controller(sim, controller, progress)
         write_controller_case(out_dir, sim, case)
         slack = case.result.slack
         stopped = (
