@@ -153,7 +153,10 @@ def test_every_class_attribute_exists():
         assert hasattr(cls, attr) or attr in fields, f"`{span}`: {cls.__name__} has no {attr!r}"
 
 
-def test_readme_links_the_doc():
+def test_the_readme_and_the_site_link_the_doc():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme.split("## Physics components", 1)[1].split("\n## ", 1)[0]
-    assert "(docs/extending.md)" in section
+    assert "(docs/extending.md)" in readme
+    inputs = (ROOT / "docs" / "input-files.md").read_text(encoding="utf-8")
+    section = inputs.split("## Physics components", 1)[1].split("\n## ", 1)[0]
+    assert "(extending.md)" in section
+    assert "extending.md" in (ROOT / "mkdocs.yml").read_text(encoding="utf-8")

@@ -1,8 +1,8 @@
 """Problem files: schema (pydantic), safe YAML loading, batch expansion, and clear errors.
 
 A problem file has the sections `model`, `limits`, `transcription`, `problem` and optionally
-`batch` and `codesign` (design fields as decision variables, `ocp/codesign.py`; see README,
-"Problem files"). Every error — unreadable or malformed YAML, an unknown
+`batch` and `codesign` (design fields as decision variables, `ocp/codesign.py`; see
+docs/input-files.md). Every error — unreadable or malformed YAML, an unknown
 key, a wrong type, a missing field, an impossible value, an initial state outside the limits —
 becomes one `SpecError` naming the file, the key path and what was expected. All cases of a
 batch are validated before anything is solved or written.
