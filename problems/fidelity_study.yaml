@@ -2,8 +2,8 @@
 # NMPC closed around plants that carry one component more than the paper's ideal joint, then
 # all of them, on the paper's Section IV scenario and on the stress scenario of
 # nmpc_vs_paper.yaml. `*_all` closes the NMPC on the ideal model around the full plant (model
-# mismatch), `*_all_model` gives the NMPC the full model too (and adds the same NMPC solved to
-# convergence by IPOPT, not real time, for comparison). changes.csv/.md list what each
+# mismatch), `*_all_model` gives the NMPC the full model too (the paper's controller ignores
+# the model's components: its rows there equal `*_all`). changes.csv/.md list what each
 # case changes against its baseline (case − baseline, per controller); stiffness_ranges.csv/.md
 # the static range of each case's plant (ideal, supply-capped, bladder-bounded, cables in
 # series). Component values (docs: Physics components): a 2 L/min proportional valve rated at
@@ -53,10 +53,6 @@ cases:
   - name: paper_all_model
     baseline: paper_all
     set: &all_model
-      controllers:   # the SQP-RTI NMPC, and the same NMPC converged by IPOPT (not real time)
-        - {name: paper, type: paper, sample_time: 0.001, preload_force: 5.0}
-        - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
-        - {name: nmpc_ipopt, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20, solver: ipopt, jit: false}}
       model.valve: {type: orifice, supply_pressure: 6.0e6, rated_flow: 3.3333e-5,
                     rated_pressure_drop: 3.5e6, bandwidth: 35.0, deadband: 0.02}
       model.friction: {coulomb: 10.0, stribeck: 15.0}
