@@ -41,7 +41,13 @@ from bmvsa_ocp.models.components import line as line_mod
 from bmvsa_ocp.models.components import valve as valve_mod
 from bmvsa_ocp.models.description import Variable, names, per_chamber
 from bmvsa_ocp.models.gas import gas_energy, gas_pressure, gas_stiffness_term, gas_volume
-from bmvsa_ocp.models.kinematics import param, piston_positions, piston_velocities
+from bmvsa_ocp.models.kinematics import (
+    added_oil,
+    gas_volumes,
+    param,
+    piston_positions,
+    piston_velocities,
+)
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits
 
 #: Columns of the reference tables that every joint model computes, in order.
@@ -281,9 +287,7 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
         pos, vel = (xs["x1"], xs["x2"]), (xs["xd1"], xs["xd2"])
     else:
         pos, vel = rigid_pos, piston_velocities(omega, p)
-    a1 = actuator_state(pos[0], oil[0], oil[1], p, "isothermal")  # volumes (eq. 3)
-    a2 = actuator_state(pos[1], oil[2], oil[3], p, "isothermal")
-    vols = [a1["v1"], a1["v2"], a2["v1"], a2["v2"]]
+    vols = [*gas_volumes(pos[0], oil[0], oil[1], p), *gas_volumes(pos[1], oil[2], oil[3], p)]
     P, kterm = _gas(c, vols, xs, p)
     q, spool_rates = _flows(c, u, xs, P)
     vol_rates = [-q[0] - S * vel[0], -q[1] + S * vel[0], -q[2] - S * vel[1], -q[3] + S * vel[1]]
@@ -537,14 +541,13 @@ def equilibrium_state(
                 f"its cable allows (k_c r² = {k_c * r**2:g} N m/rad per side)"
             )
         k_act = k_act * k_c / (k_c - k_act)
-    S, v0, x0 = params.piston_area, params.hpa_volume, params.mid_stroke
-    positions = piston_positions(theta, params.vector())
+    p = params.vector()
     va = []
-    for force, pos in zip(forces, positions, strict=True):
+    for force, pos in zip(forces, piston_positions(theta, p), strict=True):
         if c.cable is not None:  # the stretch that carries the force
             pos = pos + force / c.cable.stiffness
         v1, v2 = _chamber_volumes(force, k_act, params, c.static_gas_law)
-        va += [v0 - v1 - S * (pos - x0), v0 - v2 + S * (pos - x0)]
+        va += [*added_oil(pos, v1, v2, p)]  # eq. 3 solved for the oil
     return rest_state(params, theta, va, c)
 
 

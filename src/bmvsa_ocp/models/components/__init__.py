@@ -69,7 +69,13 @@ class ModelComponents(BaseModel):
     @property
     def ideal(self) -> bool:
         """True for the paper's model (no component beyond it; any gas law but thermal)."""
-        return self.gas_law != "thermal" and self == ModelComponents(gas_law=self.gas_law)
+        return (
+            self.gas_law != "thermal"
+            and self.orifice is None
+            and self.friction is None
+            and self.line is None
+            and self.cable is None
+        )
 
     @property
     def orifice(self) -> OrificeValve | None:
