@@ -89,7 +89,7 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "position": {"objective": "position"},
     "default_nojit": {"jit": False},
     "rti_2iter": {"sqp_iterations": 2},
-    "no_governor": {"stiffness_margin": None},
+    "no_governor": {"governor": False},
     "rti_all_points": {"path_points": "all"},
     "rti_d1": {"degree": 1},
     "rti_d3": {"degree": 3},
@@ -138,7 +138,8 @@ def build_controller(name: str, scenario: Scenario) -> NmpcController | PaperCon
         return PaperController(
             ref, scenario.params, variant="paper", sample_time=PAPER_SAMPLE_TIME, name=name
         )
-    settings = nmpc_settings(fields)
+    # the scenario's load, as a simulation file's NMPC is told it
+    settings = nmpc_settings({"moment_bound": scenario.sim.moment_bound(), **fields})
     return NmpcController(
         ref, scenario.params, scenario.sim.limits, settings, scenario.tau_ext, name
     )

@@ -41,14 +41,14 @@ cases:
       scenario.stiffness_ref: {type: sine, offset: 255.0, amplitude: 25.0, frequency: 0.25}
       scenario.tau_ext: {type: square, baseline: 0.0, amplitude: 0.5, frequency: 0.25, phase: 0.5}
       controllers:   # adds the converged NMPC (IPOPT, same transcription; not real time) and
-                     # the real-time NMPC without its reference governor (stiffness_margin: null)
+                     # the real-time NMPC without its reference governor (governor: false)
         - {name: paper, type: paper, sample_time: 0.001}
         - {name: exact_preload, type: exact, sample_time: 0.001, preload_force: 5.0}
         - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {horizon: 20}}
         - {name: nmpc_servo, type: nmpc, objective: position, sample_time: 0.005,
            nmpc: {horizon: 20}}
         - {name: nmpc_ungoverned, type: nmpc, sample_time: 0.005,
-           nmpc: {horizon: 20, stiffness_margin: null}}
+           nmpc: {horizon: 20, governor: false}}
         - {name: nmpc_ipopt, type: nmpc, sample_time: 0.005,
            nmpc: {horizon: 20, solver: ipopt, jit: false}}
   - name: robust

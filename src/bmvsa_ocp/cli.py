@@ -3,7 +3,7 @@
     bmvsa-ocp solve FILE [--out DIR] [--no-plots] [--cold]   solve a problem file (or batch)
     bmvsa-ocp validate FILE                                  check a problem file, solve nothing
     bmvsa-ocp info FILE [--json]                             the model card of an input file
-    bmvsa-ocp simulate FILE [--out DIR] [--no-plots]         closed-loop simulation file
+    bmvsa-ocp simulate FILE [--out DIR] [--no-plots] [--duration S]  closed-loop simulation file
     bmvsa-ocp study FILE [--out DIR] [--executor process|serial|dask] [--workers N]
                     [--scheduler tcp://HOST:PORT]
 
@@ -72,6 +72,12 @@ def _parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, help="output directory (default: results/<name>/)"
     )
     simulate.add_argument("--no-plots", action="store_true", help="tables only, no report")
+    simulate.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="run every case for this many seconds instead of its scenario.duration",
+    )
     _force_option(simulate)
     return parser
 
@@ -182,7 +188,7 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
     from bmvsa_ocp.spec import SpecError
 
     try:
-        sims = load_simulations(args.file)
+        sims = load_simulations(args.file, args.duration)
     except SpecError as exc:
         _print_error(err, exc)
         return EXIT_BAD_INPUT
@@ -209,6 +215,10 @@ def _cmd_simulate(args, out: Console, err: Console) -> int:
         rows = comparison_rows(results)
         write_comparison(tmp, rows)
         write_case_tables(tmp, sims, rows)
+        if len(sims) > 1 and not args.no_plots and sims[0].spec.output.plots:
+            from bmvsa_ocp.sim.case_plots import plot_case_matrix
+
+            plot_case_matrix(rows, tmp / "cases.png")
     out.print(f"wrote {len(rows)} closed-loop run(s) and comparison.csv to {out_dir}")
     bad = [f"{s}/{c.name}" for s, cases in results for c in cases if not c.verified]
     if bad:

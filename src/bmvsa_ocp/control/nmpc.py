@@ -28,9 +28,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
+from bmvsa_ocp.control.governor import (
+    STEP_PEAK,
+    FeasibleReferences,
+    RateLimits,
+    feasible_references,
+)
 from bmvsa_ocp.control.observer import MomentObserver, OilVolumeObserver, estimate_state
 from bmvsa_ocp.models.components import IDEAL, ModelComponents
-from bmvsa_ocp.models.joint import OIL, joint_model, stiffness_range
+from bmvsa_ocp.models.joint import OIL, joint_model
 from bmvsa_ocp.ocp.collocation import (
     CollocationScheme,
     CollocationSolution,
@@ -61,9 +67,15 @@ RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
 #:   active set churns (measured: 62 steps over 5 ms after the step, p99 70 ms); with the rate
 #:   term the plan damps it (p99 4.4 ms, every limit held), and at rest it costs nothing, so
 #:   the quasi-static felt stiffness stays K_d (K_apparent/K_d 1.01 on that scenario).
+#: * co-contraction 1 on (F_mean / S P0)²: holds the two degrees of freedom of the oil that
+#:   neither tracking term sees at the least co-contraction the tension rows allow (measured
+#:   on the top-of-range design of problems/robustness_matrix.yaml: without it 57 N of
+#:   co-contraction built up and the p99 step took 148 ms). Not under `position`: there the
+#:   real-time QP then stops moving the oil under a slow moment ramp (the servo of
+#:   tests/test_felt_stiffness.py felt as the passive joint), and θ itself is tracked.
 DEFAULT_WEIGHTS = {
-    "position": (100.0, 100.0, 1e-5, 0.0),
-    "equilibrium": (100.0, 10.0, 1e-5, 1e-3),
+    "position": (100.0, 100.0, 1e-5, 0.0, 0.0),
+    "equilibrium": (100.0, 10.0, 1e-5, 1e-3, 1.0),
 }
 
 
@@ -81,8 +93,12 @@ class NmpcSettings:
     * limits at the interval boundaries (every 5 ms), not between: half the QP rows.
     * one SQP iteration per sample with qrqp warm-started from the shifted primal-dual
       solution, JIT-compiled derivatives: real time with margin on this 2-core machine.
-    * the stiffness reference clipped 1 % inside the reachable range: beyond it the plan sits
-      on v_min, where the real-time iteration's linearisation is poorest.
+    * the references governed into what the design can hold under its load
+      (`control.governor`): beyond it the plan sits on a limit, where the real-time
+      iteration's linearisation is poorest and a cable or a gas volume leaves its range.
+    * the soft limits tightened by the measured one-step prediction error, and the cables'
+      floor raised by the tension a moment within ±`moment_bound` could still take away
+      (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
     """
 
     sample_time: float = 5e-3
@@ -94,8 +110,8 @@ class NmpcSettings:
     horizon: int = 20
     degree: int = 2
     points: str = "radau"
-    #: (theta, stiffness, flow, rate); None: `DEFAULT_WEIGHTS` of the objective
-    weights: tuple[float, float, float, float] | None = None
+    #: (theta, stiffness, flow, rate, co_contraction); None: `DEFAULT_WEIGHTS` of the objective
+    weights: tuple[float, float, float, float, float] | None = None
     soft_weight: float = SOFT_WEIGHT
     solver: str = "sqp_rti"
     qpsol: str = "qrqp"
@@ -104,15 +120,20 @@ class NmpcSettings:
     #: rate [1/s] at which the oil-volume estimate (predicted by the commanded flows) is pulled
     #: to the gauges' value; None: the gauges' value as it is (no filtering of their noise)
     oil_observer_gain: float | None = 20.0
-    #: kept above T_min inside the NMPC (soft): co-contraction in reserve for moments it has not
-    #: seen yet; 5 N carries a 0.5 N m step (τ/(2r) − T_pre = 4.24 N,
-    #: docs/physics.md#cable-pre-load)
-    tension_margin: float = 5.0
-    #: the stiffness reference is clipped to the reachable range narrowed by this fraction at
-    #: each end (None: tracked as given, even beyond reach)
-    stiffness_margin: float | None = 0.01
-    #: gas-volume back-off inside the NMPC, a fraction of v0, off both limits (soft): room for
-    #: the real-time iteration's inexactness near v_min, where the stiffness is steepest
+    #: the largest |τ_ext| [N m] the joint is to meet (its load specification): sizes the
+    #: governor's feasible set and the cables' reserve. None: 0 (no load expected); a
+    #: simulation file's NMPC gets its scenario's largest moment unless the file sets it
+    moment_bound: float | None = None
+    #: clip (θ_ref, K_ref) into the set the design holds under ±moment_bound
+    #: (`control.governor`; False: tracked as given, even beyond reach)
+    governor: bool = True
+    #: tighten the soft limits by the one-step prediction error, measured at every sample and
+    #: forgotten with this time constant [s] (None: no tightening)
+    tightening_memory: float | None = 1.0
+    #: a fixed tension [N] kept above T_min on top of the derived reserve (soft)
+    tension_margin: float = 0.0
+    #: a fixed gas-volume back-off inside the NMPC, a fraction of v0, off both limits (soft),
+    #: on top of the measured one
     gas_volume_margin: float = 0.0
     ipopt_max_iter: int = 50
     #: SQP iterations per sample for `sqp_rti` (1: the classic real-time iteration)
@@ -132,8 +153,9 @@ class NmpcSettings:
     options: dict = field(default_factory=dict)
 
     @property
-    def cost_weights(self) -> tuple[float, float, float, float]:
-        """The weights (θ, stiffness, flow, rate): as given, or the objective's default."""
+    def cost_weights(self) -> tuple[float, float, float, float, float]:
+        """The weights (θ, stiffness, flow, rate, co-contraction): as given, or the
+        objective's default."""
         return self.weights if self.weights is not None else DEFAULT_WEIGHTS[self.objective]
 
 
@@ -196,6 +218,10 @@ class NmpcController:
         "nmpc_fallback",
         "nmpc_safe_hold",
         "nmpc_slack_max",
+        "governor_theta_clip",
+        "governor_stiffness_clip",
+        "gas_volume_backoff",
+        "tension_reserve",
     )
 
     def __init__(
@@ -231,6 +257,7 @@ class NmpcController:
             soft=SOFT_STATE_ROWS,
             objective=self.s.objective,
             rate_cost=True,
+            co_contraction_cost=True,
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
@@ -247,12 +274,15 @@ class NmpcController:
                 structure, self.s.horizon, scheme, *init_setup, path_points=self.s.path_points
             )
         )
-        # the stiffness reference the NMPC tracks: the requested one, clipped to the statically
-        # reachable range (Fig. 6) narrowed by `stiffness_margin` — a target beyond it would
-        # hold the gas volumes on v_min, where the model is steepest (a reference governor)
-        lo, hi = stiffness_range(self.params, self.limits, components=components)
-        m = self.s.stiffness_margin
-        self._reachable = (lo * (1 + m), hi * (1 - m)) if m is not None else (0.0, np.inf)
+        # the references the NMPC tracks: the requested ones, governed into the set this design
+        # holds under its load (control/governor.py)
+        self.moment_bound = abs(float(self.s.moment_bound or 0.0))
+        self.feasible = self._feasible_set() if self.s.governor else None
+        p = self.params
+        self.rates = RateLimits(
+            self.limits.flow_max, p.piston_area, p.pulley_radius, p.gas_constant
+        )
+        self._governor_state: tuple[float, float, float] | None = None  # (t, θ, K) governed
         self.observer = MomentObserver(
             self.params, self.sample_time, self.s.observer_gain, components
         )
@@ -265,15 +295,21 @@ class NmpcController:
         self._last_flows = np.zeros(self.model.nu)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         backoff = self.s.gas_volume_margin  # the gas rows are v / v0 (`path_bounds`)
-        for i, row in enumerate(structure.path_names):
-            if row in ("T1", "T2"):
-                lb[i] += self.s.tension_margin
-            if row in ("v11", "v12", "v21", "v22"):
-                lb[i], ub[i] = lb[i] + backoff, ub[i] - backoff
+        rows = structure.path_names
+        self._gas_rows = np.array([n in ("v11", "v12", "v21", "v22") for n in rows])
+        self._tension_rows = [rows.index("T1"), rows.index("T2")]
+        lb[self._tension_rows] += self.s.tension_margin
+        lb[self._gas_rows] += backoff
+        ub[self._gas_rows] -= backoff
+        self._base_lb, self._base_ub = lb.copy(), ub.copy()
+        self._path = structure.path
+        self._backoff = np.zeros(len(rows))  # measured one-step prediction error, path units
+        self._prediction = None  # (rows predicted for the next sample, u, d) of the last plan
+        self._reserve = np.zeros(2)  # the cables' derived reserve [N] of this sample
         self._data = OcpData(
             x_init=np.zeros(self.model.nx),
             params=self.params.vector(),
-            weights=np.array(self.s.cost_weights),
+            weights=np.array([*self.s.cost_weights, 0.0]),  # + the co-contraction target
             duration=self.s.horizon * self.sample_time,
             disturbance=None,
             reference=None,
@@ -284,7 +320,6 @@ class NmpcController:
             soft_weight=self.s.soft_weight,
         )
         self._bounds = self.dc.solver_bounds(self._data)
-        self._init_bounds = self._init.solver_bounds(self._data)
         self._start: WarmStart | None = None  # the next step's warm start (solver order)
         self._plan: CollocationSolution | None = None  # the last successful plan ...
         self._plan_age = 0  # ... and how many samples ago it was made
@@ -300,11 +335,19 @@ class NmpcController:
         self._last_flows = np.zeros(self.model.nu)
         self._start, self._plan, self._plan_age = None, None, 0
         self.failures = self._consecutive = 0
+        self._backoff[:], self._prediction = 0.0, None
+        self._governor_state = None
         self._prepare(measurement)
         self._prev_t = measurement.t
-        sol = self._solve(self._init, self._cold_guess(self._data.x_init), self._init_bounds)
+        sol = self._solve_initial()
         if sol is not None and sol.success:
             self._accept(sol, converged=True)
+            self._predict(sol)
+
+    def _solve_initial(self) -> CollocationSolution | None:
+        """A plan from scratch, solved to convergence under this sample's bounds."""
+        bounds = self._bounds if self._init is self.dc else self._init.solver_bounds(self._data)
+        return self._solve(self._init, self._cold_guess(self._data.x_init), bounds)
 
     def _accept(self, sol: CollocationSolution, converged: bool = False) -> None:
         """`sol` becomes the plan; its multipliers the next warm start. A converged interior-
@@ -332,14 +375,98 @@ class NmpcController:
             return lambda t: np.atleast_2d(self.tau_ext(t0 + np.asarray(t)))
         return lambda t: np.full((1, len(np.atleast_1d(t))), tau_hat)
 
-    def _reference(self, t0: float):
-        ref, (k_lo, k_hi) = self.reference, self._reachable
-        return lambda t: np.vstack(
-            [
-                ref.theta(t0 + np.asarray(t)),
-                np.clip(ref.stiffness(t0 + np.asarray(t)), k_lo, k_hi),
-            ]
+    def _feasible_set(self) -> FeasibleReferences:
+        """The governor's set for this design and load; a design that holds no reference
+        under it is refused with what to change."""
+        feasible = feasible_references(
+            self.params, self.limits, self.moment_bound, self.sample_time, self.components
         )
+        if feasible.empty:
+            raise ValueError(
+                f"{self.name}: no (θ, K) of this design keeps every limit under a moment of "
+                f"±{self.moment_bound:g} N m (nmpc.moment_bound); a larger pulley radius, "
+                "piston area or HPA, or a smaller load, is needed"
+            )
+        return feasible
+
+    def _static(self, t) -> np.ndarray:
+        """[θ_ref; K_ref] at times `t`, clipped into the feasible set (if governed)."""
+        t = np.asarray(t, dtype=float)
+        theta, stiffness = self.reference.theta(t), self.reference.stiffness(t)
+        if self.feasible is None:
+            return np.vstack([theta, stiffness])
+        return np.vstack(self.feasible.govern(theta, stiffness))
+
+    def _govern(self, t0: float) -> np.ndarray:
+        """The governed references at the horizon's nodes t0 + k dt: clipped into the
+        feasible set and rate-limited to what the valves can follow (`RateLimits`), from the
+        governor's value at the previous sample (its state)."""
+        nodes = t0 + self.sample_time * np.arange(self.dc.N + 1)
+        target = self._static(nodes)
+        if self.feasible is None:
+            return target
+        state = self._governor_state
+        if state is None or t0 - state[0] > 1.5 * self.sample_time or t0 < state[0]:
+            now = target[:, 0]
+        else:
+            t_prev, *prev = state
+            now = self.rates.follow(prev, [t_prev, t0], *self._static([t_prev, t0]))[:, -1]
+        governed = self.rates.follow(now, nodes, *target)
+        lo, hi = self.feasible.bounds_at(governed[0])
+        governed[1] = np.clip(governed[1], lo, np.maximum(lo, hi))
+        self._governor_state = (t0, *governed[:, 0])
+        return governed
+
+    def _reference(self, t0: float):
+        nodes = t0 + self.sample_time * np.arange(self.dc.N + 1)
+        governed = self._govern(t0)
+        return lambda t: np.vstack([np.interp(t0 + np.asarray(t), nodes, row) for row in governed])
+
+    def _rows_at(self, x, u, d) -> np.ndarray:
+        """The path rows (gas volumes / v0, strokes, tensions) at one state point."""
+        return np.array(self._path(x, u, d, [0.0, 1.0], self._data.params)).ravel()
+
+    def _tighten(self, x: np.ndarray, tau_hat: float) -> None:
+        """This sample's soft bounds: the base ones, the gas-volume and stroke rows tightened by
+        their measured one-step prediction error (a decaying peak: the largest recent error,
+        forgotten with `tightening_memory`), the cables' floor raised by the tension that a
+        moment still within ±moment_bound could take away from the plan's (which holds τ̂
+        constant): a step to the far end unloads a cable by (τ_b ∓ τ̂)/(2r) and the lightly
+        damped swing doubles it (`governor.STEP_PEAK`). The tension rows' own prediction error
+        is not used: a tension follows the acceleration, which every moment step makes jump
+        (measured: tightening them by it, ~4e-5 N, turned the position servo of
+        tests/test_felt_stiffness.py into a passive spring)."""
+        memory = self.s.tightening_memory
+        if memory is not None and self._prediction is not None:
+            predicted, u, d = self._prediction
+            error = np.abs(self._rows_at(x, u, d) - predicted)
+            decay = np.exp(-self.sample_time / memory)
+            error[self._tension_rows] = 0.0  # the cables have the derived reserve instead
+            self._backoff = np.maximum(np.nan_to_num(error), decay * self._backoff)
+        lb, ub = self._base_lb.copy(), self._base_ub.copy()
+        span = np.where(np.isfinite(ub - lb), ub - lb, np.inf)
+        b = np.minimum(self._backoff, 0.25 * span)
+        lb, ub = lb + b, ub - b
+        r = self.params.pulley_radius
+        peak = STEP_PEAK * np.maximum(self.moment_bound - np.array([tau_hat, -tau_hat]), 0.0)
+        self._reserve = peak / (2 * r)
+        lb[self._tension_rows] += self._reserve
+        self._data.path_lb, self._data.path_ub = lb, ub
+        # the co-contraction asked for: the least that keeps both cables on their raised
+        # floors under τ̂, plus one more swing of the load as headroom, so that the tension
+        # rows are not active at the optimum (an active, moving floor churns the QP)
+        floor = lb[self._tension_rows] - self.params.cable_pretension
+        need = np.maximum(floor + np.array([tau_hat, -tau_hat]) / (2 * r), 0.0).max()
+        self._data.weights[-1] = need + STEP_PEAK * self.moment_bound / (2 * r)
+        self._bounds = self.dc.solver_bounds(self._data)
+
+    def _predict(self, sol: CollocationSolution) -> None:
+        """The path rows the new plan predicts for the next sample (for `_tighten`)."""
+        if sol.states.shape[1] < 2:
+            self._prediction = None
+            return
+        u, d = sol.inputs[:, 0], self._data.disturbance(np.zeros(1))[:, 0]
+        self._prediction = (self._rows_at(sol.states[:, 1], u, d), u, d)
 
     def _prepare(self, m: Measurement) -> float:
         """State estimate, disturbance and references of this sample into the OCP data."""
@@ -351,6 +478,7 @@ class NmpcController:
         data.x_init = x
         data.disturbance = self._disturbance(m.t, tau_hat)
         data.reference = self._reference(m.t)
+        self._tighten(x, tau_hat)
         return tau_hat
 
     def _predicted_state(self) -> np.ndarray | None:
@@ -364,9 +492,8 @@ class NmpcController:
         shifted previous plan (falling back to it if the solve fails) and apply the first
         interval's flows."""
         tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
-        data = self._data
         if self._start is None:
-            sol = self._solve(self._init, self._cold_guess(data.x_init), self._init_bounds)
+            sol = self._solve_initial()
             start, converged = None, True
         else:
             start = self._start
@@ -386,17 +513,28 @@ class NmpcController:
             self._accept(sol, converged)
             self._consecutive = 0
             q = sol.inputs[:, 0]
+            self._predict(sol)
         else:
             self.failures += 1
             self._consecutive += 1
             q, hold = self._fallback_input()
             self._start = start  # shifted again at the next sample
+            self._prediction = None
+        governed = (
+            np.array(self._governor_state[1:])
+            if self._governor_state is not None
+            else self._static([m.t])[:, 0]
+        )
         signals = {
             "tau_ext_estimate": tau_hat,
             "nmpc_iterations": sol.iterations if sol is not None else -1,
             "nmpc_fallback": float(not ok),
             "nmpc_safe_hold": float(hold),
             "nmpc_slack_max": sol.max_slack if ok else np.nan,
+            "governor_theta_clip": governed[0] - float(self.reference.theta(m.t)),
+            "governor_stiffness_clip": governed[1] - float(self.reference.stiffness(m.t)),
+            "gas_volume_backoff": float(self._backoff[self._gas_rows].max()),
+            "tension_reserve": float(self._reserve.max()),
         }
         q = np.clip(q, self._input_lb, self._input_ub)
         self._last_flows = q

@@ -76,6 +76,10 @@ WEIGHT_NAMES = ("theta", "stiffness", "flow")
 #: The NMPC's further weight, on θ̇² (`joint_structure(rate_cost=True)`): damping asked of
 #: the plan. Offline problems do not have it, so their NLPs are what they were.
 RATE_WEIGHT = "rate"
+#: weight on the co-contraction, ((F_mean − F_target) / (S P0))², and the target F_target [N]
+#: (the NMPC's; it sets the target at every sample)
+CO_CONTRACTION_WEIGHT = "co_contraction"
+CO_CONTRACTION_TARGET = "co_contraction_target"
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
 
@@ -129,6 +133,7 @@ def joint_structure(
     free_initial: bool = False,
     objective: str = "position",
     rate_cost: bool = False,
+    co_contraction_cost: bool = False,
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
@@ -137,14 +142,23 @@ def joint_structure(
     `codesign`) replaces x(0) = x_init by the equilibrium rows of `codesign.initial_rows`.
 
     `objective` says what θ_ref and K_joint_ref refer to (`angle_and_stiffness_errors`);
-    `rate_cost` adds the weight `RATE_WEIGHT` on θ̇² (the NMPC's)."""
+    `rate_cost` adds the weight `RATE_WEIGHT` on θ̇² (the NMPC's); `co_contraction_cost` the
+    weight `CO_CONTRACTION_WEIGHT` on the mean piston force's distance from a target
+    (`CO_CONTRACTION_TARGET`, given with the weights), in units of the precharge force S P0 —
+    under `equilibrium` the oil has four degrees of freedom and the tracking terms see two
+    (θ_eq and K); without it the co-contraction drifts with every linearisation, the gas
+    volumes part, and one of them meets its limit first."""
     free_initial = free_initial or codesign is not None
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
     r = ca.SX.sym("r", len(REFERENCE_NAMES))
     p = ca.SX.sym("p", model.np)
-    weight_names = WEIGHT_NAMES + ((RATE_WEIGHT,) if rate_cost else ())
+    weight_names = (
+        WEIGHT_NAMES
+        + ((RATE_WEIGHT,) if rate_cost else ())
+        + ((CO_CONTRACTION_WEIGHT, CO_CONTRACTION_TARGET) if co_contraction_cost else ())
+    )
     w = ca.SX.sym("w", len(weight_names))
     y = model.outputs(x, u, d, p)
     out = {name: y[i] for i, name in enumerate(model.output_names)}
@@ -159,7 +173,14 @@ def joint_structure(
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
     cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / model.input_scale)
     if rate_cost:
-        cost += w[3] * x[1] ** 2
+        cost += w[weight_names.index(RATE_WEIGHT)] * x[1] ** 2
+    if co_contraction_cost:
+        S, C = (
+            p[model.parameter_names.index("piston_area")],
+            p[model.parameter_names.index("gas_constant")],
+        )
+        excess = (out["F1"] + out["F2"]) / 2 - w[weight_names.index(CO_CONTRACTION_TARGET)]
+        cost += w[weight_names.index(CO_CONTRACTION_WEIGHT)] * (excess / (S * C / v0)) ** 2
     args = [x, u, d, r, p]
     term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
     return OcpStructure(

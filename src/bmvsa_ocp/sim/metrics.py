@@ -108,7 +108,29 @@ def closed_loop_metrics(table: dict, sim) -> dict:
         ),
     }
     metrics.update(felt_stiffness(table, moment))
+    metrics["governor_clipped_time"] = governor_clipped_time(table)
     return metrics
+
+
+def governor_clipped_time(table: dict) -> float | None:
+    """Seconds during which a reference governor clipped θ_ref or K_ref (None: no governor in
+    the log). Only the controller's samples carry the signal; each counts for the log rows up
+    to the next one."""
+    if "governor_stiffness_clip" not in table:
+        return None
+    t = np.asarray(table["t"], dtype=float)
+    clip_k = np.asarray(table["governor_stiffness_clip"], dtype=float)
+    clip_th = np.asarray(table["governor_theta_clip"], dtype=float)
+    sampled = np.isfinite(clip_k)
+    if not sampled.any():
+        return 0.0
+    scale = np.abs(np.asarray(table["K_joint_ref"], dtype=float)) + 1.0
+    clipped = (np.abs(clip_k) > 1e-9 * scale) | (np.abs(clip_th) > 1e-9)
+    # hold each sample's verdict until the next sample
+    index = np.maximum.accumulate(np.where(sampled, np.arange(t.size), 0))
+    held = clipped[index] & sampled[index]
+    h = np.append(np.diff(t), 0.0)
+    return float(np.sum(h[held]))
 
 
 def felt_stiffness(table: dict, scenario_moment: np.ndarray) -> dict:

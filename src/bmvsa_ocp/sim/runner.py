@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from bmvsa_ocp import __version__
+from bmvsa_ocp.excursions import LIMITS_BY_NAME
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
 from bmvsa_ocp.models.joint import joint_model
 from bmvsa_ocp.provenance import provenance_key
@@ -239,6 +240,15 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
             row["time_outside_total"] = sum(
                 v["time_outside"] for k, v in outside.items() if k != "flow_max"
             )
+            row.update(
+                {
+                    f"time_outside_{name}": c.limits[name]["time_outside"]
+                    if name in c.limits
+                    else None
+                    for name in LIMITS_BY_NAME
+                }
+            )
+            row["governor_clipped_time"] = c.metrics.get("governor_clipped_time")
             row.update(
                 {
                     "step_median": float(np.median(t)),

@@ -9,7 +9,7 @@ each, compared in the same figures), `output`. Errors are `SpecError`s like prob
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -151,10 +151,17 @@ class NmpcWeights(BaseModel):
     rate: float | None = Field(
         None, ge=0, description=f"on θ̇² [s²/rad²] (damping); default {_default_weights(3)}"
     )
+    co_contraction: float | None = Field(
+        None,
+        ge=0,
+        description="on ((F1 + F2) / 2 / (S P0))², the mean piston force in precharge forces; "
+        f"default {_default_weights(4)}",
+    )
 
-    def resolved(self, objective: str) -> tuple[float, float, float, float]:
-        """(θ, stiffness, flow, rate), the defaults of `objective` where none is given."""
-        given = (self.theta, self.stiffness, self.flow, self.rate)
+    def resolved(self, objective: str) -> tuple[float, float, float, float, float]:
+        """(θ, stiffness, flow, rate, co-contraction), the defaults of `objective` where none
+        is given."""
+        given = (self.theta, self.stiffness, self.flow, self.rate, self.co_contraction)
         return tuple(
             d if g is None else g for g, d in zip(given, DEFAULT_WEIGHTS[objective], strict=True)
         )
@@ -197,21 +204,33 @@ class NmpcSpec(BaseModel):
         description="rate [1/s] pulling the flow-predicted oil volumes to the gauges' "
         "(null: gauges as they are)",
     )
-    tension_margin: float = Field(
-        _NMPC.tension_margin, ge=0, description="N kept above T_min (soft)"
-    )
-    stiffness_margin: float | None = Field(
-        _NMPC.stiffness_margin,
+    moment_bound: float | None = Field(
+        _NMPC.moment_bound,
         ge=0,
-        lt=0.5,
-        description="stiffness reference clipped this fraction inside the reachable range "
-        "(null: not clipped)",
+        description="largest |τ_ext| [N m] the joint is to meet: sizes the reference "
+        "governor and the cables' reserve (null: the scenario's largest moment)",
+    )
+    governor: bool = Field(
+        _NMPC.governor,
+        description="clip θ_ref, K_ref into what the design holds under ±moment_bound",
+    )
+    tightening_memory: float | None = Field(
+        _NMPC.tightening_memory,
+        gt=0,
+        description="s over which the measured one-step prediction error that tightens the "
+        "soft limits is forgotten (null: no tightening)",
+    )
+    tension_margin: float = Field(
+        _NMPC.tension_margin,
+        ge=0,
+        description="N kept above T_min on top of the derived reserve (soft)",
     )
     gas_volume_margin: float = Field(
         _NMPC.gas_volume_margin,
         ge=0,
         lt=0.25,
-        description="back-off off both gas-volume limits, fraction of v0",
+        description="fixed back-off off both gas-volume limits, fraction of v0, on top of "
+        "the measured one",
     )
 
     def settings(self, sample_time: float, objective: str) -> NmpcSettings:
@@ -346,6 +365,13 @@ class Simulation:
         tau = np.asarray(s.tau_ext(t), dtype=float)
         return tau if s.stiffness_probe is None else tau + s.stiffness_probe(t)
 
+    def moment_bound(self) -> float:
+        """The largest |τ_ext| [N m] the scenario applies (sampled every millisecond)."""
+        t = np.linspace(
+            0.0, self.spec.scenario.duration, int(self.spec.scenario.duration / 1e-3) + 2
+        )
+        return float(np.max(np.abs(self.tau_ext(t))))
+
     def controllers(self) -> list:
         """The file's controllers, built (solvers included) in the order given."""
         return [self.controller(c) for c in self.spec.controllers]
@@ -358,6 +384,8 @@ class Simulation:
             return PassiveController(c.dt, c.name)
         if c.type == "nmpc":
             settings = c.nmpc.settings(c.dt, c.resolved_objective)
+            if settings.moment_bound is None:  # the task's load: the scenario's largest moment
+                settings = replace(settings, moment_bound=self.moment_bound())
             return NmpcController(
                 ref,
                 self.model_params,
@@ -386,11 +414,16 @@ def _plant_parameters(spec: SimulationFile, nominal: JointParameters) -> JointPa
     return params.with_values(**scaled)
 
 
-def load_simulations(path: str | Path) -> list[Simulation]:
+def load_simulations(path: str | Path, duration: float | None = None) -> list[Simulation]:
     """Read and validate a simulation file: one `Simulation` per case (just one without
-    `cases`), all validated before anything runs. Raises `SpecError`."""
+    `cases`), all validated before anything runs. Raises `SpecError`. `duration` [s], if
+    given, replaces `scenario.duration` in every case (a shortened run of the same file)."""
     path = Path(path)
     raw, top = read_file(path, SimulationFile)
+    if duration is not None:
+        raw = copy.deepcopy(raw)
+        raw.setdefault("scenario", {})["duration"] = duration
+        top = _validate(path, raw, "--duration: ")
     if not top.cases:
         return [_resolve(path, top, top.name or path.stem)]
     sims = []
@@ -399,6 +432,8 @@ def load_simulations(path: str | Path) -> list[Simulation]:
         data.pop("cases")
         prefix = f"case {case.name!r}: "
         for key, value in case.set.items():
+            if duration is not None and key == "scenario.duration":
+                continue
             _set_path(data, key, value, path, prefix + key)
         sim = _resolve(path, _validate(path, data, prefix), case.name)
         sim.baseline = case.baseline

@@ -1,0 +1,54 @@
+"""The robustness matrix (problems/robustness_matrix.yaml) at reduced length: three designs
+across the reachable range × three scenario types × the default NMPC and the paper's
+controller, nothing tuned per cell. The NMPC keeps every limit in every cell and every log
+verifies interval by interval; the paper's controller, for contrast, leaves the gas-volume
+limit on every stress cell. Step times are reported in comparison.csv, not asserted (the
+full-length figures: benchmarks/robustness_matrix.py)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from bmvsa_ocp import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+FILE = ROOT / "problems" / "robustness_matrix.yaml"
+DURATION = 1.5
+
+
+@pytest.fixture(scope="module")
+def matrix(tmp_path_factory) -> list[dict]:
+    out = tmp_path_factory.mktemp("matrix") / "robustness_matrix"
+    args = ["simulate", str(FILE), "--out", str(out), "--duration", str(DURATION)]
+    assert cli.main(args) == cli.EXIT_OK
+    assert (out / "cases.png").stat().st_size > 0
+    with (out / "comparison.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_every_cell_ran_the_shortened_scenario(matrix):
+    assert len(matrix) == 18
+    designs = {r["scenario"].split("_")[0] for r in matrix}
+    assert designs == {"table1", "top", "bottom"}
+    assert all(r["verified"] == "True" for r in matrix)
+    nmpc = [r for r in matrix if r["controller"] == "nmpc"]
+    assert all(float(r["log_ends_at"]) == pytest.approx(DURATION) for r in nmpc)
+
+
+def test_the_nmpc_keeps_every_limit_on_every_design_and_scenario(matrix):
+    for r in matrix:
+        if r["controller"] != "nmpc":
+            continue
+        assert float(r["time_outside_total"]) == 0.0, (r["scenario"], r["violations"])
+        assert float(r["tension_min"]) >= 0.0
+        assert int(r["fallbacks"]) == 0, r["scenario"]
+        assert float(r["theta_eq_rms_error"]) < 0.01, r["scenario"]
+
+
+def test_the_paper_controller_leaves_the_gas_limit_under_stress(matrix):
+    for r in matrix:
+        if r["controller"] == "paper" and r["scenario"].endswith("_stress"):
+            assert float(r["time_outside_gas_volume_min"]) > 0.1, r["scenario"]
