@@ -313,3 +313,21 @@ def test_solver_g_is_the_blocks_evaluated_one_by_one(dc, rng):
     expected = blocks_by_hand(dc, V, dat)
     for block in dc.constraint_layout():
         assert_allclose(g[dc.block_slice(block.name)], expected[block.name], atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_path_bounds_updater_equals_rebuilding_the_bounds(solver):
+    """Re-bounding only the path rows (the NMPC's tightening at every sample) gives the same
+    lbx, ubx, lbg, ubg as `solver_bounds` with those path bounds, in the block and the
+    stage-wise (fatrop) order."""
+    rng = np.random.default_rng(3)
+    dc = build("soft-radau2-boundaries", solver=solver)
+    base = data(dc, rng)
+    update = dc.path_bounds_updater(base)
+    for _ in range(3):
+        lb = rng.normal(size=dc.ng) - 1.0
+        ub = lb + rng.uniform(0.5, 2.0, size=dc.ng)
+        base.path_lb, base.path_ub = lb, ub
+        rebuilt, updated = dc.solver_bounds(base), update(lb, ub)
+        for name in ("lbx", "ubx", "lbg", "ubg"):
+            assert_array_equal(np.array(getattr(updated, name)), np.array(getattr(rebuilt, name)))

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -135,13 +135,18 @@ class FeasibleReferences:
     stiffness_max: np.ndarray
     moment_bound: float
 
-    @property
+    @cached_property
     def theta_range(self) -> tuple[float, float]:
         """The rest angles at which some stiffness is feasible."""
         ok = np.isfinite(self.stiffness_min)
         if not ok.any():
             return float("nan"), float("nan")
         return float(self.theta[ok].min()), float(self.theta[ok].max())
+
+    @cached_property
+    def _feasible_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ok = np.isfinite(self.stiffness_min)
+        return self.theta[ok], self.stiffness_min[ok], self.stiffness_max[ok]
 
     @property
     def empty(self) -> bool:
@@ -150,11 +155,9 @@ class FeasibleReferences:
 
     def bounds_at(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """K_lo(θ), K_hi(θ), interpolated between grid angles (θ clipped to `theta_range`)."""
-        ok = np.isfinite(self.stiffness_min)
+        grid, k_min, k_max = self._feasible_grid
         th = np.clip(np.asarray(theta, dtype=float), *self.theta_range)
-        lo = np.interp(th, self.theta[ok], self.stiffness_min[ok])
-        hi = np.interp(th, self.theta[ok], self.stiffness_max[ok])
-        return lo, hi
+        return np.interp(th, grid, k_min), np.interp(th, grid, k_max)
 
     def govern(self, theta, stiffness) -> tuple[np.ndarray, np.ndarray]:
         """The references clipped into the feasible set: θ into `theta_range`, then K into

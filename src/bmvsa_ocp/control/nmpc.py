@@ -302,9 +302,10 @@ class NmpcController:
         lb[self._gas_rows] += backoff
         ub[self._gas_rows] -= backoff
         self._base_lb, self._base_ub = lb.copy(), ub.copy()
-        self._path = structure.path
+        # the path rows at two state points in one call (measured, and as predicted)
+        self._path_pair = structure.path.map(2)
         self._backoff = np.zeros(len(rows))  # measured one-step prediction error, path units
-        self._prediction = None  # (rows predicted for the next sample, u, d) of the last plan
+        self._prediction = None  # (state predicted for the next sample, u, d) of the last plan
         self._reserve = np.zeros(2)  # the cables' derived reserve [N] of this sample
         self._data = OcpData(
             x_init=np.zeros(self.model.nx),
@@ -320,6 +321,7 @@ class NmpcController:
             soft_weight=self.s.soft_weight,
         )
         self._bounds = self.dc.solver_bounds(self._data)
+        self._rebound = self.dc.path_bounds_updater(self._data)
         self._start: WarmStart | None = None  # the next step's warm start (solver order)
         self._plan: CollocationSolution | None = None  # the last successful plan ...
         self._plan_age = 0  # ... and how many samples ago it was made
@@ -422,9 +424,14 @@ class NmpcController:
         governed = self._govern(t0)
         return lambda t: np.vstack([np.interp(t0 + np.asarray(t), nodes, row) for row in governed])
 
-    def _rows_at(self, x, u, d) -> np.ndarray:
-        """The path rows (gas volumes / v0, strokes, tensions) at one state point."""
-        return np.array(self._path(x, u, d, [0.0, 1.0], self._data.params)).ravel()
+    def _prediction_error(self, x: np.ndarray) -> np.ndarray:
+        """|path rows at the estimated state − those the last plan predicted for it| (gas
+        volumes / v0, strokes, tensions), both with the plan's input and moment."""
+        predicted, u, d = self._prediction
+        rows = np.array(
+            self._path_pair(np.column_stack([x, predicted]), u, d, [0.0, 1.0], self._data.params)
+        )
+        return np.abs(rows[:, 0] - rows[:, 1])
 
     def _tighten(self, x: np.ndarray, tau_hat: float) -> None:
         """This sample's soft bounds: the base ones, the gas-volume and stroke rows tightened by
@@ -438,8 +445,7 @@ class NmpcController:
         tests/test_felt_stiffness.py into a passive spring)."""
         memory = self.s.tightening_memory
         if memory is not None and self._prediction is not None:
-            predicted, u, d = self._prediction
-            error = np.abs(self._rows_at(x, u, d) - predicted)
+            error = self._prediction_error(x)
             decay = np.exp(-self.sample_time / memory)
             error[self._tension_rows] = 0.0  # the cables have the derived reserve instead
             self._backoff = np.maximum(np.nan_to_num(error), decay * self._backoff)
@@ -458,15 +464,13 @@ class NmpcController:
         floor = lb[self._tension_rows] - self.params.cable_pretension
         need = np.maximum(floor + np.array([tau_hat, -tau_hat]) / (2 * r), 0.0).max()
         self._data.weights[-1] = need + STEP_PEAK * self.moment_bound / (2 * r)
-        self._bounds = self.dc.solver_bounds(self._data)
+        self._bounds = self._rebound(lb, ub)
 
     def _predict(self, sol: CollocationSolution) -> None:
-        """The path rows the new plan predicts for the next sample (for `_tighten`)."""
-        if sol.states.shape[1] < 2:
-            self._prediction = None
-            return
+        """The state the new plan predicts for the next sample, with its input and moment (for
+        `_tighten`)."""
         u, d = sol.inputs[:, 0], self._data.disturbance(np.zeros(1))[:, 0]
-        self._prediction = (self._rows_at(sol.states[:, 1], u, d), u, d)
+        self._prediction = (sol.states[:, 1], u, d)
 
     def _prepare(self, m: Measurement) -> float:
         """State estimate, disturbance and references of this sample into the OCP data."""

@@ -897,6 +897,39 @@ class DirectCollocation:
             }
         return SolverBounds(*(ca.DM(b[k]) for k in ("lbx", "ubx", "lbg", "ubg")))
 
+    def path_bounds_updater(
+        self, data: OcpData
+    ) -> Callable[[np.ndarray, np.ndarray], SolverBounds]:
+        """A function (path_lb, path_ub) -> `SolverBounds` that re-bounds only the path rows
+        (hard and soft) of `data`'s bounds, everything else kept: the same numbers as
+        `solver_bounds` with those path bounds, without rebuilding the rest (the NMPC
+        tightens its limits at every sample)."""
+        b = self.bounds(data)
+        lbx, ubx = (ca.DM(b[k][self._vperm] if self.stagewise else b[k]) for k in ("lbx", "ubx"))
+        lbg, ubg = b["lbg"].copy(), b["ubg"].copy()
+        s = self.structure
+        gscale = np.asarray(s.path_scale, dtype=float)
+        hard, soft = list(self.hard_rows), list(s.soft_rows)
+        blocks = {
+            name: self.block_slice(name)
+            for name in ("path", "soft_lower", "soft_upper")
+            if name in self._g_slices
+        }
+
+        def update(path_lb: np.ndarray, path_ub: np.ndarray) -> SolverBounds:
+            plb, pub = np.asarray(path_lb) / gscale, np.asarray(path_ub) / gscale
+            if "path" in blocks:
+                lbg[blocks["path"]] = np.tile(plb[hard], self.n_points)
+                ubg[blocks["path"]] = np.tile(pub[hard], self.n_points)
+            if "soft_lower" in blocks:
+                lbg[blocks["soft_lower"]] = np.tile(plb[soft], self.n_points)
+                ubg[blocks["soft_upper"]] = np.tile(pub[soft], self.n_points)
+            if self.stagewise:
+                return SolverBounds(lbx, ubx, ca.DM(lbg[self._gperm]), ca.DM(ubg[self._gperm]))
+            return SolverBounds(lbx, ubx, ca.DM(lbg), ca.DM(ubg))
+
+        return update
+
     def shift(self, start: WarmStart) -> WarmStart:
         """`start` moved one interval ahead (primal and, when present, dual), in DMs."""
         lam_x = start.lam_x0 if start.lam_x0 is not None else ca.DM.zeros(self.n_var)
