@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bmvsa_ocp import cli
@@ -20,12 +21,17 @@ DURATION = 1.5
 
 
 @pytest.fixture(scope="module")
-def matrix(tmp_path_factory) -> list[dict]:
+def run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("matrix") / "robustness_matrix"
     args = ["simulate", str(FILE), "--out", str(out), "--duration", str(DURATION)]
     assert cli.main(args) == cli.EXIT_OK
     assert (out / "cases.png").stat().st_size > 0
-    with (out / "comparison.csv").open() as handle:
+    return out
+
+
+@pytest.fixture(scope="module")
+def matrix(run) -> list[dict]:
+    with (run / "comparison.csv").open() as handle:
         return list(csv.DictReader(handle))
 
 
@@ -52,3 +58,21 @@ def test_the_paper_controller_leaves_the_gas_limit_under_stress(matrix):
     for r in matrix:
         if r["controller"] == "paper" and r["scenario"].endswith("_stress"):
             assert float(r["time_outside_gas_volume_min"]) > 0.1, r["scenario"]
+
+
+def test_against_the_governed_reference_the_stiffness_term_does_not_dominate(run):
+    """At the bottom of each design's range the raw stiffness reference asks for more (and
+    faster) than the valves can give: the NMPC's relative stiffness term against it would
+    outweigh the angle term by orders of magnitude. Against the governed reference, which
+    is reachable in level and in rate, the stiffness term (weight 10, (K_eq/K_gov − 1)²)
+    stays below the angle term (weight 100, (θ_eq − θ_gov)²), both averaged over the run."""
+    from bmvsa_ocp.export import read_table
+
+    for design in ("table1", "top", "bottom"):
+        t = read_table(run / f"{design}_low" / "nmpc" / "trajectory.csv")
+        k_gov = t["K_joint_ref"] + t["governor_stiffness_clip"]
+        th_gov = t["theta_ref"] + t["governor_theta_clip"]
+        k_term = np.mean(10 * (t["K_joint_eq"] / k_gov - 1) ** 2)
+        th_term = np.mean(100 * (t["theta_eq"] - th_gov) ** 2)
+        raw = np.mean(10 * (t["K_joint_eq"] / t["K_joint_ref"] - 1) ** 2)
+        assert k_term < th_term < raw, (design, k_term, th_term, raw)

@@ -210,6 +210,7 @@ COMPARISON_COLUMNS = (
     ("tension_min", "tension_min", "min tension [N]"),
     ("stroke_margin_min", "stroke_margin_min", "min stroke margin [m]"),
     ("oil_moved", "oil_moved", "oil moved [m³]"),
+    ("governor_clipped_time", "governor_clipped_time", "governor clipped [s]"),
 )
 
 
@@ -248,7 +249,6 @@ def comparison_rows(results: list[tuple[str, list[ClosedLoopCase]]]) -> list[dic
                     for name in LIMITS_BY_NAME
                 }
             )
-            row["governor_clipped_time"] = c.metrics.get("governor_clipped_time")
             row.update(
                 {
                     "step_median": float(np.median(t)),
