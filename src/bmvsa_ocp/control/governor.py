@@ -45,9 +45,13 @@ DEFLECTION_STEPS = 6
 STEP_PEAK = 2.0
 #: grid sizes: rest angles over the stroke, stiffness levels (log-spaced), bisection steps
 THETA_POINTS, STIFFNESS_POINTS, BISECTION_STEPS = 41, 48, 12
-#: the share of each valve's flow the governed references may use; the rest is left to the
-#: feedback (prediction errors, the moment): a reference that asks for full flow all the time
-#: keeps the valves on their bounds and the real-time QP's active set changing every sample
+#: the share of the flow the angle leaves that the governed stiffness may use; the rest is left
+#: to the feedback (prediction errors, the moment). Measured (`bmvsa-ocp simulate`): at 1 the
+#: bottom-of-range design of problems/robustness_matrix.yaml, whose low-stiffness reference
+#: asks for more than the valves give all the time, kept two valves on their bounds and the
+#: real-time QP's active set changing (p99 71 ms); at 0.5 the paper scenario, which the joint
+#: follows at full flow (K RMS 0.005 N m/rad ungoverned), was clipped for 11.5 of 20 s (K RMS
+#: 3.1); at 0.8 neither
 REFERENCE_FLOW_SHARE = 0.8
 #: the quantities checked at each (θ_d, K, τ): gas volumes, pressures, tensions, strokes
 _CHECKED = ("v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22", "T1", "T2", "x1", "x2")
