@@ -191,6 +191,8 @@ def type_name(annotation) -> str:
     """A short, readable type: `float`, `int ≥ 1`, `'radau' | 'legendre'`, `signal`, ..."""
     if _is_signal(annotation):
         return "signal"
+    if typing.get_origin(annotation) is list:  # before the union: a list of tagged sections
+        return f"list of {type_name(typing.get_args(annotation)[0])}"
     tagged = _tagged_union(annotation)
     if tagged:
         return tagged
@@ -305,18 +307,19 @@ def walk(
             text.replace("|", "\\|"),
             f"{model.__name__}.{name}",
         )
+        is_list = typing.get_origin(annotation) is list or any(
+            typing.get_origin(a) is list for a in typing.get_args(annotation)
+        )
         if len(nested) == 1 and not again:
             seen[nested[0]] = path
-            is_list = typing.get_origin(annotation) is list or any(
-                typing.get_origin(a) is list for a in typing.get_args(annotation)
-            )
             child = default if isinstance(default, BaseModel) else None
             sub = f"{path}[]." if is_list else f"{path}."
             yield from walk(nested[0], sub, stop, seen, child)
         if len(nested) > 1 and all("type" in m.model_fields for m in nested):
-            for member in nested:  # a section by `type` (the valve): each type's own fields
+            sub = f"{path}[]." if is_list else f"{path}."
+            for member in nested:  # a section by `type` (valve, fault): each type's own fields
                 tag = typing.get_args(member.model_fields["type"].annotation)[0]
-                for row in walk(member, f"{path}.", stop, seen, None, skip=("type",)):
+                for row in walk(member, sub, stop, seen, None, skip=("type",)):
                     yield (row[0], row[1], row[2], f"(`type: {tag}`) {row[3]}", row[4])
 
 

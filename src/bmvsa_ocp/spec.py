@@ -36,6 +36,7 @@ from bmvsa_ocp.ocp.codesign import CodesignSettings
 from bmvsa_ocp.ocp.kinds import KIND_NAMES, MinimumTime, ProblemKind, Tracking
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
+from bmvsa_ocp.sim.faults import FAULT_TYPES
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
@@ -291,6 +292,7 @@ def _format_loc(loc) -> str:
 _UNION_TAGS = frozenset(
     {"tracking", "point_to_point", "minimum_time"}
     | {"constant", "step", "ramp", "sine", "square", "table"}
+    | set(FAULT_TYPES)
 )
 
 
@@ -298,6 +300,16 @@ _EXPECTED_TAGS = {
     "kind": ", ".join(repr(k) for k in KIND_NAMES),
     "type": "'constant', 'step', 'ramp', 'sine', 'square', 'table'",
 }
+#: ... and where a union that is not a signal has no tag, its tags, by the field holding it
+_EXPECTED_TAGS_OF_FIELD = {"faults": ", ".join(repr(k) for k in FAULT_TYPES)}
+
+
+def _expected_tags(what: str, loc: tuple) -> str:
+    """The tags a union at `loc` without a (known) tag expects."""
+    keys = [part for part in loc if isinstance(part, str)]
+    if keys and keys[-1] in _EXPECTED_TAGS_OF_FIELD:
+        return _EXPECTED_TAGS_OF_FIELD[keys[-1]]
+    return _EXPECTED_TAGS.get(what, "?")
 
 
 def _is_union_tag(node, part) -> bool:
@@ -332,7 +344,8 @@ def _clean_loc(loc: tuple, data) -> tuple:
 
 def _validation_error(path: Path, exc: ValidationError, data, prefix: str = "") -> SpecError:
     err = exc.errors()[0]
-    loc = prefix + _format_loc(_clean_loc(tuple(err["loc"]), data))
+    clean = _clean_loc(tuple(err["loc"]), data)
+    loc = prefix + _format_loc(clean)
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
@@ -343,7 +356,7 @@ def _validation_error(path: Path, exc: ValidationError, data, prefix: str = "") 
         ctx = err.get("ctx", {})
         what = str(ctx.get("discriminator", "type")).strip("'")
         loc += f".{what}" if loc and not loc.endswith(" ") else what
-        expected = ctx.get("expected_tags") or _EXPECTED_TAGS.get(what, "?")
+        expected = ctx.get("expected_tags") or _expected_tags(what, clean)
         if err["type"] == "union_tag_invalid":
             msg = f"unknown {what} {ctx.get('tag')!r}; expected one of {expected}"
         else:

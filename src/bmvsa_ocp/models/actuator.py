@@ -20,19 +20,22 @@ OIL_VOLUME_SCALE = 1e-5
 FLOW_SCALE = 1e-5
 
 
-def actuator_state(position, added_oil_1, added_oil_2, p, law: str) -> dict:
+def actuator_state(position, added_oil_1, added_oil_2, p, law: str, gas_scale=(1, 1)) -> dict:
     """Gas volumes, pressures, net force and stiffness of one BMVSA.
 
     v1 = v0 − va1 − S (x − x0),  v2 = v0 − va2 + S (x − x0)        (eq. 3, about mid-stroke)
     F  = S (P2 − P1)                                                (pressure force along +x)
     K  = −∂F/∂x = S² (−dP1/dv1 − dP2/dv2) = C S² (1/v1² + 1/v2²)    (eq. 4, isothermal)
+
+    `gas_scale`: the two chambers' C_c / C, 1 but in a leaking plant (`models/leak.py`).
     """
     S, C, v0 = param(p, "piston_area"), param(p, "gas_constant"), param(p, "hpa_volume")
     n = param(p, "polytropic_exponent")
+    C1, C2 = C * gas_scale[0], C * gas_scale[1]
     v1, v2 = gas_volumes(position, added_oil_1, added_oil_2, p)
-    P1 = gas_pressure(v1, C, v0, n, law)
-    P2 = gas_pressure(v2, C, v0, n, law)
-    K = S**2 * (gas_stiffness_term(v1, C, v0, n, law) + gas_stiffness_term(v2, C, v0, n, law))
+    P1 = gas_pressure(v1, C1, v0, n, law)
+    P2 = gas_pressure(v2, C2, v0, n, law)
+    K = S**2 * (gas_stiffness_term(v1, C1, v0, n, law) + gas_stiffness_term(v2, C2, v0, n, law))
     return {"v1": v1, "v2": v2, "P1": P1, "P2": P2, "F": S * (P2 - P1), "K": K}
 
 

@@ -48,6 +48,7 @@ from bmvsa_ocp.models.kinematics import (
     piston_positions,
     piston_velocities,
 )
+from bmvsa_ocp.models.leak import CLOCK, GAS_CONSTANT_OUTPUTS, GasLeak, gas_factors
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits
 
 #: Columns of the reference tables that every joint model computes, in order.
@@ -93,6 +94,7 @@ OUTPUT_UNITS: dict[str, str] = {
     **dict.fromkeys(("K_joint", "K_joint_eq", "K_joint_fast"), "N m/rad"),
     **dict.fromkeys(("q11", "q12", "q21", "q22"), "m^3/s"),
     **dict.fromkeys(("stretch1", "stretch2"), "m"),
+    **dict.fromkeys(GAS_CONSTANT_OUTPUTS, "Pa m^3"),
     "theta_eq": "rad",
     "omega_dot": "rad/s^2",
     "energy": "J",
@@ -127,46 +129,48 @@ def _gravity_moment(theta, p):
 SETTLE_STEPS = 3
 
 
-def _settled_position(x_rigid, oil_1, oil_2, p, law: str, cable):
+def _settled_position(x_rigid, oil_1, oil_2, p, law: str, cable, gas_scale=(1, 1)):
     """A piston at rest on an elastic cable: its pressure force balances the stretch,
     F(x) = k_c (x − x_rigid) (Newton from the rigid position)."""
     x = x_rigid
     for _ in range(SETTLE_STEPS):
-        a = actuator_state(x, oil_1, oil_2, p, law)
+        a = actuator_state(x, oil_1, oil_2, p, law, gas_scale)
         x = x - (x - x_rigid - a["F"] / cable.stiffness) / (1 + a["K"] / cable.stiffness)
     return x
 
 
-def _actuators(theta, oil, p, law) -> tuple[dict, dict, tuple]:
+def _actuators(theta, oil, p, law, gas_scale=None) -> tuple[dict, dict, tuple]:
     """Both actuators at rest at joint angle θ with oil volumes `oil` = [va11 … va22] and the
     piston positions: rigid cables (eq. 17), or pistons settled on elastic ones. `law` is a
     gas-law name or `ModelComponents` (its slow gas law is used: a thermal gas at rest is at
-    wall temperature)."""
+    wall temperature). `gas_scale`: C_c / C of the four chambers (a leak), default all 1."""
     c = as_components(law)
     gas = c.static_gas_law
+    s = (1, 1, 1, 1) if gas_scale is None else gas_scale
     pos = piston_positions(theta, p)
     if c.cable is not None:
         pos = (
-            _settled_position(pos[0], oil[0], oil[1], p, gas, c.cable),
-            _settled_position(pos[1], oil[2], oil[3], p, gas, c.cable),
+            _settled_position(pos[0], oil[0], oil[1], p, gas, c.cable, s[:2]),
+            _settled_position(pos[1], oil[2], oil[3], p, gas, c.cable, s[2:]),
         )
-    a1 = actuator_state(pos[0], oil[0], oil[1], p, gas)
-    a2 = actuator_state(pos[1], oil[2], oil[3], p, gas)
+    a1 = actuator_state(pos[0], oil[0], oil[1], p, gas, s[:2])
+    a2 = actuator_state(pos[1], oil[2], oil[3], p, gas, s[2:])
     if c.cable is not None:  # the side's stiffness is the gas spring in series with the cable
         for a in (a1, a2):
             a["K"] = cable_mod.series(a["K"], c.cable)
     return a1, a2, pos
 
 
-def static_moment(theta, oil, p, law) -> tuple:
+def static_moment(theta, oil, p, law, gas_scale=None) -> tuple:
     """The static moment on the link at angle θ with the oil held, and its stiffness.
 
     Returns (τ_s, K_joint, K_s): τ_s = r (F1 − F2) + τ_g, the moment of the gas springs and of
     gravity (zero at the equilibrium angle θ_eq); K_joint = r² (K1 + K2) (eq. 19), the gas
     springs' stiffness (in series with elastic cables); K_s = −dτ_s/dθ = K_joint − m_l g l_c
     sin θ, gravity's share included. Seal friction is not a spring and is left out.
+    `gas_scale`: C_c / C of the four chambers (a leaking plant), default all 1.
     """
-    a1, a2, _ = _actuators(theta, oil, p, law)
+    a1, a2, _ = _actuators(theta, oil, p, law, gas_scale)
     r = param(p, "pulley_radius")
     k_joint = r**2 * (a1["K"] + a2["K"])
     tau_s = r * (a1["F"] - a2["F"]) + _gravity_moment(theta, p)
@@ -178,11 +182,11 @@ def static_moment(theta, oil, p, law) -> tuple:
 EQUILIBRIUM_NEWTON_STEPS = 4
 
 
-def equilibrium_angle(theta, oil, p, law, steps: int = EQUILIBRIUM_NEWTON_STEPS):
+def equilibrium_angle(theta, oil, p, law, steps: int = EQUILIBRIUM_NEWTON_STEPS, gas_scale=None):
     """θ_eq(oil): the angle at which the link rests with these oil volumes and no external
     moment, τ_s(θ_eq) = 0, by `steps` Newton steps θ ← θ + τ_s/K_s from θ."""
     for _ in range(steps):
-        tau_s, _, k_s = static_moment(theta, oil, p, law)
+        tau_s, _, k_s = static_moment(theta, oil, p, law, gas_scale)
         theta = theta + tau_s / k_s
     return theta
 
@@ -202,12 +206,16 @@ def equilibrium_errors(theta_ref, oil, p, law) -> tuple:
 
 
 # ------------------------------------------------------------------ the dynamic model
-def state_variables(components: ModelComponents) -> tuple[Variable, ...]:
-    """The states of the joint with these components, in order (module docstring)."""
+def state_variables(
+    components: ModelComponents, gas_leaks: tuple[GasLeak, ...] = ()
+) -> tuple[Variable, ...]:
+    """The states of the joint with these components, in order (module docstring); a
+    leaking plant's clock last (`models/leak.py`)."""
     c = components
     extra = cable_mod.states() if c.cable is not None else ()
     extra += thermal.states() if c.gas_law == "thermal" else ()
     extra += valve_mod.states(c.orifice) if c.orifice is not None else ()
+    extra += (CLOCK,) if gas_leaks else ()
     return BASE_STATES + extra
 
 
@@ -216,37 +224,41 @@ def input_variables(components: ModelComponents) -> tuple[Variable, ...]:
     return valve_mod.inputs() if components.orifice is not None else FLOW_INPUTS
 
 
-def output_names(components: ModelComponents) -> tuple[str, ...]:
-    """The outputs of the joint with these components: the table's, then the extras."""
+def output_names(components: ModelComponents, gas_leaks: tuple[GasLeak, ...] = ()) -> tuple:
+    """The outputs of the joint with these components: the table's, then the extras (a
+    leaking plant's: each chamber's gas constant C11 … C22)."""
     c = components
     extra = ("q11", "q12", "q21", "q22") if c.orifice is not None else ()
     extra += ("K_joint_fast",) if c.gas_law == "thermal" else ()
     extra += ("F_friction1", "F_friction2") if c.friction is not None else ()
     extra += ("stretch1", "stretch2") if c.cable is not None else ()
+    extra += GAS_CONSTANT_OUTPUTS if gas_leaks else ()
     return TABLE_OUTPUTS + extra + EXTRA_OUTPUTS
 
 
-def _gas(c: ModelComponents, vols, xs: dict, p) -> tuple[list, list]:
-    """Gas pressures and −∂P/∂v of the four chambers (the slow stiffness of a thermal gas)."""
-    C, v0, n = param(p, "gas_constant"), param(p, "hpa_volume"), param(p, "polytropic_exponent")
+def _gas(c: ModelComponents, vols, xs: dict, Cs, p) -> tuple[list, list]:
+    """Gas pressures and −∂P/∂v of the four chambers (the slow stiffness of a thermal gas),
+    whose gas constants are `Cs`."""
+    v0, n = param(p, "hpa_volume"), param(p, "polytropic_exponent")
     if c.gas_law == "thermal":
         temps = [xs[f"Tg{k}"] for k in ("11", "12", "21", "22")]
         return (
-            [thermal.pressure(v, T, C) for v, T in zip(vols, temps, strict=True)],
-            [thermal.stiffness_term(v, T, C) for v, T in zip(vols, temps, strict=True)],
+            [thermal.pressure(v, T, C) for v, T, C in zip(vols, temps, Cs, strict=True)],
+            [thermal.stiffness_term(v, T, C) for v, T, C in zip(vols, temps, Cs, strict=True)],
         )
     law = c.gas_law
     return (
-        [gas_pressure(v, C, v0, n, law) for v in vols],
-        [gas_stiffness_term(v, C, v0, n, law) for v in vols],
+        [gas_pressure(v, C, v0, n, law) for v, C in zip(vols, Cs, strict=True)],
+        [gas_stiffness_term(v, C, v0, n, law) for v, C in zip(vols, Cs, strict=True)],
     )
 
 
-def _gas_energy(c: ModelComponents, vols, xs: dict, p):
-    C, v0, n = param(p, "gas_constant"), param(p, "hpa_volume"), param(p, "polytropic_exponent")
+def _gas_energy(c: ModelComponents, vols, xs: dict, Cs, p):
+    v0, n = param(p, "hpa_volume"), param(p, "polytropic_exponent")
     if c.gas_law == "thermal":
-        return sum(thermal.internal_energy(xs[f"Tg{k}"], C) for k in ("11", "12", "21", "22"))
-    return sum(gas_energy(v, C, v0, n, c.gas_law) for v in vols)
+        keys = ("11", "12", "21", "22")
+        return sum(thermal.internal_energy(xs[f"Tg{k}"], C) for k, C in zip(keys, Cs, strict=True))
+    return sum(gas_energy(v, C, v0, n, c.gas_law) for v, C in zip(vols, Cs, strict=True))
 
 
 def _flows(c: ModelComponents, u, xs: dict, pressures) -> tuple[list, dict]:
@@ -276,8 +288,8 @@ def _cable_energy(cable, stretch, pretension):
     return prim(pretension + k * stretch) - prim(pretension)
 
 
-def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
-    xs = {name: x[i] for i, name in enumerate(names(state_variables(c)))}
+def _joint_expressions(x, u, d, p, c: ModelComponents, leaks=()) -> tuple[ca.SX, dict]:
+    xs = {name: x[i] for i, name in enumerate(names(state_variables(c, leaks)))}
     r, m, k_v = param(p, "pulley_radius"), param(p, "piston_mass"), param(p, "viscous_damping")
     S, T_pre = param(p, "piston_area"), param(p, "cable_pretension")
     theta, omega, oil = x[0], x[1], x[OIL]
@@ -288,7 +300,10 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
     else:
         pos, vel = rigid_pos, piston_velocities(omega, p)
     vols = [*gas_volumes(pos[0], oil[0], oil[1], p), *gas_volumes(pos[1], oil[2], oil[3], p)]
-    P, kterm = _gas(c, vols, xs, p)
+    C = param(p, "gas_constant")
+    scale = gas_factors(leaks, xs[CLOCK.name]) if leaks else None  # C_c / C of a leak
+    Cs = [C] * 4 if scale is None else [C * f for f in scale]
+    P, kterm = _gas(c, vols, xs, Cs, p)
     q, spool_rates = _flows(c, u, xs, P)
     vol_rates = [-q[0] - S * vel[0], -q[1] + S * vel[0], -q[2] - S * vel[1], -q[3] + S * vel[1]]
     F = (S * (P[1] - P[0]), S * (P[3] - P[2]))
@@ -325,20 +340,23 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
         T = tuple(T_pre + F[j] - damping * vel[j] - f_fric[j] - mass * acc[j] for j in range(2))
         k_side = K
         kinetic, springs = 0.5 * J_eff * omega**2, 0.0
-    potential = _gas_energy(c, vols, xs, p) + _link_weight(p) * ca.sin(theta) + springs
+    potential = _gas_energy(c, vols, xs, Cs, p) + _link_weight(p) * ca.sin(theta) + springs
     loss = sum(damping * vel[j] ** 2 + f_fric[j] * vel[j] for j in range(2))
     if c.gas_law == "thermal":
-        C, tau_th = param(p, "gas_constant"), c.thermal_time_constant
+        tau_th = c.thermal_time_constant
         for i, k in enumerate(("11", "12", "21", "22")):
             T_gas = xs[f"Tg{k}"]
             rates[f"Tg{k}"] = thermal.temperature_rate(vols[i], vol_rates[i], T_gas, tau_th)
-            loss += thermal.heat_flow(T_gas, C, tau_th)
+            loss += thermal.heat_flow(T_gas, Cs[i], tau_th)
         fast = tuple(thermal.HEAT_CAPACITY_RATIO * K[j] for j in range(2))  # adiabatic springs
         if c.cable is not None:
             fast = tuple(cable_mod.series(k, c.cable) for k in fast)
         out["K_joint_fast"] = r**2 * (fast[0] + fast[1])
     rates.update(spool_rates)
-    theta_eq = equilibrium_angle(theta, oil, p, c)
+    if leaks:
+        rates[CLOCK.name] = 1
+        out.update({name: Cs[i] for i, name in enumerate(GAS_CONSTANT_OUTPUTS)})
+    theta_eq = equilibrium_angle(theta, oil, p, c, gas_scale=scale)
     out.update(
         {
             "x1": pos[0],
@@ -358,7 +376,7 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
             "K2": K[1],
             "K_joint": r**2 * (k_side[0] + k_side[1]),  # eq. 19 (series with elastic cables)
             "theta_eq": theta_eq,
-            "K_joint_eq": static_moment(theta_eq, oil, p, c)[1],
+            "K_joint_eq": static_moment(theta_eq, oil, p, c, scale)[1],
             "omega_dot": omega_dot,
             "energy": kinetic + potential,
             "tau_gravity": tau_g,
@@ -379,20 +397,26 @@ def _joint_expressions(x, u, d, p, c: ModelComponents) -> tuple[ca.SX, dict]:
 class JointModel(OdeModel):
     """The joint of two identical BMVSAs with the given physics components (the paper's
     model by default), symbolic in all parameters. `components` may be a `ModelComponents`
-    or, as before, a gas-law name."""
+    or, as before, a gas-law name. `gas_leaks` (a simulated plant's faults, never a
+    controller's model) add the clock state and the per-chamber gas constants
+    (`models/leak.py`)."""
 
-    def __init__(self, components: ModelComponents | str = "isothermal") -> None:
+    def __init__(
+        self, components: ModelComponents | str = "isothermal", gas_leaks: tuple = ()
+    ) -> None:
         c = as_components(components)
-        states, inputs = state_variables(c), input_variables(c)
+        leaks = tuple(gas_leaks)
+        states, inputs = state_variables(c, leaks), input_variables(c)
         x = ca.SX.sym("x", len(states))
         u = ca.SX.sym("u", len(inputs))
         d = ca.SX.sym("d", 1)
         p = ca.SX.sym("p", len(PARAMETER_NAMES))
-        xdot, out = _joint_expressions(x, u, d, p, c)
-        outputs = output_names(c)
+        xdot, out = _joint_expressions(x, u, d, p, c, leaks)
+        outputs = output_names(c, leaks)
         args, arg_names = [x, u, d, p], ["x", "u", "d", "p"]
+        name = "joint_rigid_" + c.gas_law if c.ideal else "joint_" + _tag(c)
         super().__init__(
-            name="joint_rigid_" + c.gas_law if c.ideal else "joint_" + _tag(c),
+            name=name + ("_gas_leak" if leaks else ""),
             state_names=names(states),
             input_names=names(inputs),
             disturbance_names=("tau_ext",),
@@ -408,6 +432,7 @@ class JointModel(OdeModel):
         )
         object.__setattr__(self, "components", c)
         object.__setattr__(self, "gas_law", c.gas_law)
+        object.__setattr__(self, "gas_leaks", leaks)
 
     @property
     def table_columns(self) -> tuple[str, ...]:
@@ -439,10 +464,17 @@ class JointModel(OdeModel):
         return np.array(lo), np.array(hi)
 
 
+def joint_model(
+    components: ModelComponents | str = "isothermal", gas_leaks: tuple = ()
+) -> JointModel:
+    """The joint model with these components (and a plant's gas leaks), built once per process
+    and shared (however the components are spelt: a gas-law name or `ModelComponents`)."""
+    return _shared_joint_model(as_components(components), tuple(gas_leaks))
+
+
 @functools.lru_cache(maxsize=32)
-def joint_model(components: ModelComponents | str = "isothermal") -> JointModel:
-    """The joint model with these components, built once per process and shared."""
-    return JointModel(components)
+def _shared_joint_model(components: ModelComponents, gas_leaks: tuple) -> JointModel:
+    return JointModel(components, gas_leaks)
 
 
 def _tag(c: ModelComponents) -> str:

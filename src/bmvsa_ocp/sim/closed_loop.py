@@ -18,10 +18,18 @@ goes on and the log is marked outside the model's validity from that sample on. 
 lets link and pistons separate needs the elastic-cable model with pistons as their own degrees
 of freedom, and a link with inertia: not the rigid Table I joint.)
 
+Faults (`sim/faults.py`): a stuck valve replaces its input, a sensor fault what the controller
+measures, a gas leak is the plant's own physics (`PlantSettings.gas_leaks`, the leaking
+chamber's gas constant decays in the plant's equations). A command that is not a number — a
+controller fed a dropped-out gauge's NaN — closes that valve (zero flow, or the spool
+centred: the valve amplifier's safe state), so the plant never integrates a NaN; the log's
+`q.._cmd` keeps the NaN.
+
 The log is a reference table (docs/outputs.md#trajectory-tables columns, row k holds the flow
 applied on [t_k, t_k+1)) plus `controller_time` (wall time of the controller's step) and the
 controller's own signals, so the same exporter and the same independent re-simulation check
-apply to it.
+apply to it. A run with faults also logs what the controller measured: `theta_measured`,
+`omega_measured`, `P11_measured` … `P22_measured` (NaN where a gauge dropped out).
 """
 
 from __future__ import annotations
@@ -36,8 +44,10 @@ import numpy as np
 from bmvsa_ocp.control.base import Controller, Measurement
 from bmvsa_ocp.models.components import IDEAL, ModelComponents, as_components
 from bmvsa_ocp.models.components.valve import spool_for_flow
-from bmvsa_ocp.models.joint import FLOW_INPUTS, joint_model
+from bmvsa_ocp.models.joint import FLOW_INPUTS, JointModel, joint_model
+from bmvsa_ocp.models.leak import GasLeak
 from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.sim.faults import GAUGES, FaultSchedule, gas_leaks
 
 #: What a controller commands unless it says otherwise (`command_names`): the valve flows.
 FLOW_NAMES = tuple(v.name for v in FLOW_INPUTS)
@@ -67,14 +77,23 @@ class PlantSettings:
     valve_saturation: bool = True
     #: at a cable tension < 0 (outside the rigid-cable model): `stop` the run there, or `flag`
     cable_slack: Literal["stop", "flag"] = "stop"
+    #: leaking accumulators (a fault, `models/leak.py`): the model then carries a clock state
+    gas_leaks: tuple[GasLeak, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "components", as_components(self.components))
+        object.__setattr__(self, "gas_leaks", tuple(self.gas_leaks))
 
     @property
     def gas_law(self) -> str:
         """The plant's gas law."""
         return self.components.gas_law
+
+    @property
+    def model(self) -> JointModel:
+        """The model the plant integrates (its components and leaks): also the one its log is
+        re-simulated with."""
+        return joint_model(self.components, self.gas_leaks)
 
 
 class Plant:
@@ -82,7 +101,7 @@ class Plant:
 
     def __init__(self, settings: PlantSettings, sample_time: float) -> None:
         self.settings = settings
-        self.model = joint_model(settings.components)
+        self.model = settings.model
         x = ca.SX.sym("x", self.model.nx)
         u = ca.SX.sym("u", self.model.nu)
         d = ca.SX.sym("d", 2)  # τ_ext at the substep's start and (just before) its end
@@ -135,21 +154,28 @@ class Plant:
 
 
 class Sensors:
-    """Encoder and pressure gauges (docs/physics.md#sensors: proprioceptive only)."""
+    """Encoder and pressure gauges (docs/physics.md#sensors: proprioceptive only), and their
+    faults (`faults`, a run's `FaultSchedule`)."""
 
-    def __init__(self, settings: SensorSettings, sample_time: float) -> None:
+    def __init__(
+        self, settings: SensorSettings, sample_time: float, faults: FaultSchedule | None = None
+    ) -> None:
         self.settings = settings
         self.rng = np.random.default_rng(settings.seed)
         self.dt = sample_time
+        self.faults = faults or FaultSchedule()
         self._last_theta: float | None = None
 
     def measure(self, t: float, x: np.ndarray, pressures: np.ndarray) -> Measurement:
         """What the controller sees at time `t`: quantised angle, rate (exact or differenced) and
-        noisy gauge pressures."""
+        noisy gauge pressures, with the sensor faults active at `t` (a glitched encoder's
+        offset after quantisation, a biased gauge's bias after its noise, a dropped-out gauge's
+        NaN)."""
         s = self.settings
         theta = x[0]
         if s.encoder_resolution:
             theta = np.round(theta / s.encoder_resolution) * s.encoder_resolution
+        theta = theta + self.faults.encoder_offset(t)
         if s.velocity == "exact" or self._last_theta is None:
             omega = x[1]
         else:
@@ -158,6 +184,7 @@ class Sensors:
         p = np.array(pressures, dtype=float)
         if s.pressure_noise:
             p = p + self.rng.normal(0.0, s.pressure_noise, 4)
+        p = self.faults.gauges(t, p)
         return Measurement(t=t, theta=float(theta), omega=float(omega), pressures=p)
 
 
@@ -172,6 +199,8 @@ class SimulationResult:
     failures: int
     #: the first sample at which a cable would push: {"time", "cable", "tension"}, or None
     slack: dict | None = None
+    #: one record per injected fault (`FaultSchedule.records`), empty without faults
+    faults: list[dict] = field(default_factory=list)
 
 
 def simulate(
@@ -184,13 +213,22 @@ def simulate(
     limits: Limits,
     sensors: SensorSettings | None = None,
     progress=None,
+    faults: tuple = (),
 ) -> SimulationResult:
     """Run the loop for `duration` seconds; `reference(t)` gives θ_ref and K_joint_ref rows.
-    `progress(seconds)`, if given, is told the simulated time of every sample as it is done."""
+    `progress(seconds)`, if given, is told the simulated time of every sample as it is done.
+    `faults`: the scenario's faults (`sim/faults.py`); its gas leaks must be the plant's own
+    (`PlantSettings.gas_leaks`: they are physics, integrated with the plant)."""
+    if gas_leaks(faults) != plant.gas_leaks:
+        raise ValueError(
+            f"the faults' gas leaks {gas_leaks(faults)} are not the plant's {plant.gas_leaks}: "
+            "give them as PlantSettings.gas_leaks (Simulation does)"
+        )
     dt = controller.sample_time
     n = round(duration / dt)
     sim_plant = Plant(plant, dt)
-    sens = Sensors(sensors or SensorSettings(), dt)
+    schedule = FaultSchedule(tuple(faults))
+    sens = Sensors(sensors or SensorSettings(), dt, schedule)
     model = sim_plant.model
     lo, hi = model.input_bounds(limits, plant.params)
     commands = getattr(controller, "command_names", FLOW_NAMES)
@@ -200,6 +238,7 @@ def simulate(
     timing = np.zeros(n + 1)
     failed = np.zeros(n + 1)
     signals = {name: np.full(n + 1, np.nan) for name in controller.signal_names}
+    measured = np.full((6, n + 1), np.nan)  # θ, θ̇, P11 … P22 as the controller saw them
     x = np.asarray(x_init, dtype=float).copy()
     slack = None
     t_wall = time.perf_counter()
@@ -220,8 +259,11 @@ def simulate(
         out = controller.step(meas)
         timing[k] = time.perf_counter() - t0
         q = sim_plant.input_for(out.flows, commands, meas.pressures)
+        q = np.where(np.isfinite(q), q, 0.0)  # a command that is not a number: valve closed
         q = np.clip(q, lo, hi) if plant.valve_saturation else q
+        q = schedule.valve_inputs(t, q, gauges[:4], plant.components.orifice)
         X[:, k], U[:, k], Q_cmd[:, k], failed[k] = x, q, out.flows, out.failed
+        measured[:, k] = [meas.theta, meas.omega, *meas.pressures]
         for name, value in out.signals.items():
             signals[name][k] = value
         if k < n:
@@ -231,7 +273,9 @@ def simulate(
     wall = time.perf_counter() - t_wall
     if n > 0:
         U[:, n] = U[:, n - 1]  # the last row repeats the last applied flow (docs/outputs.md)
-    X, U, Q_cmd, timing, failed = (a[..., : n + 1] for a in (X, U, Q_cmd, timing, failed))
+    X, U, Q_cmd, timing, failed, measured = (
+        a[..., : n + 1] for a in (X, U, Q_cmd, timing, failed, measured)
+    )
     signals = {name: v[: n + 1] for name, v in signals.items()}
     t = np.arange(n + 1) * dt
     table = _log_table(sim_plant.model, plant.params, t, X, U, tau_ext, reference)
@@ -239,7 +283,12 @@ def simulate(
     table["controller_time"] = timing
     table["controller_failed"] = failed
     table.update(signals)
-    return SimulationResult(table, controller.name, dt, wall, int(failed.sum()), slack)
+    if faults:
+        names = ("theta", "omega", *GAUGES)
+        table.update({f"{c}_measured": measured[i] for i, c in enumerate(names)})
+    return SimulationResult(
+        table, controller.name, dt, wall, int(failed.sum()), slack, schedule.records(t[-1])
+    )
 
 
 def _slack(tensions: np.ndarray, t: float) -> dict | None:

@@ -2,8 +2,13 @@
 
 Per controller: the log table (trajectory.csv, docs/outputs.md#trajectory-tables columns +
 controller timing and signals), metadata.json (scenario as resolved, plant and model parameters,
-limit monitor, re-simulation errors, figures of merit), written atomically like OCP tables. Then the
-comparison figures and the reproduction report (`sim/report.py`).
+limit monitor, re-simulation errors, figures of merit, injected faults), written atomically like
+OCP tables. Then the comparison figures and the reproduction report (`sim/report.py`).
+
+metadata.json's `faults` lists every fault of `scenario.faults` with its spec, `time`, whether
+the run reached it (`injected`), when it took effect (`active_from`: the first sample at or
+after `time` for valves and sensors, `time` itself for a gas leak), and `detected_at: null`,
+`action: null`: detection and accommodation are issue 14's item 2; this runner only injects.
 """
 
 from __future__ import annotations
@@ -17,7 +22,6 @@ import numpy as np
 from bmvsa_ocp import __version__
 from bmvsa_ocp.excursions import LIMITS_BY_NAME
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
-from bmvsa_ocp.models.joint import joint_model
 from bmvsa_ocp.provenance import provenance_key
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
@@ -56,10 +60,11 @@ def run_controller(sim: Simulation, controller, progress=None) -> ClosedLoopCase
         sim.limits,
         sim.sensors,
         progress=progress,
+        faults=sim.faults,
     )
     if progress is not None:  # what a run that stopped early (a slack cable) did not simulate
         progress(max(sc.duration - float(res.table["t"][-1]), 0.0))
-    model = joint_model(sim.plant.components)
+    model = sim.plant.model  # what the plant integrated: its components and its gas leaks
     # the verdict: each logged sample interval from its own logged state (`verify.resimulate`);
     # the whole-run open-loop replay is kept as a figure (`replay`), not as the verdict
     p, tol = sim.plant.params, Tolerances().per_interval()
@@ -130,6 +135,7 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
             "sample_time": res.sample_time,
         },
         "controller_failures": res.failures,
+        "faults": res.faults,
         "wall_time": res.wall_time,
         "valid": case.verified,
     }

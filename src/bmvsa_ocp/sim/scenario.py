@@ -2,8 +2,9 @@
 
 Sections: `model` (the controllers' nominal model, as in problem files), `plant` (the simulated
 joint: mismatch by overrides or scale factors, gas law, integrator), `limits`, `scenario`
-(references, external moment, initial state, duration), `sensors`, `controllers` (one case
-each, compared in the same figures), `output`. Errors are `SpecError`s like problem files'.
+(references, external moment, initial state, duration, faults: `sim/faults.py`), `sensors`,
+`controllers` (one case each, compared in the same figures), `output`. Errors are `SpecError`s
+like problem files'.
 """
 
 from __future__ import annotations
@@ -28,10 +29,12 @@ from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.components import ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model
+from bmvsa_ocp.models.leak import with_clock
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
 from bmvsa_ocp.sim.closed_loop import PlantSettings, SensorSettings
+from bmvsa_ocp.sim.faults import Fault, fault_problems, gas_leaks
 from bmvsa_ocp.sim.stiffness import StiffnessProbe
 from bmvsa_ocp.spec import (
     BatchCase,
@@ -106,6 +109,11 @@ class ScenarioSpec(BaseModel):
         None,
         description="a small multisine moment added to tau_ext; the run then reports the "
         "dynamic stiffness K_app(jω) (dynamic_stiffness.csv/.png)",
+    )
+    faults: list[Fault] = Field(
+        default_factory=list,
+        description="faults injected into the run, each `{type: valve_stuck | gauge_dropout | "
+        "gauge_bias | gas_leak | encoder_glitch, time, …}` (docs/input-files.md#faults)",
     )
 
 
@@ -352,6 +360,11 @@ class Simulation:
     #: the case this one is compared with (`SimulationCase.baseline`), if any
     baseline: str | None = None
 
+    @property
+    def faults(self) -> tuple:
+        """The scenario's faults (`sim/faults.py`); its gas leaks are also in `plant`."""
+        return tuple(self.spec.scenario.faults)
+
     def reference(self, t) -> np.ndarray:
         """The references [θ_ref; K_joint_ref] at times `t`."""
         s = self.spec.scenario
@@ -425,7 +438,7 @@ def load_simulations(path: str | Path, duration: float | None = None) -> list[Si
         raw.setdefault("scenario", {})["duration"] = duration
         top = _validate(path, raw, "--duration: ")
     if not top.cases:
-        return [_resolve(path, top, top.name or path.stem)]
+        return [_resolve(path, top, top.name or path.stem, "--duration: " if duration else "")]
     sims = []
     for case in top.cases:
         data = copy.deepcopy(raw)
@@ -435,7 +448,7 @@ def load_simulations(path: str | Path, duration: float | None = None) -> list[Si
             if duration is not None and key == "scenario.duration":
                 continue
             _set_path(data, key, value, path, prefix + key)
-        sim = _resolve(path, _validate(path, data, prefix), case.name)
+        sim = _resolve(path, _validate(path, data, prefix), case.name, prefix)
         sim.baseline = case.baseline
         sims.append(sim)
     return sims
@@ -456,7 +469,7 @@ def _validate(path: Path, raw: dict, prefix: str) -> SimulationFile:
         raise _validation_error(path, exc, raw, prefix) from None
 
 
-def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
+def _resolve(path: Path, spec: SimulationFile, name: str, prefix: str = "") -> Simulation:
     nominal = spec.model.joint_parameters()
     model_components = spec.model.components()
     check_components(path, "model", model_components, nominal)
@@ -467,9 +480,15 @@ def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
         raise SpecError(path, "plant", str(exc.errors()[0]["msg"])) from None
     check_components(path, "plant", plant_components, plant_params)
     limits = spec.limits.limits()
-    for err in limits.resolved(plant_params, plant_components).check():
+    resolved = limits.resolved(plant_params, plant_components)
+    for err in resolved.check():
         raise SpecError(path, f"limits.{err.split(' ')[0]}", err)
+    faults = spec.scenario.faults
+    for where, err in fault_problems(faults, spec.scenario.duration, resolved.flow_max):
+        raise SpecError(path, f"{prefix}scenario.faults{where}", err)
     x_init = _initial_state(path, spec, plant_params, plant_components)
+    if gas_leaks(faults):  # the leaking plant's clock starts with the run
+        x_init = with_clock(x_init, 0.0)
     s = spec.sensors
     return Simulation(
         name=name,
@@ -485,6 +504,7 @@ def _resolve(path: Path, spec: SimulationFile, name: str) -> Simulation:
             substeps=spec.plant.substeps,
             valve_saturation=spec.plant.valve_saturation,
             cable_slack=spec.plant.cable_slack,
+            gas_leaks=gas_leaks(faults),
         ),
         limits=limits,
         sensors=SensorSettings(s.encoder_resolution, s.pressure_noise, s.velocity, s.seed),
