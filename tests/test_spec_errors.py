@@ -398,7 +398,7 @@ VALUE_ERRORS = {
     ),
     "orifice_valve_needs_supply_pressure": (
         mutated(model={"valve": {"type": "orifice", "rated_flow": 3.3e-5}}),
-        "model.valve.orifice.supply_pressure",
+        "model.valve.supply_pressure",
         ("required",),
     ),
     "friction_breakaway_below_coulomb": (

@@ -29,7 +29,7 @@ from pydantic import (
     field_validator,
 )
 
-from bmvsa_ocp.models.components import ModelComponents
+from bmvsa_ocp.models.components import VALVE_TYPES, ModelComponents
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.ocp.codesign import CodesignSettings
@@ -293,6 +293,7 @@ _UNION_TAGS = frozenset(
     {"tracking", "point_to_point", "minimum_time"}
     | {"constant", "step", "ramp", "sine", "square", "table"}
     | set(FAULT_TYPES)
+    | set(VALVE_TYPES)
 )
 
 

@@ -28,6 +28,10 @@ from bmvsa_ocp.models.components.valve import IdealValve, OrificeValve
 
 GasLaw = Literal["isothermal", "polytropic", "thermal"]
 Valve = Annotated[IdealValve | OrificeValve, Field(discriminator="type")]
+#: the `type` tags of the valve models
+VALVE_TYPES: tuple[str, ...] = tuple(
+    m.model_fields["type"].default for m in (IdealValve, OrificeValve)
+)
 
 
 class ModelComponents(BaseModel):
