@@ -420,6 +420,7 @@ class NmpcController:
         return governed
 
     def _reference(self, t0: float):
+        """The governed references as a signal of the horizon's own time (0 at t0)."""
         nodes = t0 + self.sample_time * np.arange(self.dc.N + 1)
         governed = self._govern(t0)
         return lambda t: np.vstack([np.interp(t0 + np.asarray(t), nodes, row) for row in governed])
@@ -458,13 +459,17 @@ class NmpcController:
         self._reserve = peak / (2 * r)
         lb[self._tension_rows] += self._reserve
         self._data.path_lb, self._data.path_ub = lb, ub
-        # the co-contraction asked for: the least that keeps both cables on their raised
-        # floors under τ̂, plus one more swing of the load as headroom, so that the tension
-        # rows are not active at the optimum (an active, moving floor churns the QP)
-        floor = lb[self._tension_rows] - self.params.cable_pretension
-        need = np.maximum(floor + np.array([tau_hat, -tau_hat]) / (2 * r), 0.0).max()
-        self._data.weights[-1] = need + STEP_PEAK * self.moment_bound / (2 * r)
+        self._data.weights[-1] = self._co_contraction_target(lb[self._tension_rows], tau_hat)
         self._bounds = self._rebound(lb, ub)
+
+    def _co_contraction_target(self, floors: np.ndarray, tau_hat: float) -> float:
+        """The mean piston force [N] the co-contraction cost pulls toward: the least that keeps
+        both cables on their `floors` [N] under τ̂ (T_j = T_pre + F_m ∓ τ̂/(2r) at rest), plus
+        one more swing of the load as headroom, so that the tension rows are not active at the
+        optimum (an active, moving floor churns the real-time QP)."""
+        r = self.params.pulley_radius
+        excess = floors - self.params.cable_pretension + np.array([tau_hat, -tau_hat]) / (2 * r)
+        return float(max(excess.max(), 0.0) + STEP_PEAK * self.moment_bound / (2 * r))
 
     def _predict(self, sol: CollocationSolution) -> None:
         """The state the new plan predicts for the next sample, with its input and moment (for
