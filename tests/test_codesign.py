@@ -1,4 +1,5 @@
-"""Co-design (issue 5, part 2): the HPA gas volume v0 (and the precharge) as decision variables.
+"""Co-design (issue 5, part 2): the HPA gas volume v0 (and the precharge) as decision variables;
+the piston area S and the pulley radius r too (issue 14, item 4).
 
 Checked against a sweep over v0 of the same task, against the static closed forms, by the
 independent re-simulation at the optimal design, and for clear errors on bad input.
@@ -242,7 +243,27 @@ def _bad(**changes) -> dict:
         ),
         ({"codesign__precharge": "fixed"}, "codesign.precharge", "fixed_pressure"),
         ({"codesign__weight": 2.0}, "codesign.weight", "unknown key"),
-        ({"codesign": {"precharge": "fixed_pressure"}}, "codesign.hpa_volume", "missing"),
+        (
+            {"codesign": {"precharge": "fixed_pressure"}},
+            "codesign",
+            "at least one design variable",
+        ),
+        (
+            {"codesign__pulley_radius": {"min": 0.06, "max": 0.03}},
+            "codesign.pulley_radius",
+            "must be < max",
+        ),
+        (
+            {"codesign__piston_area": {"min": 0.0, "max": 5e-4}},
+            "codesign.piston_area.min",
+            "greater than 0",
+        ),
+        (
+            {"codesign__piston_area": {"min": 2e-4, "max": 5e-4, "guess": 1e-4}},
+            "codesign.piston_area",
+            "within [min, max]",
+        ),
+        ({"codesign__pulley_radius": 0.04}, "codesign.pulley_radius", "valid dictionary"),
         ({"limits__gas_volume_min": 5e-5}, "limits.gas_volume_min", "follow the designed v0"),
         ({"problem__initial": {"stiffness": 10.0}}, "problem.initial.stiffness", "unset"),
         (
@@ -293,3 +314,101 @@ def test_problem_file_validates(capsys):
         "free_pressure",
     ]
     assert all(c.ocp.free_initial for c in batch.cases)
+
+
+#: Design variables beside v0 (issue 14, item 4): bounds, and a sweep that starts at the lower
+#: bound (where the optimum lies, see the test) and ends at Table I's value.
+EXTRA_DESIGNS = {
+    "pulley_radius": ({"min": 0.03, "max": 0.06}, [0.03, 0.035, 0.04, 0.0477]),
+    "piston_area": ({"min": 2e-4, "max": 5e-4}, [2e-4, 2.5e-4, 3e-4, 3.776e-4]),
+}
+
+
+def _point_to_point(**initial) -> PointToPoint:
+    """TASK's move and stiffness hold (a 20 ms grid keeps the sweep quick)."""
+    return PointToPoint(**TASK["problem"], initial=initial)
+
+
+@pytest.mark.parametrize("name", sorted(EXTRA_DESIGNS))
+def test_codesign_of_radius_or_area_matches_a_sweep(name):
+    """v0 and r (or S) free against a sweep over fixed r (or S), each point the co-design of v0
+    alone: the joint's stiffness grows with (r S)² (codesign.py), so the smallest HPA comes
+    with the smallest lever and piston. The co-design's objective is no more than the best
+    sweep point's, its r (S) lies between that point's neighbours (here: at the lower bound,
+    the first point), and its v0 is the sweep's v0 there."""
+    bounds, grid = EXTRA_DESIGNS[name]
+    params, lim = JointParameters(), Limits(flow_max=3.3333333e-5)
+    ts = TranscriptionSettings(step=0.02)
+    v_box = TASK["codesign"]["hpa_volume"]
+
+    def solve(p, settings):
+        ocp = JointOcp(_point_to_point(), p, lim, ts, codesign=settings)
+        sol, _ = ocp.solve(ocp.build())
+        assert sol.success, (name, sol.status)
+        return sol
+
+    best = solve(params, CodesignSettings(hpa_volume=v_box, **{name: bounds}))
+    v_opt, x_opt = best.design
+    sweep = [
+        solve(params.with_values(**{name: g}), CodesignSettings(hpa_volume=v_box)) for g in grid
+    ]
+    objective = [s.objective for s in sweep]
+    i = int(np.argmin(objective))
+    assert best.objective <= objective[i] * (1 + 1e-6), (best.objective, objective)
+    assert grid[max(i - 1, 0)] * (1 - 1e-6) <= x_opt <= grid[min(i + 1, len(grid) - 1)], x_opt
+    assert np.all(np.diff(objective) > 0), objective  # a smaller r (S) needs a smaller HPA
+    assert x_opt == pytest.approx(bounds["min"], rel=1e-6)
+    assert v_opt == pytest.approx(sweep[i].design[0], rel=1e-5)
+    at = params.with_values(**{name: x_opt})
+    assert v_opt > static_minimum_volume(at, 10.0, "fixed_pressure", 0.01)
+
+
+def test_a_fixed_hpa_with_a_free_radius_is_exported_with_its_design(tmp_path):
+    """v0 kept (no `hpa_volume`), r free: no volume cost, the design minimises the flow effort,
+    and a smaller r moves less oil for the same swing: r goes to its lower bound. The case is
+    valid (re-simulated) at that radius, and the summary row and metadata carry it; structures
+    with different design variables do not share a solver."""
+    data = copy.deepcopy(TASK)
+    data["codesign"] = {"pulley_radius": {"min": 0.02, "max": 0.045}}
+    report = run_batch(load(_write(tmp_path / "r.yaml", data)), tmp_path / "out", plots=False)
+    (result,) = report.results
+    assert result.status == "optimal" and result.valid, result.reason
+    r_opt = result.design["pulley_radius"]
+    assert r_opt == pytest.approx(0.02, rel=1e-6)
+    assert result.design["at_bounds"] == ["pulley_radius_min"]
+    assert result.design["variables"] == ["pulley_radius"]
+    assert result.design["hpa_volume"] == JointParameters().hpa_volume
+    meta = json.loads((tmp_path / "out" / "case" / "metadata.json").read_text())
+    assert meta["parameters"]["pulley_radius"] == pytest.approx(r_opt, rel=1e-12)
+    with open(tmp_path / "out" / "summary.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert float(row["design_pulley_radius"]) == pytest.approx(r_opt, rel=1e-6)
+    # a sweep of fixed radii (ordinary problems from a free initial equilibrium) is best at the
+    # same bound; its objectives are not compared with the co-design's: at a fixed design the
+    # trajectory problem has local optima (which chambers hold the stiffness) some 4 % apart
+    swept = []
+    for r in (0.02, 0.025, 0.03):
+        ocp = JointOcp(
+            _point_to_point(free=True),
+            JointParameters(pulley_radius=r),
+            Limits(flow_max=3.3333333e-5),
+            TranscriptionSettings(step=0.01),
+        )
+        sol, _ = ocp.solve(ocp.build())
+        assert sol.success, (r, sol.status)
+        swept.append(sol.objective)
+    assert np.argmin(swept) == 0 and np.all(np.diff(swept) > 0), swept
+    kind = _point_to_point()
+    keys = {
+        JointOcp(kind, codesign=CodesignSettings(**cd)).structure_key()
+        for cd in (
+            {"pulley_radius": {"min": 0.01, "max": 0.045}},
+            {"piston_area": {"min": 2e-4, "max": 5e-4}},
+            {"hpa_volume": {"min": 5e-5, "max": 1e-3}},
+            {
+                "hpa_volume": {"min": 5e-5, "max": 1e-3},
+                "pulley_radius": {"min": 0.01, "max": 0.045},
+            },
+        )
+    }
+    assert len(keys) == 4

@@ -96,7 +96,7 @@ def _summary_table(report) -> Table:
     for col in (
         "case",
         "status",
-        *(("v0 [L]", "P0 [MPa]") if codesign else ()),
+        *(("v0 [L]", "P0 [MPa]", "S [cm²]", "r [mm]") if codesign else ()),
         "K miss [%]",
         "gas margin/v0",
         "peak |q|/q_max",
@@ -111,6 +111,8 @@ def _summary_table(report) -> Table:
             (
                 f"{1e3 * row['design_hpa_volume']:.5g}",
                 f"{1e-6 * row['design_precharge_pressure']:.4g}",
+                f"{1e4 * row['design_piston_area']:.4g}",
+                f"{1e3 * row['design_pulley_radius']:.4g}",
             )
             if codesign
             else ()

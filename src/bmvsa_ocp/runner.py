@@ -50,6 +50,8 @@ DESIGN_COLUMNS = (
     "hpa_volume",
     "precharge_pressure",
     "gas_constant",
+    "piston_area",
+    "pulley_radius",
     "total_hpa_volume",
     "at_bounds",
 )
@@ -293,7 +295,9 @@ def _codesign_plot(batch: Batch, results: list[OcpResult], out_dir: Path) -> Non
                 "valid": res.valid,
             }
         )
-        if mode != "free_pressure" and mode not in curves:
+        # the closed form is over v0 at the model's S and r: only where v0 alone is designed
+        alone = case.ocp.codesign.names == ("hpa_volume",)
+        if alone and mode != "free_pressure" and mode not in curves:
             tol = case.ocp.stiffness_tolerance() or 0.0
             v0 = [static_minimum_volume(case.ocp.params, ki, mode, tol) for ki in k]
             curves[mode] = (k, v0)

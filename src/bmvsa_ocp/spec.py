@@ -531,8 +531,9 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
 
 
 def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
-    """What co-design cannot take: a free horizon, absolute gas-volume limits, a fixed initial
-    stiffness or pre-load (the design chooses its initial equilibrium)."""
+    """What co-design cannot take: a free horizon, absolute gas-volume limits while v0 is
+    designed, a fixed initial stiffness or pre-load (the design chooses its initial
+    equilibrium)."""
     if isinstance(spec.problem, MinimumTime):
         raise SpecError(
             file,
@@ -541,7 +542,7 @@ def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
             "got 'minimum_time'",
         )
     for key in ("gas_volume_min", "gas_volume_max"):
-        if getattr(spec.limits, key) is not None:
+        if spec.codesign.hpa_volume is not None and getattr(spec.limits, key) is not None:
             raise SpecError(
                 file,
                 f"{prefix}limits.{key}",

@@ -1,5 +1,6 @@
-"""Co-design of the joint: the HPA gas volume v0 (and optionally the precharge) as decision
-variables of the OCP, together with the trajectory (issue 5, part 2).
+"""Co-design of the joint: the HPA gas volume v0, the precharge, the piston area S and the
+pulley radius r as decision variables of the OCP, together with the trajectory (issue 5,
+part 2; S and r: issue 14, item 4).
 
 The design variables z enter the generic transcription as a `DesignSpace` (see
 `collocation.py`); this module says which they are and how they set the model's parameters:
@@ -8,6 +9,10 @@ precharge              design z                  model parameters
   fixed_pressure       [v0]                      v0 = z0, C = P0 v0, P0 = C/v0 of `model` kept
   fixed_gas_constant   [v0]                      v0 = z0, C of `model` kept (P0 = C/v0 falls)
   {min, max}           [v0, P0]                  v0 = z0, C = z1 z0
+Each of v0, S and r is a decision variable only when its bounds are given (at least one of
+them, or the precharge's); without `hpa_volume` v0 is the model's, and the two fixed precharge
+modes coincide. S and r, when given, follow v0 and P0 in z, and replace the model's values:
+z = [v0?, P0?, S?, r?].
 
 Cost: `volume_weight` · (total HPA volume 4 v0) / 1 L, plus the problem's own running cost
 (its `weights`, at least the flow effort) as a small trajectory regularisation. The goal "the
@@ -15,9 +20,14 @@ smallest v0 that performs the task" is lexicographic; the regularisation still p
 where a larger accumulator needs less flow, by about its gradient over `volume_weight`. On
 problems/hpa_codesign.yaml (10 N m/rad) v0* was 0.258287 L at weight 1, 0.258136 L at 10,
 0.2581310 L at 100 (the default), 0.2581305 L at 1e3 and 1e4: at 100 the pull is 2e-6 of v0.
+Without v0 among the design variables the volume term is left out (it would be a constant):
+the design then minimises the trajectory's own cost, e.g. the flow effort over r. With v0
+free, S and r go to their lower bounds: the softest state's stiffness grows with (r S)² (below),
+so a smaller lever or piston needs a smaller accumulator for the same stiffness.
 
 The gas-volume limits follow the design (v_min = v0/4, v_max = v0: the path rows are v/v0,
-bounded by the ratios), so absolute `limits.gas_volume_min/max` are refused for co-design.
+bounded by the ratios), so absolute `limits.gas_volume_min/max` are refused while v0 is a
+design variable.
 The stiffness band is a hard constraint (the task is "hold the stiffness"; a design that
 cannot is infeasible, not a miss), and the initial state is free: an equilibrium of the
 design, constrained by the rows `INITIAL_ROWS` below instead of x(0) = x_init.
@@ -46,8 +56,15 @@ from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 PRECHARGE_MODES = ("fixed_pressure", "fixed_gas_constant")
-#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa.
-DESIGN_SCALE = {"hpa_volume": 1e-4, "precharge_pressure": 1e6}
+#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa, S in cm², r in cm.
+DESIGN_SCALE = {
+    "hpa_volume": 1e-4,
+    "precharge_pressure": 1e6,
+    "piston_area": 1e-4,
+    "pulley_radius": 1e-2,
+}
+#: The design fields that take bounds, in the NLP's order (the precharge's: `precharge`).
+BOUNDED_FIELDS = ("hpa_volume", "piston_area", "pulley_radius")
 #: The volume cost is the total HPA volume (four accumulators) in litres.
 TOTAL_VOLUME_UNIT = 1e-3
 #: Rows of the free initial equilibrium: θ = θ0, θ̇ = 0, θ̈ = 0 (static under τ_ext(0) and
@@ -61,7 +78,9 @@ class DesignBounds(BaseModel):
     """Bounds (and an optional guess) of one design variable, SI units."""
 
     model_config = _STRICT
-    min: float = Field(gt=0, description="lower bound, the field's SI unit (v0 [m³], P0 [Pa])")
+    min: float = Field(
+        gt=0, description="lower bound, the field's SI unit (v0 [m³], P0 [Pa], S [m²], r [m])"
+    )
     max: float = Field(gt=0, description="upper bound, the field's SI unit")
     guess: float | None = Field(
         None, gt=0, description="default: see `CodesignSettings.guess`, within [min, max]"
@@ -80,7 +99,15 @@ class CodesignSettings(BaseModel):
     """The `codesign:` section of a problem file: which design fields are decision variables."""
 
     model_config = _STRICT
-    hpa_volume: DesignBounds = Field(description="v0, gas volume at precharge [m³]")
+    hpa_volume: DesignBounds | None = Field(
+        None, description="v0, gas volume at precharge [m³]; null: the model's v0, fixed"
+    )
+    piston_area: DesignBounds | None = Field(
+        None, description="S, piston area [m²]; null: the model's S, fixed"
+    )
+    pulley_radius: DesignBounds | None = Field(
+        None, description="r, pulley radius [m]; null: the model's r, fixed"
+    )
     precharge: Literal["fixed_pressure", "fixed_gas_constant"] | DesignBounds = Field(
         "fixed_pressure",
         description="keep P0 (C = P0 v0), keep C, or bounds of P0 [Pa] as a decision variable",
@@ -89,7 +116,7 @@ class CodesignSettings(BaseModel):
         100.0,
         gt=0,
         description="on the total HPA volume 4 v0 in litres (the trajectory's own "
-        "cost is the regularisation)",
+        "cost is the regularisation); unused while v0 is fixed",
     )
 
     @field_validator("precharge", mode="before")
@@ -112,11 +139,26 @@ class CodesignSettings(BaseModel):
             )
         return v
 
+    @model_validator(mode="after")
+    def _some_design(self):
+        """A co-design without a design variable is an ordinary problem: refused, so that a
+        misspelt or forgotten key is not silently a fixed design."""
+        if not self.names:
+            raise ValueError(
+                "expected at least one design variable: bounds {min, max} of hpa_volume, "
+                "piston_area or pulley_radius, or of the precharge"
+            )
+        return self
+
     @property
     def names(self) -> tuple[str, ...]:
-        """The design variables, in the NLP's order."""
+        """The design variables, in the NLP's order: v0, P0, S, r (those given)."""
         free = isinstance(self.precharge, DesignBounds)
-        return ("hpa_volume", "precharge_pressure") if free else ("hpa_volume",)
+        return (
+            (("hpa_volume",) if self.hpa_volume is not None else ())
+            + (("precharge_pressure",) if free else ())
+            + tuple(n for n in BOUNDED_FIELDS[1:] if getattr(self, n) is not None)
+        )
 
     @property
     def mode(self) -> str:
@@ -124,7 +166,10 @@ class CodesignSettings(BaseModel):
         return "free_pressure" if isinstance(self.precharge, DesignBounds) else self.precharge
 
     def _bounds(self) -> list[DesignBounds]:
-        return [self.hpa_volume] + ([self.precharge] if self.mode == "free_pressure" else [])
+        """The bounds of each design variable, in `names` order."""
+        return [
+            self.precharge if n == "precharge_pressure" else getattr(self, n) for n in self.names
+        ]
 
     def lower(self) -> np.ndarray:
         """Lower bounds of the design variables (SI)."""
@@ -135,20 +180,27 @@ class CodesignSettings(BaseModel):
         return np.array([b.max for b in self._bounds()])
 
     def guess(self, params: JointParameters, stiffness: tuple[float, float]) -> np.ndarray:
-        """The design the solve starts from: the given guesses; else P0 in the geometric middle
-        of its bounds, and v0 in the geometric middle of the range that holds the task's lowest
-        and highest stiffness targets at rest (`static_volume_range`), clipped to its bounds."""
-        z = []
-        for b in self._bounds()[1:]:
-            z.append(np.sqrt(b.min * b.max) if b.guess is None else b.guess)
-        if self.hpa_volume.guess is not None:
-            return np.array([self.hpa_volume.guess, *z])
-        mode = "fixed_gas_constant" if self.mode == "fixed_gas_constant" else "fixed_pressure"
-        if z:  # the precharge guess sets C = P0 v0
-            params = params.with_values(gas_constant=z[0] * params.hpa_volume)
-        soft, stiff = static_volume_range(params, stiffness, mode)
-        v0 = np.sqrt(soft * stiff) if stiff > soft else soft
-        return np.array([float(np.clip(v0, self.hpa_volume.min, self.hpa_volume.max)), *z])
+        """The design the solve starts from: the given guesses; else P0, S and r in the
+        geometric middle of their bounds, and v0 in the geometric middle of the range that
+        holds the task's lowest and highest stiffness targets at rest (`static_volume_range`,
+        at the guessed P0, S and r), clipped to its bounds."""
+        z = {
+            n: (np.sqrt(b.min * b.max) if b.guess is None else b.guess)
+            for n, b in zip(self.names, self._bounds(), strict=True)
+            if n != "hpa_volume"
+        }
+        if self.hpa_volume is not None and self.hpa_volume.guess is not None:
+            z["hpa_volume"] = self.hpa_volume.guess
+        elif self.hpa_volume is not None:
+            fixed = {n: z[n] for n in ("piston_area", "pulley_radius") if n in z}
+            if "precharge_pressure" in z:  # the precharge guess sets C = P0 v0
+                fixed["gas_constant"] = z["precharge_pressure"] * params.hpa_volume
+            at = params.with_values(**fixed)
+            mode = "fixed_gas_constant" if self.mode == "fixed_gas_constant" else "fixed_pressure"
+            soft, stiff = static_volume_range(at, stiffness, mode)
+            v0 = np.sqrt(soft * stiff) if stiff > soft else soft
+            z["hpa_volume"] = float(np.clip(v0, self.hpa_volume.min, self.hpa_volume.max))
+        return np.array([z[n] for n in self.names], dtype=float)
 
 
 def design_space(settings: CodesignSettings) -> DesignSpace:
@@ -156,17 +208,23 @@ def design_space(settings: CodesignSettings) -> DesignSpace:
     names = settings.names
     z = ca.SX.sym("z", len(names))
     p = ca.SX.sym("p", len(PARAMETER_NAMES))
+    zi = {n: z[i] for i, n in enumerate(names)}
     i_v0, i_c = PARAMETER_NAMES.index("hpa_volume"), PARAMETER_NAMES.index("gas_constant")
-    v0 = z[0]
+    v0 = zi.get("hpa_volume", p[i_v0])
     if settings.mode == "fixed_pressure":
         gas_constant = p[i_c] / p[i_v0] * v0  # P0 of the call-time parameters, kept
     elif settings.mode == "fixed_gas_constant":
         gas_constant = p[i_c]
     else:
-        gas_constant = z[1] * v0
+        gas_constant = zi["precharge_pressure"] * v0
     rows = [p[i] for i in range(len(PARAMETER_NAMES))]
     rows[i_v0], rows[i_c] = v0, gas_constant
-    cost = settings.volume_weight * 4 * v0 / TOTAL_VOLUME_UNIT
+    for name in ("piston_area", "pulley_radius"):
+        if name in zi:
+            rows[PARAMETER_NAMES.index(name)] = zi[name]
+    # with v0 fixed the volume term is a constant: the trajectory's cost alone (module docstring)
+    volume = settings.volume_weight * 4 * v0 / TOTAL_VOLUME_UNIT
+    cost = volume if "hpa_volume" in zi else ca.SX(0.0)
     return DesignSpace(
         names=names,
         scale=np.array([DESIGN_SCALE[n] for n in names]),
@@ -244,10 +302,8 @@ def static_volume_range(
 
 
 def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
-    """The optimal design as exported: v0, P0, C, total HPA volume, which bounds bind."""
-    z = [params.hpa_volume] + (
-        [params.precharge_pressure] if settings.mode == "free_pressure" else []
-    )
+    """The optimal design as exported: v0, P0, C, S, r, total HPA volume, which bounds bind."""
+    z = [getattr(params, n) for n in settings.names]
     lo, hi = settings.lower(), settings.upper()
     at = [
         f"{n}_{side}"
@@ -261,6 +317,8 @@ def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
         "hpa_volume": params.hpa_volume,
         "precharge_pressure": params.precharge_pressure,
         "gas_constant": params.gas_constant,
+        "piston_area": params.piston_area,
+        "pulley_radius": params.pulley_radius,
         "total_hpa_volume": 4 * params.hpa_volume,
         "bounds": {n: [float(a), float(b)] for n, a, b in zip(settings.names, lo, hi, strict=True)},
         "at_bounds": at,

@@ -16,7 +16,8 @@ stiffness band and the terminal rows: `angle_and_stiffness_errors`)
 references r = [θ_ref, K_joint_ref];  weights w = [theta, stiffness, flow] (+ rate: the NMPC)
 
 Co-design (`JointOcp.codesign`, see `codesign.py`): the same structure plus design variables
-(v0, optionally P0), a hard stiffness band and a free initial equilibrium of the design.
+(those of v0, P0, S and r given), a hard stiffness band and a free initial equilibrium of the
+design.
 """
 
 from __future__ import annotations
@@ -295,7 +296,9 @@ class JointOcp:
             t.max_iter,
             t.tol,
             t.print_level,
-            None if self.codesign is None else (self.codesign.mode, self.codesign.volume_weight),
+            None
+            if self.codesign is None
+            else (self.codesign.names, self.codesign.mode, self.codesign.volume_weight),
             self.free_initial,
             self.kind.objective,
         )
