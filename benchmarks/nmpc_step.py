@@ -55,6 +55,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -185,10 +186,11 @@ class TimedReset:
         self.reset_time = time.perf_counter() - t0
 
 
-def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]:
-    """Build the controller (timed), run the closed loop, reduce the log to figures."""
+def timed_run(build: Callable[[], Any], scenario: Scenario, duration: float, label: str) -> dict:
+    """Build a controller with `build()` (timed), run the closed loop of `scenario` with its
+    reset timed apart, and reduce the log to the figures every benchmark reports."""
     t0 = time.perf_counter()
-    controller = build_controller(name, scenario)
+    controller = build()
     build_time = time.perf_counter() - t0
     timed = TimedReset(controller)
     sim = scenario.sim
@@ -203,19 +205,24 @@ def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]
         sim.sensors,
     )
     figures = {
-        "option": name,
-        "settings": OPTIONS[name] or {"variant": "paper"},
         "sample_time": controller.sample_time,
         "build_time": build_time,
         "reset_time": timed.reset_time,
         "loop_wall_time": result.wall_time,
+        "stopped": result.slack,
         **summarize(result, scenario),
     }
     console.log(
-        f"{name}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
+        f"{label}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
         f"loop {result.wall_time:.2f} s, median step {1e3 * figures['step_time']['median']:.2f} ms"
     )
     return figures
+
+
+def run_option(name: str, scenario: Scenario, duration: float) -> dict[str, Any]:
+    """Build the controller of option `name` (timed), run the closed loop, reduce the log."""
+    figures = timed_run(lambda: build_controller(name, scenario), scenario, duration, name)
+    return {"option": name, "settings": OPTIONS[name] or {"variant": "paper"}, **figures}
 
 
 def summarize(result: SimulationResult, scenario: Scenario) -> dict[str, Any]:

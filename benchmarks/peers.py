@@ -90,7 +90,6 @@ from bmvsa_ocp.control.nmpc import SOFT_STATE_ROWS, NmpcSettings
 from bmvsa_ocp.control.observer import MomentObserver, OilVolumeObserver, estimate_state
 from bmvsa_ocp.models.joint import OIL, joint_model
 from bmvsa_ocp.ocp.problems import joint_structure, path_bounds
-from bmvsa_ocp.sim.closed_loop import simulate
 from common import environment, finish
 from nmpc_step import (
     HORIZON,
@@ -98,9 +97,8 @@ from nmpc_step import (
     PROBLEM,
     ROOT,
     Scenario,
-    TimedReset,
     build_controller,
-    summarize,
+    timed_run,
     warm_up,
 )
 
@@ -551,38 +549,9 @@ def build(name: str, scenario: Scenario):
 
 def run(name: str, scenario: Scenario, duration: float) -> dict[str, Any]:
     """Build `name` (timed), run the closed loop, reduce the log to figures."""
-    t0 = time.perf_counter()
-    controller = build(name, scenario)
-    build_time = time.perf_counter() - t0
-    timed = TimedReset(controller)
-    sim = scenario.sim
-    result = simulate(
-        timed,
-        sim.plant,
-        scenario.x_init,
-        duration,
-        scenario.tau_ext,
-        scenario.reference,
-        sim.limits,
-        sim.sensors,
-    )
+    figures = timed_run(lambda: build(name, scenario), scenario, duration, name)
     what, how = CONTROLLERS[name]
-    figures = {
-        "controller": name,
-        "what": what,
-        "formulation": how,
-        "sample_time": controller.sample_time,
-        "build_time": build_time,
-        "reset_time": timed.reset_time,
-        "loop_wall_time": result.wall_time,
-        "stopped": result.slack,
-        **summarize(result, scenario),
-    }
-    console.log(
-        f"{name}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
-        f"loop {result.wall_time:.2f} s, median step {1e3 * figures['step_time']['median']:.2f} ms"
-    )
-    return figures
+    return {"controller": name, "what": what, "formulation": how, **figures}
 
 
 def add_ratios(runs: list[dict[str, Any]]) -> None:
