@@ -26,7 +26,6 @@ feasible stiffness (refined by bisection) and the range of θ_d where it is not 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -282,25 +281,27 @@ class RateLimits:
     def stiffness_rate_max(self, stiffness, theta_rate) -> np.ndarray:
         """|K̇_ref| [N m/rad/s] the valves can follow at stiffness K while the angle takes
         |θ̇_ref| [rad/s] of their flow."""
-        k = np.asarray(stiffness, dtype=float)
         share = np.clip(1.0 - np.abs(theta_rate) / self.theta_rate_max(), 0.0, 1.0)
-        volume = 2 * self.pulley_radius * self.piston_area * np.sqrt(self.gas_constant / k)
-        return 2 * k * share * REFERENCE_FLOW_SHARE * self.flow_max / volume
+        return self._stiffness_rate(np.asarray(stiffness, dtype=float), share)
+
+    def _stiffness_rate(self, stiffness, angle_free):
+        """dK/dt = 2 K q / v(K) with q the reference's share of the flow the angle leaves free
+        (`angle_free`, a fraction of q_max); arithmetic only, for floats and arrays alike."""
+        volume = 2 * self.pulley_radius * self.piston_area * (self.gas_constant / stiffness) ** 0.5
+        q = REFERENCE_FLOW_SHARE * angle_free * self.flow_max
+        return 2 * stiffness * q / volume
 
     def follow(self, start: tuple[float, float], times, theta, stiffness) -> np.ndarray:
         """[θ; K] at `times` (times[0] is the start's), each step moving from the previous
         value towards the target (`theta`, `stiffness` at those times) by at most what the
         rates allow over the step (plain floats: it runs on every NMPC sample)."""
-        S, r, C = self.piston_area, self.pulley_radius, self.gas_constant
-        q = self.flow_max
-        w_max = q / (S * r)
+        w_max = self.theta_rate_max()
         th, k = [float(start[0])], [float(start[1])]
         for i in range(1, len(times)):
             h = float(times[i] - times[i - 1])
             dth = min(max(float(theta[i]) - th[-1], -w_max * h), w_max * h)
-            share = REFERENCE_FLOW_SHARE * (1.0 - abs(dth) / (w_max * h)) if h > 0 else 0.0
-            volume = 2 * r * S * math.sqrt(C / k[-1])
-            dk_max = 2 * k[-1] * share * q / volume * h
+            angle_free = 1.0 - abs(dth) / (w_max * h) if h > 0 else 0.0
+            dk_max = self._stiffness_rate(k[-1], angle_free) * h
             th.append(th[-1] + dth)
             k.append(k[-1] + min(max(float(stiffness[i]) - k[-1], -dk_max), dk_max))
         return np.array([th, k])

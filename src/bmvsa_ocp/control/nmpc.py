@@ -411,8 +411,8 @@ class NmpcController:
         if state is None or t0 - state[0] > 1.5 * self.sample_time or t0 < state[0]:
             now = target[:, 0]
         else:
-            t_prev, *prev = state
-            now = self.rates.follow(prev, [t_prev, t0], *self._static([t_prev, t0]))[:, -1]
+            t_prev, *prev = state  # one step from the last governed value towards target(t0)
+            now = self.rates.follow(prev, [t_prev, t0], *np.repeat(target[:, :1], 2, axis=1))[:, -1]
         governed = self.rates.follow(now, nodes, *target)
         lo, hi = self.feasible.bounds_at(governed[0])
         governed[1] = np.clip(governed[1], lo, np.maximum(lo, hi))
