@@ -343,3 +343,21 @@ def test_a_failed_first_solve_holds_the_oil_until_a_plan_exists(monkeypatch):
     assert np.all(t["q11"][:2] == 0.0)
     assert t["nmpc_safe_hold"][2] == 0.0 and t["nmpc_fallback"][2] == 0.0
     assert np.all(t["nmpc_safe_hold"][2:] == 0.0)
+
+
+@pytest.mark.parametrize("tau_hat", [-0.5, 0.0, 0.3])
+def test_co_contraction_target_leaves_one_swing_above_both_floors(tau_hat):
+    """At the target mean force, the joint at rest under τ̂ (built by the model's own
+    equilibrium solver, independent of the target's closed form) has both cables at or above
+    their floors, and the slacker one exactly one swing of the load, 2 τ_b/(2 r), above."""
+    from bmvsa_ocp.control.governor import STEP_PEAK
+
+    ctrl = nmpc(PAPER, solver="ipopt", jit=False)
+    floors = np.array([3.0, 7.0])
+    target = ctrl._co_contraction_target(floors, tau_hat)
+    x = equilibrium_state(P, HALF_PI, 60.0, mean_force=target, tau_ext=tau_hat)
+    tensions = np.array(
+        JointModel().output_function(("T1", "T2"))(x, np.zeros(4), [tau_hat], P.vector())
+    ).ravel()
+    headroom = STEP_PEAK * 0.5 / (2 * P.pulley_radius)
+    assert np.min(tensions - floors) == pytest.approx(headroom, abs=1e-6)
