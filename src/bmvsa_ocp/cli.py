@@ -90,14 +90,36 @@ def _force_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _fmt(scale: float, spec: str):
+    """A cell formatter: value × scale in `spec`, '-' for an empty cell."""
+    return lambda v: "-" if v is None else format(scale * v, spec)
+
+
+#: What `solve`'s table shows of a case's figures, per kind: (header, summary column, format).
+_FIGURE_COLUMNS = {
+    "max_velocity": (
+        ("release [rad/s]", "release_speed", _fmt(1, ".4g")),
+        ("vs constant", "release_speed_vs_constant", _fmt(1, ".4f")),
+    ),
+    "periodic": (
+        ("θ RMS [rad]", "theta_rms_error", _fmt(1, ".3g")),
+        ("oil/cycle [mL]", "oil_moved", _fmt(1e6, ".4g")),
+        ("oil saving [%]", "oil_saving_vs_constant", _fmt(100, ".3g")),
+    ),
+}
+_STIFFNESS_MISS = (("K miss [%]", "stiffness_max_rel_error", _fmt(100, ".3g")),)
+
+
 def _summary_table(report) -> Table:
     table = Table(title=f"{len(report.rows)} cases, {report.wall_time:.1f} s")
     codesign = any("design_hpa_volume" in row for row in report.rows)
+    kind = report.results[0].ocp.kind.kind if report.results else ""
+    figures = _FIGURE_COLUMNS.get(kind, _STIFFNESS_MISS)
     for col in (
         "case",
         "status",
         *(("v0 [L]", "P0 [MPa]", "S [cm²]", "r [mm]") if codesign else ()),
-        "K miss [%]",
+        *(header for header, _, _ in figures),
         "gas margin/v0",
         "peak |q|/q_max",
         "T_min [N]",
@@ -121,7 +143,7 @@ def _summary_table(report) -> Table:
             row["case"],
             row["status"],
             *design,
-            f"{100 * row['stiffness_max_rel_error']:.3g}",
+            *(show(row.get(column)) for _, column, show in figures),
             f"{row['gas_volume_margin_rel']:.3g}",
             f"{row['flow_peak_ratio']:.2f}",
             f"{row['tension_min']:.2f}",

@@ -20,7 +20,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
 from bmvsa_ocp.ocp.codesign import design_report
-from bmvsa_ocp.ocp.result import OcpResult, column_units, evaluate
+from bmvsa_ocp.ocp.result import KIND_METRICS, OcpResult, column_units, evaluate
+from bmvsa_ocp.ocp.stiffness_modes import compare_modes, improves, worse_than_constant
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import Batch, Case
 
@@ -82,20 +83,24 @@ class Solver:
         self._last: dict = {}
         self.build_time = 0.0
 
-    def transcription(self, case: Case):
-        """The built transcription for the case's structure (built on first use) and its key."""
+    def transcription(self, case: Case, warm: bool = False):
+        """The built transcription for the case's structure (built on first use) and its key;
+        `warm`: the one with `WARM_START_IPOPT`."""
         key = case.ocp.structure_key()
+        if warm:
+            key = (*key, "warm")
         if key not in self._built:
             t0 = time.perf_counter()
-            self._built[key] = case.ocp.build()
+            self._built[key] = case.ocp.build(WARM_START_IPOPT if warm else None)
             self.build_time += time.perf_counter() - t0
         return key, self._built[key]
 
-    def solve(self, case: Case, warm_start: bool = True) -> OcpResult:
+    def solve(self, case: Case, warm_start: bool = True, start=None) -> OcpResult:
         """Solve one case, warm-started from the last solution of the same structure (again from the
-        guess if that fails), and evaluate it."""
-        key, dc = self.transcription(case)
-        warm = self._last.get(key) if warm_start else None
+        guess if that fails), and evaluate it; `start`, a solution of another case on a grid of
+        the same size, replaces the warm start (on a solver built with `WARM_START_IPOPT`)."""
+        key, dc = self.transcription(case, warm=start is not None)
+        warm = start if start is not None else (self._last.get(key) if warm_start else None)
         sol, data = case.ocp.solve(dc, warm)
         used_warm = warm is not None
         if used_warm and not sol.success:  # a bad neighbour: start again from the guess
@@ -121,6 +126,7 @@ def summary_row(result: OcpResult, case: Case) -> dict:
     if result.design is not None:
         row.update({f"design_{k}": result.design[k] for k in DESIGN_COLUMNS})
     row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
+    row.update({k: result.metrics[k] for k in KIND_METRICS.get(result.ocp.kind.kind, ())})
     row["active_limits"] = result.active
     row.update({f"violation_{k}": v for k, v in result.violations.items()})
     row.update(result.resim_errors)
@@ -220,6 +226,20 @@ def progress_bar(console: Console, counter: str = "{task.completed}/{task.total}
     )
 
 
+#: IPOPT options of a solve started from another case's solution: start at that point (small
+#: barrier, no push into the interior), so that the solve does not wander off to another
+#: local optimum (measured on problems/vsa_hammer.yaml: 30.75 rad/s with the default options
+#: from the 37.14 rad/s of the best fixed level, 37.14 with these).
+WARM_START_IPOPT = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "mu_strategy": "monotone",
+    "warm_start_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+}
+
+
 def run_batch(
     batch: Batch,
     out_dir: Path,
@@ -241,13 +261,16 @@ def run_batch(
     with atomic_directory(out_dir) as tmp, progress_bar(console) as progress:
         task = progress.add_task(batch.name, total=len(batch.cases))
         for case in batch.cases:
-            result = solver.solve(case, warm_start)
+            results.append(solver.solve(case, warm_start))
+            progress.advance(task)
+        _no_worse_than_constant(solver, batch, results)
+        for case, result, extra in zip(
+            batch.cases, results, compare_modes(results, batch.cases), strict=True
+        ):
             write_case(tmp, result, case, batch, plots)
-            results.append(result)
-            rows.append(summary_row(result, case))
+            rows.append({**summary_row(result, case), **extra})
             if not result.valid:
                 failures.append(case.name)
-            progress.advance(task)
         write_summary(tmp / "summary.csv", rows)
         if plots and any(r.design is not None for r in results):
             _codesign_plot(batch, results, tmp)
@@ -256,6 +279,16 @@ def run_batch(
     return BatchReport(
         out_dir, results, rows, time.perf_counter() - t0, solver.build_time, failures
     )
+
+
+def _no_worse_than_constant(solver: Solver, batch: Batch, results: list[OcpResult]) -> None:
+    """Solve again, from its group's best constant solution, every variable-stiffness case
+    that came out worse (`stiffness_modes.worse_than_constant`); keep the better result."""
+    for i, ref in worse_than_constant(results, batch.cases):
+        again = solver.solve(batch.cases[i], start=ref.solution)
+        if improves(batch.cases[i].ocp.kind.kind, again, results[i]):
+            again.reason = (again.reason + f" (started from the {ref.name} solution)").strip()
+            results[i] = again
 
 
 def _sweep_plot(batch: Batch, rows: list[dict], out_dir: Path) -> None:

@@ -33,7 +33,7 @@ from bmvsa_ocp.models.components import VALVE_TYPES, ModelComponents
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.ocp.codesign import CodesignSettings
-from bmvsa_ocp.ocp.kinds import KIND_NAMES, MinimumTime, ProblemKind, Tracking
+from bmvsa_ocp.ocp.kinds import KIND_NAMES, PointToPoint, ProblemKind, Tracking
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
 from bmvsa_ocp.sim.faults import FAULT_TYPES
@@ -534,12 +534,12 @@ def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
     """What co-design cannot take: a free horizon, absolute gas-volume limits while v0 is
     designed, a fixed initial stiffness or pre-load (the design chooses its initial
     equilibrium)."""
-    if isinstance(spec.problem, MinimumTime):
+    if not isinstance(spec.problem, Tracking | PointToPoint):
         raise SpecError(
             file,
             f"{prefix}problem.kind",
-            "co-design needs a fixed horizon: expected 'tracking' or 'point_to_point', "
-            "got 'minimum_time'",
+            "co-design needs a fixed horizon and an initial equilibrium of the design: "
+            f"expected 'tracking' or 'point_to_point', got {spec.problem.kind!r}",
         )
     for key in ("gas_volume_min", "gas_volume_max"):
         if spec.codesign.hpa_volume is not None and getattr(spec.limits, key) is not None:

@@ -239,20 +239,26 @@ def design_parameters(params: JointParameters, settings: CodesignSettings, z) ->
     return params.with_values(**dict(zip(PARAMETER_NAMES, vec.tolist(), strict=True)))
 
 
-def initial_rows(model) -> ca.Function:
-    """(x, u, d, r, p) -> the `INITIAL_ROWS` of a free initial equilibrium."""
+#: Rows a free initial state may be constrained by (`initial_rows`): the link's angle, rate
+#: and acceleration, and log K_joint_eq, the oil's equilibrium stiffness (a level to pin).
+INITIAL_ROW_SCALES = {"theta": 1.0, "omega": 1.0, "omega_dot": 10.0, "log_stiffness_eq": 1.0}
+
+
+def initial_rows(model, names: tuple[str, ...] = INITIAL_ROWS) -> ca.Function:
+    """(x, u, d, r, p) -> the named rows of a free initial state (`INITIAL_ROW_SCALES`; the
+    default, `INITIAL_ROWS`, is a static equilibrium: θ, θ̇, θ̈)."""
     x, u, d = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("d", model.nd)
     r, p = ca.SX.sym("r", 2), ca.SX.sym("p", model.np)
     y = model.outputs(x, u, d, p)
     out = {name: y[i] for i, name in enumerate(model.output_names)}
-    rows = ca.vertcat(x[0], x[1], out["omega_dot"])
+    values = {
+        "theta": x[0],
+        "omega": x[1],
+        "omega_dot": out["omega_dot"],
+        "log_stiffness_eq": ca.log(out["K_joint_eq"]),
+    }
+    rows = ca.vertcat(*[values[n] for n in names]) if names else ca.SX(0, 1)
     return ca.Function("initial_rows", [x, u, d, r, p], [rows])
-
-
-def initial_bounds(theta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of the `INITIAL_ROWS`: a static equilibrium at θ."""
-    b = np.array([theta, 0.0, 0.0])
-    return b, b.copy()
 
 
 def static_forces(params: JointParameters, theta: float, tau_ext: float, tension_min: float):

@@ -137,6 +137,18 @@ class OcpStructure:
     initial: ca.Function | None = None  # (x, u, d, r, p) -> n0 at t = 0, replaces x(0) = x_init
     initial_names: tuple[str, ...] = ()
     initial_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    #: (x, u, d, r, p, w) -> 1 added to the objective at t = T (a Mayer term: the hammer's
+    #: release speed)
+    terminal_cost: ca.Function | None = None
+    #: (x, u, d, r, p) -> nh held along the path: h(X_k) = h(X_{k−1}) at every boundary
+    #: k = 1..N, so h(X_k) = h(X_0) (a level the solver chooses once: constant stiffness)
+    hold: ca.Function | None = None
+    hold_names: tuple[str, ...] = ()
+    #: x(T) = x(0) for every state (periodic orbits; the initial state must then be free)
+    periodic: bool = False
+    #: free time only: add T to the objective (minimum time); False for a free horizon that
+    #: is only bounded (`OcpData.duration_bounds`)
+    time_cost: bool = True
 
 
 @dataclass
@@ -355,6 +367,8 @@ class DirectCollocation:
             or structure.terminal is not None
             or structure.design is not None
             or structure.initial is not None
+            or structure.hold is not None
+            or structure.terminal_cost is not None
         ):
             raise ValueError(
                 "the fatrop (stage-wise) layout needs Radau points, a fixed horizon, no "
@@ -375,6 +389,9 @@ class DirectCollocation:
         self.nT = s.terminal.size1_out(0) if s.terminal is not None else 0
         self.n_init = s.initial.size1_out(0) if s.initial is not None else self.nx
         self.nz = s.design.size if s.design is not None else 0
+        self.nh = s.hold.size1_out(0) if s.hold is not None else 0
+        if s.periodic and s.initial is None:
+            raise ValueError("a periodic structure needs a free initial state (`initial` rows)")
         self.path_interior = self.scheme.interior if self.path_points == "all" else []
         self.n_int = len(self.path_interior)
         # path-constraint points: boundaries + interior, and X_0 when the initial state is free
@@ -440,15 +457,19 @@ class DirectCollocation:
             ]
         if self.nT:
             blocks.append(ConstraintBlock("terminal", self.nT))
+        if self.nh:  # h(X_k) − h(X_{k−1}), k = 1..N
+            blocks.append(ConstraintBlock("hold", self.nh, N, equality=True))
+        if s.periodic:  # X_N − X_0
+            blocks.append(ConstraintBlock("periodic", self.nx, equality=True))
         if s.free_time:  # T_k = T_{k+1}: one row per link of neighbouring intervals
             blocks.append(ConstraintBlock("duration_chain", 1, N - 1, equality=True))
         return tuple(blocks)
 
     def constraint_layout(self) -> tuple[ConstraintBlock, ...]:
         """The blocks of the constraint vector g in the block layout, in order: initial,
-        defect, continuity, path (hard rows), soft_lower, soft_upper, terminal, duration_chain
-        (the last four only when present). The solver's g, its bounds, its equality rows, the
-        dual shift and the stage-wise order are all generated from it."""
+        defect, continuity, path (hard rows), soft_lower, soft_upper, terminal, hold, periodic,
+        duration_chain (the last six only when present). The solver's g, its bounds, its
+        equality rows, the dual shift and the stage-wise order are all generated from it."""
         return self._constraints
 
     def block_slice(self, name: str) -> slice:
@@ -651,8 +672,18 @@ class DirectCollocation:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
             gT = s.terminal(X[:, N], U[:, N - 1], Db[:, N], Rb[:, N], p) / tscale
             parts["terminal"] = gT
-        if s.free_time:
+        if s.terminal_cost is not None:
+            obj += s.terminal_cost(X[:, N], U[:, N - 1], Db[:, N], Rb[:, N], p, w)
+        if self.nh:
+            # chained, h(X_k) − h(X_{k−1}): the same level, with a banded Jacobian
+            h0 = s.hold(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p)
+            hk = s.hold.map(N)(X[:, 1:], U, Db[:, 1:], Rb[:, 1:], p)
+            parts["hold"] = ca.vec(hk - ca.horzcat(h0, hk[:, :-1]))
+        if s.periodic:
+            parts["periodic"] = Xs[:, N] - Xs[:, 0]
+        if s.free_time and s.time_cost:
             obj += T
+        if s.free_time:
             parts["duration_chain"] = TT[:-1] - TT[1:]
         gall = ca.vertcat(*self._in_layout(parts))  # the order of `constraint_layout`
         opts = self._solver_options(solver, options)
@@ -786,7 +817,8 @@ class DirectCollocation:
             zs = np.asarray(s.design.scale, dtype=float)
             lbx[a:b] = np.asarray(data.design_lb, dtype=float) / zs
             ubx[a:b] = np.asarray(data.design_ub, dtype=float) / zs
-        # the equality blocks are = 0: x(0) − x_init, defects, continuity, the duration chain
+        # the equality blocks are = 0: x(0) − x_init, defects, continuity, hold, periodic,
+        # the duration chain
         eq = [b for b in self._constraints if b.equality]
         parts = {b.name: (np.zeros(b.size), np.zeros(b.size)) for b in eq}
         if s.initial is not None:

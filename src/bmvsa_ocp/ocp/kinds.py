@@ -4,6 +4,15 @@ tracking        track θ_ref(t) and K_joint_ref(t) over a fixed horizon, weighte
 point_to_point  rest-to-rest move θ_start → θ_end in a fixed time, holding a stiffness target
 minimum_time    rest-to-rest move and/or stiffness change in the least time (free final time),
                 limited by the valve flow
+max_velocity    the "VSA hammer": from rest at θ_start, pass θ_release at t = T with the largest
+                link speed (energy stored in the gas springs and released), T fixed or free
+periodic        one period of a periodic reference, every state periodic, cost on tracking
+                and on the oil moved through the valves
+
+`stiffness_mode` (max_velocity, periodic): `variable` lets the oil change the stiffness freely;
+`constant` holds the oil's equilibrium stiffness K_joint_eq at one level (chosen by the solver,
+or `stiffness_level`), the oil still moving the equilibrium angle, as a motor moves the
+spring's end in a series-elastic actuator: the constant-stiffness baseline of VSA studies.
 
 Every cost also carries flow effort w_flow Σ (q / 1e-5 m³/s)².
 Every kind takes `objective`: references on the angle θ (`position`, the default) or on the
@@ -119,5 +128,103 @@ class MinimumTime(_Kind):
         return self
 
 
-ProblemKind = Annotated[Tracking | PointToPoint | MinimumTime, Field(discriminator="kind")]
-KIND_NAMES = ("tracking", "point_to_point", "minimum_time")
+#: How the oil may change the stiffness (max_velocity, periodic): see the module docstring.
+StiffnessMode = Literal["variable", "constant"]
+#: How a hammer starts: `latched` — the link held at rest at θ_start while the oil is set,
+#: released at t = 0 (energy may be stored in the springs beforehand); `equilibrium` — at
+#: rest at a static equilibrium there (every joule comes through the valves during the task).
+StartMode = Literal["latched", "equilibrium"]
+
+
+def _no_initial(kind: BaseModel) -> None:
+    """The kinds that choose their initial state take no `initial` section."""
+    if "initial" in kind.model_fields_set:
+        raise ValueError(
+            f"{kind.kind} chooses its initial state (see its fields); expected no `initial`"
+        )
+
+
+class MaxVelocity(_Kind):
+    """The VSA hammer: from rest at θ_start, reach θ_release at t = T with the largest link
+    speed in the direction of θ_release − θ_start, under every limit. T is `duration`, or free
+    up to `duration_max`."""
+
+    kind: Literal["max_velocity"]
+    theta_start: float = Field(description="rad")
+    theta_release: float = Field(description="rad, where the speed counts (at t = T)")
+    duration: float | None = Field(None, gt=0, description="s; fixed T (or give duration_max)")
+    duration_max: float | None = Field(None, gt=0, description="s; free T up to this bound")
+    duration_guess: float | None = Field(
+        None, gt=0, description="s; free T only, default duration_max / 2"
+    )
+    start: StartMode = Field("equilibrium", description="`equilibrium` or `latched` (kinds.py)")
+    stiffness_mode: StiffnessMode = "variable"
+    stiffness_level: float | None = Field(
+        None,
+        gt=0,
+        description="K_joint_eq of the oil at t = 0 [N m/rad] (under `constant`, the level "
+        "held); default: chosen by the solver",
+    )
+    weights: Weights = Weights(flow=1e-6)
+
+    @model_validator(mode="after")
+    def _horizon(self):
+        _no_initial(self)
+        if (self.duration is None) == (self.duration_max is None):
+            raise ValueError("give exactly one of duration (fixed T) and duration_max (free T)")
+        if self.duration_guess is not None and self.duration is not None:
+            raise ValueError("duration_guess is for a free T (duration_max); expected none")
+        if self.duration_max is not None and (self.duration_guess or 0) > self.duration_max:
+            raise ValueError("duration_guess must not exceed duration_max")
+        if self.theta_release == self.theta_start:
+            raise ValueError("theta_release must differ from theta_start (it sets the direction)")
+        if self.objective != "position":
+            raise ValueError("max_velocity is about the link itself: expected objective position")
+        if self.free_time and not self.tau_ext.is_constant:
+            raise ValueError("a free T needs a constant tau_ext")
+        return self
+
+    @property
+    def free_time(self) -> bool:
+        """Whether T is a decision (duration_max given)."""
+        return self.duration is None
+
+    @property
+    def direction(self) -> float:
+        """+1 or −1: the sign of θ_release − θ_start, in which the speed is counted."""
+        return 1.0 if self.theta_release > self.theta_start else -1.0
+
+
+class Periodic(_Kind):
+    """One period of a periodic reference with every state periodic, x(T) = x(0); the cost is
+    on tracking (θ_ref, and K_joint_ref if given) and on the flow through the valves."""
+
+    kind: Literal["periodic"]
+    period: float = Field(gt=0, description="s; the horizon T")
+    theta_ref: Signal
+    stiffness_ref: Signal | None = Field(
+        None, description="N m/rad; optional (its weight must then be > 0)"
+    )
+    stiffness_mode: StiffnessMode = "variable"
+    stiffness_level: float | None = Field(
+        None, gt=0, description="under `constant`: the level held [N m/rad]; default chosen"
+    )
+    weights: Weights = Weights(theta=100.0, flow=1e-3)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        _no_initial(self)
+        if (self.stiffness_ref is None) != (self.weights.stiffness == 0):
+            raise ValueError(
+                "a stiffness_ref needs weights.stiffness > 0, and weights.stiffness > 0 a "
+                "stiffness_ref"
+            )
+        if self.stiffness_level is not None and self.stiffness_mode != "constant":
+            raise ValueError("stiffness_level is the level held under stiffness_mode: constant")
+        return self
+
+
+ProblemKind = Annotated[
+    Tracking | PointToPoint | MinimumTime | MaxVelocity | Periodic, Field(discriminator="kind")
+]
+KIND_NAMES = ("tracking", "point_to_point", "minimum_time", "max_velocity", "periodic")

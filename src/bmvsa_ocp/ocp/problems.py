@@ -40,12 +40,11 @@ from bmvsa_ocp.models.joint import (
     stiffness_range,
 )
 from bmvsa_ocp.ocp.codesign import (
+    INITIAL_ROW_SCALES,
     INITIAL_ROWS,
-    INITIAL_SCALE,
     CodesignSettings,
     design_parameters,
     design_space,
-    initial_bounds,
     initial_rows,
 )
 from bmvsa_ocp.ocp.collocation import (
@@ -56,7 +55,15 @@ from bmvsa_ocp.ocp.collocation import (
     OcpStructure,
 )
 from bmvsa_ocp.ocp.guess import forward_guess, min_jerk
-from bmvsa_ocp.ocp.kinds import OBJECTIVES, MinimumTime, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.ocp.kinds import (
+    OBJECTIVES,
+    MaxVelocity,
+    MinimumTime,
+    Periodic,
+    PointToPoint,
+    ProblemKind,
+    Tracking,
+)
 from bmvsa_ocp.params import JointParameters, Limits
 
 BASE_ROWS = ("v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2")
@@ -81,6 +88,12 @@ RATE_WEIGHT = "rate"
 #: (the NMPC's; it sets the target at every sample)
 CO_CONTRACTION_WEIGHT = "co_contraction"
 CO_CONTRACTION_TARGET = "co_contraction_target"
+#: The hammer's weight on its release speed, −w θ̇(T) in the objective (`joint_structure(
+#: release=True)`); its value is the direction, ±1, so that the speed towards θ_release counts.
+RELEASE_WEIGHT = "release"
+#: What the constant-stiffness modes hold (`OcpStructure.hold`): log K_joint_eq, the oil's
+#: equilibrium stiffness, equal at every boundary to its value at t = 0.
+HOLD_ROWS = ("log_stiffness_eq",)
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
 
@@ -135,6 +148,11 @@ def joint_structure(
     objective: str = "position",
     rate_cost: bool = False,
     co_contraction_cost: bool = False,
+    initial_names: tuple[str, ...] = INITIAL_ROWS,
+    release: bool = False,
+    hold_stiffness: bool = False,
+    periodic: bool = False,
+    time_cost: bool = True,
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
@@ -148,8 +166,14 @@ def joint_structure(
     (`CO_CONTRACTION_TARGET`, given with the weights), in units of the precharge force S P0 —
     under `equilibrium` the oil has four degrees of freedom and the tracking terms see two
     (θ_eq and K); without it the co-contraction drifts with every linearisation, the gas
-    volumes part, and one of them meets its limit first."""
-    free_initial = free_initial or codesign is not None
+    volumes part, and one of them meets its limit first.
+
+    The kinds beyond the paper: `initial_names` picks the rows of a free initial state
+    (`codesign.INITIAL_ROW_SCALES`); `release` adds the Mayer term −w θ̇(T) (`RELEASE_WEIGHT`);
+    `hold_stiffness` holds K_joint_eq at its initial level (`HOLD_ROWS`); `periodic` asks
+    x(T) = x(0) (implies a free initial state); `time_cost` puts T in the objective of a free
+    horizon (minimum time; not the hammer's)."""
+    free_initial = free_initial or codesign is not None or periodic
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
@@ -158,6 +182,7 @@ def joint_structure(
     weight_names = (
         WEIGHT_NAMES
         + ((RATE_WEIGHT,) if rate_cost else ())
+        + ((RELEASE_WEIGHT,) if release else ())
         + ((CO_CONTRACTION_WEIGHT, CO_CONTRACTION_TARGET) if co_contraction_cost else ())
     )
     w = ca.SX.sym("w", len(weight_names))
@@ -184,6 +209,12 @@ def joint_structure(
         cost += w[weight_names.index(CO_CONTRACTION_WEIGHT)] * (excess / (S * C / v0)) ** 2
     args = [x, u, d, r, p]
     term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
+    mayer = None
+    if release:
+        mayer = ca.Function(
+            "release_cost", [*args, w], [-w[weight_names.index(RELEASE_WEIGHT)] * x[1]]
+        )
+    hold = ca.Function("hold", args, [ca.log(out["K_joint_eq"])]) if hold_stiffness else None
     return OcpStructure(
         model=model,
         reference_names=REFERENCE_NAMES,
@@ -200,9 +231,16 @@ def joint_structure(
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
         free_time=free_time,
         design=design_space(codesign) if codesign is not None else None,
-        initial=initial_rows(model) if free_initial else None,
-        initial_names=INITIAL_ROWS if free_initial else (),
-        initial_scale=INITIAL_SCALE if free_initial else np.ones(0),
+        initial=initial_rows(model, initial_names) if free_initial else None,
+        initial_names=initial_names if free_initial else (),
+        initial_scale=np.array([INITIAL_ROW_SCALES[n] for n in initial_names])
+        if free_initial
+        else np.ones(0),
+        terminal_cost=mayer,
+        hold=hold,
+        hold_names=HOLD_ROWS if hold_stiffness else (),
+        periodic=periodic,
+        time_cost=time_cost,
     )
 
 
@@ -272,13 +310,52 @@ class JointOcp:
     # --------------------------------------------------------------- structure
     @property
     def free_time(self) -> bool:
-        """Whether the final time is a decision variable (minimum time)."""
-        return isinstance(self.kind, MinimumTime)
+        """Whether the final time is a decision variable (minimum time, a hammer with
+        `duration_max`)."""
+        k = self.kind
+        return isinstance(k, MinimumTime) or (isinstance(k, MaxVelocity) and k.free_time)
 
     @property
     def has_terminal(self) -> bool:
-        """Whether the problem ends at rest on a target (all kinds but tracking)."""
-        return not isinstance(self.kind, Tracking)
+        """Whether the problem ends on a target (at rest, or the hammer at θ_release)."""
+        return isinstance(self.kind, PointToPoint | MinimumTime | MaxVelocity)
+
+    def initial_row_names(self) -> tuple[str, ...]:
+        """The rows that constrain a free initial state (`codesign.INITIAL_ROW_SCALES`): a
+        static equilibrium at the initial angle, but for the hammer (at rest at θ_start, at
+        equilibrium only if `start: equilibrium`) and periodic orbits (free but for a pinned
+        `stiffness_level`); both pin log K_joint_eq to a given `stiffness_level`."""
+        k = self.kind
+        level = ("log_stiffness_eq",) if getattr(k, "stiffness_level", None) else ()
+        if isinstance(k, MaxVelocity):
+            rest = ("omega_dot",) if k.start == "equilibrium" else ()
+            return ("theta", "omega", *rest, *level)
+        if isinstance(k, Periodic):
+            return level
+        return INITIAL_ROWS
+
+    def _initial_row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of `initial_row_names` (all equalities)."""
+        level = getattr(self.kind, "stiffness_level", None)
+        values = {
+            "theta": self.initial_theta(),
+            "omega": 0.0,
+            "omega_dot": 0.0,
+            "log_stiffness_eq": np.log(level) if level else 0.0,
+        }
+        b = np.array([values[n] for n in self.initial_row_names()], dtype=float)
+        return b, b.copy()
+
+    def _kind_structure(self) -> dict:
+        """The structure `joint_structure` takes from the kinds beyond the paper."""
+        k = self.kind
+        return {
+            "initial_names": self.initial_row_names(),
+            "release": isinstance(k, MaxVelocity),
+            "hold_stiffness": getattr(k, "stiffness_mode", "variable") == "constant",
+            "periodic": isinstance(k, Periodic),
+            "time_cost": not isinstance(k, MaxVelocity),
+        }
 
     def structure_key(self) -> tuple:
         """Problems with equal keys share one built solver."""
@@ -301,12 +378,18 @@ class JointOcp:
             else (self.codesign.names, self.codesign.mode, self.codesign.volume_weight),
             self.free_initial,
             self.kind.objective,
+            tuple(self._kind_structure().items()),
         )
 
     @property
     def free_initial(self) -> bool:
-        """Whether the solver chooses the initial equilibrium (always under co-design)."""
-        return self.codesign is not None or self.kind.initial.free
+        """Whether the solver chooses the initial state (always under co-design, for the
+        hammer and for periodic orbits)."""
+        return (
+            self.codesign is not None
+            or self.kind.initial.free
+            or isinstance(self.kind, MaxVelocity | Periodic)
+        )
 
     @property
     def pressure_limited(self) -> bool:
@@ -339,6 +422,7 @@ class JointOcp:
             codesign=self.codesign,
             free_initial=self.free_initial,
             objective=self.kind.objective,
+            **self._kind_structure(),
         )
         opts = {
             "ipopt": {
@@ -353,17 +437,24 @@ class JointOcp:
     # ---------------------------------------------------------------- signals
     @property
     def duration(self) -> float:
-        """The horizon [s] (the initial guess of it for minimum time)."""
-        return self.kind.duration_guess if self.free_time else self.kind.duration
+        """The horizon [s] (the initial guess of it when free)."""
+        k = self.kind
+        if isinstance(k, Periodic):
+            return k.period
+        if isinstance(k, MaxVelocity) and k.free_time:
+            return k.duration_guess or k.duration_max / 2
+        return k.duration_guess if self.free_time else k.duration
 
     def theta_reference(self, t: np.ndarray) -> np.ndarray:
         """θ_ref(t) [rad]: the tracked signal, a minimum-jerk move for point to point, θ_end for
         minimum time."""
         k = self.kind
-        if isinstance(k, Tracking):
+        if isinstance(k, Tracking | Periodic):
             return k.theta_ref(t)
         if isinstance(k, PointToPoint):
             return k.theta_start + (k.theta_end - k.theta_start) * min_jerk(t / k.duration)
+        if isinstance(k, MaxVelocity):  # a guide for the first guess only (weight 0)
+            return k.theta_start + (k.theta_release - k.theta_start) * min_jerk(t / self.duration)
         return np.full_like(np.asarray(t, dtype=float), k.theta_end)
 
     def stiffness_reference(self, t: np.ndarray) -> np.ndarray:
@@ -373,7 +464,18 @@ class JointOcp:
             return k.stiffness_ref(t)
         if isinstance(k, PointToPoint):
             return k.stiffness(t)
+        if isinstance(k, Periodic) and k.stiffness_ref is not None:
+            return k.stiffness_ref(t)
+        if isinstance(k, MaxVelocity | Periodic):  # a guide for the first guess (weight 0)
+            return np.full_like(np.asarray(t, dtype=float), self._middle_stiffness())
         return np.full_like(np.asarray(t, dtype=float), k.stiffness_end)
+
+    def _middle_stiffness(self) -> float:
+        """The given `stiffness_level`, else the geometric middle of the reachable range."""
+        if self.kind.stiffness_level is not None:
+            return self.kind.stiffness_level
+        lo, hi = stiffness_range(self.params, self.limits, components=self.components)
+        return float(np.sqrt(lo * hi))
 
     def reference(self, t) -> np.ndarray:
         """The references [θ_ref; K_joint_ref] at times `t`, one column per time."""
@@ -403,7 +505,7 @@ class JointOcp:
         k = self.kind
         if k.initial.theta is not None:
             return k.initial.theta
-        return float(k.theta_ref(0.0)) if isinstance(k, Tracking) else k.theta_start
+        return float(k.theta_ref(0.0)) if isinstance(k, Tracking | Periodic) else k.theta_start
 
     def initial_stiffness(self) -> float:
         """The initial state's stiffness: given, or the first target clamped into the static
@@ -411,7 +513,10 @@ class JointOcp:
         k = self.kind
         if k.initial.stiffness is not None:
             return k.initial.stiffness
-        target = k.stiffness_start if self.free_time else float(self.stiffness_reference(0.0))
+        if isinstance(k, MinimumTime):
+            target = k.stiffness_start
+        else:
+            target = float(self.stiffness_reference(0.0))
         if self.codesign is not None:  # the design is chosen to reach it
             return target
         lo, hi = stiffness_range(self.params, self.limits, components=self.components)
@@ -440,7 +545,7 @@ class JointOcp:
         """The relative stiffness band held along the path, or None (minimum time, or tracking
         without one)."""
         k = self.kind
-        return None if isinstance(k, MinimumTime) else k.stiffness_tolerance
+        return getattr(k, "stiffness_tolerance", None)
 
     def path_rows(self) -> tuple[str, ...]:
         """Names of the path rows this problem's structure has (see `joint_structure`)."""
@@ -489,16 +594,20 @@ class JointOcp:
         band = (-tol, tol) if tol is not None else (-np.inf, np.inf)
         lb, ub = path_bounds(lim, v0, self.path_rows(), band)
         term_lb = term_ub = None
-        if self.has_terminal:
-            k_free = np.inf if isinstance(self.kind, PointToPoint) else 0.0
-            term_lb = np.array([0.0, 0.0, 0.0, -k_free])
-            term_ub = np.array([0.0, 0.0, 0.0, k_free])
+        if self.has_terminal:  # θ − θ_ref, θ̇, θ̈, K/K_ref − 1 at T: 0 or free
+            free = {PointToPoint: (3,), MinimumTime: (), MaxVelocity: (1, 2, 3)}
+            term_ub = np.zeros(4)
+            term_ub[list(free[type(self.kind)])] = np.inf
+            term_lb = -term_ub
         w = self.kind.weights
+        weights = [getattr(w, name) for name in WEIGHT_NAMES]
+        if isinstance(self.kind, MaxVelocity):
+            weights.append(self.kind.direction)  # RELEASE_WEIGHT
         input_lb, input_ub = self.model.input_bounds(self.limits, self.params)
         data = OcpData(
             x_init=self.initial_state() if self.codesign is None else np.zeros(self.model.nx),
             params=self.params.vector(),
-            weights=np.array([getattr(w, name) for name in WEIGHT_NAMES]),
+            weights=np.array(weights),
             duration=self.duration,
             disturbance=self.disturbance,
             reference=self.reference,
@@ -512,7 +621,7 @@ class JointOcp:
             duration_bounds=(1e-3, self.kind.duration_max) if self.free_time else None,
         )
         if self.free_initial:
-            data.initial_lb, data.initial_ub = initial_bounds(self.initial_theta())
+            data.initial_lb, data.initial_ub = self._initial_row_bounds()
         return data if self.codesign is None else self._codesign_data(data)
 
     def guess(self, dc: DirectCollocation, data: OcpData) -> np.ndarray:

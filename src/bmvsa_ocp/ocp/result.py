@@ -96,6 +96,33 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
     }
 
 
+#: Figures of the kinds beyond the paper (summary columns after `runner.SUMMARY_METRICS`).
+KIND_METRICS = {
+    "max_velocity": ("release_speed", "stiffness_level", "stiffness_eq_variation"),
+    "periodic": ("periodicity_error", "stiffness_level", "stiffness_eq_variation"),
+}
+
+
+def kind_metrics(ocp: JointOcp, model, table: dict) -> dict[str, float]:
+    """`KIND_METRICS` of the problem's kind: release_speed [rad/s] — θ̇(T) counted towards
+    θ_release; stiffness_level [N m/rad] — K_joint_eq at t = 0; stiffness_eq_variation — the
+    largest |K_joint_eq / K_joint_eq(0) − 1| over the table (≈ 0 under `constant`);
+    periodicity_error — the largest |x(T) − x(0)| over the states, each over its scale."""
+    names = KIND_METRICS.get(ocp.kind.kind, ())
+    if not names:
+        return {}
+    k_eq = np.asarray(table["K_joint_eq"], dtype=float)
+    X = np.vstack([table[c] for c in model.state_names])
+    scale = np.asarray(model.state_scale, dtype=float)
+    values = {
+        "release_speed": lambda: float(getattr(ocp.kind, "direction", 1.0) * table["omega"][-1]),
+        "stiffness_level": lambda: float(k_eq[0]),
+        "stiffness_eq_variation": lambda: float(np.max(np.abs(k_eq / k_eq[0] - 1))),
+        "periodicity_error": lambda: float(np.max(np.abs(X[:, -1] - X[:, 0]) / scale)),
+    }
+    return {n: values[n]() for n in names}
+
+
 def active_limits(ocp: JointOcp, table: dict, rel: float = 1e-4) -> list[str]:
     """Limits that bind somewhere (margin below `rel` of the limit's scale; the flows applied,
     `excursions.limit_excursions`)."""
@@ -149,7 +176,7 @@ def evaluate(
     """Table, metrics, limit check, re-simulation and the case's status."""
     tol = tol or Tolerances()
     table = trajectory_table(ocp, model, sol)
-    metrics = figures_of_merit(ocp, table, sol)
+    metrics = {**figures_of_merit(ocp, table, sol), **kind_metrics(ocp, model, table)}
     violations = limit_violations(table, ocp.limits, ocp.params)
     resim = resimulation_errors(model, table, ocp.params, ocp.kind.tau_ext)
     status, reason = _verdict(ocp, sol, metrics, violations, resim, tol)
