@@ -80,6 +80,13 @@ NOTES: dict[str, str] = {
     "Tracking.weights": "running-cost weights",
     "PointToPoint.weights": "running-cost weights",
     "MinimumTime.weights": "running-cost weights (besides T)",
+    "MaxVelocity.kind": "selects the kind",
+    "MaxVelocity.weights": "running-cost weights (besides −θ̇(T))",
+    "MaxVelocity.stiffness_mode": "`variable` or `constant` (K_joint_eq held at one level)",
+    "Periodic.kind": "selects the kind",
+    "Periodic.theta_ref": "θ reference over one period [rad]",
+    "Periodic.weights": "running-cost weights",
+    "Periodic.stiffness_mode": "`variable` or `constant` (K_joint_eq held at one level)",
     "_Kind.initial": "the static equilibrium to start from",
     # simulation files (sim/scenario.py)
     "SimulationFile.plant": "the simulated joint (mismatch lives here)",
@@ -153,7 +160,6 @@ SECTIONS = (
     ("Simulation files (`bmvsa-ocp simulate`)", "bmvsa_ocp.sim.scenario", "SimulationFile"),
     ("Study files (`bmvsa-ocp study`)", "bmvsa_ocp.studies.study", "StudyFile"),
 )
-KINDS = ("Tracking", "PointToPoint", "MinimumTime")
 
 
 def _model_classes(annotation) -> list[type[BaseModel]]:
@@ -339,7 +345,7 @@ def all_rows():
     from bmvsa_ocp.signals import Constant, Ramp, Sine, Square, Step, Table
     from bmvsa_ocp.spec import FileHeader
 
-    kind_models = [getattr(kinds, k) for k in KINDS]
+    kind_models = _model_classes(kinds.ProblemKind)  # every kind, in the union's order
     header = tuple(FileHeader.model_fields)
     tables = {"Every input file (problem, simulation, study)": list(walk(FileHeader))}
     for title, module, cls in SECTIONS:

@@ -35,6 +35,8 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("hpa_sizing", "study", "problems/hpa_sizing.yaml"),
     ("lugo2019_fig5_fig6", "study", "problems/lugo2019_fig5_fig6.yaml"),
     ("hpa_codesign", "solve", "problems/hpa_codesign.yaml"),
+    ("vsa_hammer", "solve", "problems/vsa_hammer.yaml"),
+    ("periodic_swing", "solve", "problems/periodic_swing.yaml"),
 )
 
 

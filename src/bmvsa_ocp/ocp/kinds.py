@@ -68,16 +68,31 @@ Objective = Literal["equilibrium", "position"]
 OBJECTIVES: tuple[str, ...] = get_args(Objective)
 
 
-class _Kind(BaseModel):
+class _Loaded(BaseModel):
     model_config = _STRICT
     tau_ext: Signal = Field(0.0, description="external moment on the link [N m]")
+
+
+_OBJECTIVE_FIELD = Field(
+    "position",
+    description="`position`: references on θ and K_joint (an external moment is rejected); "
+    "`equilibrium`: on the equilibrium angle θ_eq and K_joint there (the joint deflects "
+    "by ≈ τ_ext/K_ref, the compliant VSA meaning)",
+)
+
+
+class _ChosenStart(_Loaded):
+    """The kinds whose initial state the solver chooses (constrained by their own fields)."""
+
+    @property
+    def initial(self) -> InitialState:
+        """The default `InitialState` (unused: `JointOcp.initial_row_names` says what holds)."""
+        return InitialState()
+
+
+class _Kind(_Loaded):
     initial: InitialState = Field(default_factory=InitialState)
-    objective: Objective = Field(
-        "position",
-        description="`position`: references on θ and K_joint (an external moment is rejected); "
-        "`equilibrium`: on the equilibrium angle θ_eq and K_joint there (the joint deflects "
-        "by ≈ τ_ext/K_ref, the compliant VSA meaning)",
-    )
+    objective: Objective = _OBJECTIVE_FIELD
 
 
 class Tracking(_Kind):
@@ -136,15 +151,7 @@ StiffnessMode = Literal["variable", "constant"]
 StartMode = Literal["latched", "equilibrium"]
 
 
-def _no_initial(kind: BaseModel) -> None:
-    """The kinds that choose their initial state take no `initial` section."""
-    if "initial" in kind.model_fields_set:
-        raise ValueError(
-            f"{kind.kind} chooses its initial state (see its fields); expected no `initial`"
-        )
-
-
-class MaxVelocity(_Kind):
+class MaxVelocity(_ChosenStart):
     """The VSA hammer: from rest at θ_start, reach θ_release at t = T with the largest link
     speed in the direction of θ_release − θ_start, under every limit. T is `duration`, or free
     up to `duration_max`."""
@@ -167,9 +174,15 @@ class MaxVelocity(_Kind):
     )
     weights: Weights = Weights(flow=1e-6)
 
+    @property
+    def objective(self) -> str:
+        """The hammer is about the link itself: `position`."""
+        return "position"
+
     @model_validator(mode="after")
     def _horizon(self):
-        _no_initial(self)
+        if self.weights.theta or self.weights.stiffness:
+            raise ValueError("max_velocity tracks no reference: expected weights.flow only")
         if (self.duration is None) == (self.duration_max is None):
             raise ValueError("give exactly one of duration (fixed T) and duration_max (free T)")
         if self.duration_guess is not None and self.duration is not None:
@@ -178,8 +191,6 @@ class MaxVelocity(_Kind):
             raise ValueError("duration_guess must not exceed duration_max")
         if self.theta_release == self.theta_start:
             raise ValueError("theta_release must differ from theta_start (it sets the direction)")
-        if self.objective != "position":
-            raise ValueError("max_velocity is about the link itself: expected objective position")
         if self.free_time and not self.tau_ext.is_constant:
             raise ValueError("a free T needs a constant tau_ext")
         return self
@@ -195,7 +206,7 @@ class MaxVelocity(_Kind):
         return 1.0 if self.theta_release > self.theta_start else -1.0
 
 
-class Periodic(_Kind):
+class Periodic(_ChosenStart):
     """One period of a periodic reference with every state periodic, x(T) = x(0); the cost is
     on tracking (θ_ref, and K_joint_ref if given) and on the flow through the valves."""
 
@@ -210,10 +221,10 @@ class Periodic(_Kind):
         None, gt=0, description="under `constant`: the level held [N m/rad]; default chosen"
     )
     weights: Weights = Weights(theta=100.0, flow=1e-3)
+    objective: Objective = _OBJECTIVE_FIELD
 
     @model_validator(mode="after")
     def _consistent(self):
-        _no_initial(self)
         if (self.stiffness_ref is None) != (self.weights.stiffness == 0):
             raise ValueError(
                 "a stiffness_ref needs weights.stiffness > 0, and weights.stiffness > 0 a "
