@@ -149,6 +149,13 @@ class OcpStructure:
     #: free time only: add T to the objective (minimum time); False for a free horizon that
     #: is only bounded (`OcpData.duration_bounds`)
     time_cost: bool = True
+    #: phases (free time only): the intervals of each phase, in order, summing to N. Each
+    #: phase has its own duration T_p (its intervals h = T_p / N_p; a fixed phase has equal
+    #: bounds), and `junction` rows at its last boundary
+    phase_intervals: tuple[int, ...] = ()
+    junction: ca.Function | None = None  # (x, u, d, r, p) -> nj at the end of every phase
+    junction_names: tuple[str, ...] = ()
+    junction_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
 
 
 @dataclass
@@ -175,6 +182,14 @@ class OcpData:
     design_ub: np.ndarray | None = None
     design_guess: np.ndarray | None = None
     design_weight: float = 1.0
+    # phases: per-phase duration guesses and bounds (replace duration / duration_bounds for
+    # the grid), junction bounds (nj × phases), hold bounds (nh × N, default = 0)
+    phase_durations: tuple[float, ...] | None = None
+    phase_duration_bounds: tuple[tuple[float, float], ...] | None = None
+    junction_lb: np.ndarray | None = None
+    junction_ub: np.ndarray | None = None
+    hold_lb: np.ndarray | None = None
+    hold_ub: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -390,6 +405,16 @@ class DirectCollocation:
         self.n_init = s.initial.size1_out(0) if s.initial is not None else self.nx
         self.nz = s.design.size if s.design is not None else 0
         self.nh = s.hold.size1_out(0) if s.hold is not None else 0
+        self.phase_counts = tuple(s.phase_intervals) or (N,)
+        if sum(self.phase_counts) != N or min(self.phase_counts) < 1:
+            raise ValueError(f"phase intervals {self.phase_counts} must be ≥ 1 and sum to {N}")
+        if len(self.phase_counts) > 1 and not s.free_time:
+            raise ValueError("phases need a free-time structure (a fixed phase: equal bounds)")
+        self.phase_of = np.repeat(np.arange(len(self.phase_counts)), self.phase_counts)
+        self.phase_ends = np.cumsum(self.phase_counts)  # boundary index of each phase's end
+        self.nj = s.junction.size1_out(0) if s.junction is not None else 0
+        # the duration chain links neighbouring intervals of one phase
+        self._chain = np.flatnonzero(self.phase_of[:-1] == self.phase_of[1:])
         if s.periodic and s.initial is None:
             raise ValueError("a periodic structure needs a free initial state (`initial` rows)")
         self.path_interior = self.scheme.interior if self.path_points == "all" else []
@@ -457,18 +482,20 @@ class DirectCollocation:
             ]
         if self.nT:
             blocks.append(ConstraintBlock("terminal", self.nT))
-        if self.nh:  # h(X_k) − h(X_{k−1}), k = 1..N
-            blocks.append(ConstraintBlock("hold", self.nh, N, equality=True))
+        if self.nh:  # h(X_k) − h(X_{k−1}), k = 1..N (bounds: 0 where held)
+            blocks.append(ConstraintBlock("hold", self.nh, N))
+        if self.nj:  # at the last boundary of every phase
+            blocks.append(ConstraintBlock("junction", self.nj, len(self.phase_counts)))
         if s.periodic:  # X_N − X_0
             blocks.append(ConstraintBlock("periodic", self.nx, equality=True))
-        if s.free_time:  # T_k = T_{k+1}: one row per link of neighbouring intervals
-            blocks.append(ConstraintBlock("duration_chain", 1, N - 1, equality=True))
+        if s.free_time:  # T_k = T_{k+1}: one row per link of neighbouring intervals of a phase
+            blocks.append(ConstraintBlock("duration_chain", 1, len(self._chain), equality=True))
         return tuple(blocks)
 
     def constraint_layout(self) -> tuple[ConstraintBlock, ...]:
         """The blocks of the constraint vector g in the block layout, in order: initial,
-        defect, continuity, path (hard rows), soft_lower, soft_upper, terminal, hold, periodic,
-        duration_chain (the last six only when present). The solver's g, its bounds, its
+        defect, continuity, path (hard rows), soft_lower, soft_upper, terminal, hold, junction,
+        periodic, duration_chain (the last seven only when present). The solver's g, its bounds, its
         equality rows, the dual shift and the stage-wise order are all generated from it."""
         return self._constraints
 
@@ -599,7 +626,11 @@ class DirectCollocation:
             p_call, p = p, s.design.parameters(z, p)
         if s.free_time:
             TT = self._slice(V, "T")
-            T, h = TT[0], TT.T / N  # h: 1 × N, equal by the chain constraints below
+            # h: 1 × N, equal within a phase by the chain constraints below
+            counts = ca.DM(np.asarray(self.phase_counts, dtype=float)[self.phase_of]).T
+            h = TT.T / counts
+            firsts = [0, *(int(k) for k in self.phase_ends[:-1])]
+            T = ca.sum1(TT[firsts])  # Σ_p T_p (T_0 alone: the one-phase NLP as it was)
         else:
             T = pp("T")[0]
             h = T / N
@@ -679,12 +710,20 @@ class DirectCollocation:
             h0 = s.hold(X[:, 0], U[:, 0], Db[:, 0], Rb[:, 0], p)
             hk = s.hold.map(N)(X[:, 1:], U, Db[:, 1:], Rb[:, 1:], p)
             parts["hold"] = ca.vec(hk - ca.horzcat(h0, hk[:, :-1]))
+        if self.nj:
+            jscale = ca.DM(np.asarray(s.junction_scale, dtype=float))
+            ends = [int(k) for k in self.phase_ends]
+            Xe = X[:, ends]
+            Ue = U[:, [k - 1 for k in ends]]
+            gj = s.junction.map(len(ends))(Xe, Ue, Db[:, ends], Rb[:, ends], p)
+            parts["junction"] = ca.vec(gj / ca.repmat(jscale, 1, len(ends)))
         if s.periodic:
             parts["periodic"] = Xs[:, N] - Xs[:, 0]
         if s.free_time and s.time_cost:
             obj += T
         if s.free_time:
-            parts["duration_chain"] = TT[:-1] - TT[1:]
+            chain = self._chain.tolist()
+            parts["duration_chain"] = TT[chain] - TT[[k + 1 for k in chain]]
         gall = ca.vertcat(*self._in_layout(parts))  # the order of `constraint_layout`
         opts = self._solver_options(solver, options)
         if self.stagewise:
@@ -750,11 +789,14 @@ class DirectCollocation:
         flat: boundaries then collocation samples interval-major), cached per duration."""
         cache = self._grid_cache
         if duration not in cache:
-            h = duration / self.N
-            tb = np.linspace(0.0, duration, self.N + 1)
-            tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
+            h = self.interval_lengths(duration)
+            if len(self.phase_counts) == 1:
+                tb = np.linspace(0.0, float(np.atleast_1d(duration)[0]), self.N + 1)
+            else:
+                tb = np.concatenate([[0.0], np.cumsum(h)])
+            tc = tb[:-1, None] + h[:, None] * self.scheme.tau[None, 1:]
             tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
-            ts = tb[:-1, None] + h * tau[None, :]
+            ts = tb[:-1, None] + h[:, None] * tau[None, :]
             flat = np.concatenate([tb, ts.ravel()])
             for arr in (tb, tc, ts, flat):
                 arr.flags.writeable = False
@@ -762,6 +804,20 @@ class DirectCollocation:
                 cache.clear()
             cache[duration] = (tb, tc, ts, flat)
         return cache[duration]
+
+    def interval_lengths(self, duration) -> np.ndarray:
+        """h_k [s] of every interval for a horizon `duration`: T, or with phases the tuple of
+        the phases' durations (T_p / N_p in phase p)."""
+        per_phase = np.atleast_1d(np.asarray(duration, dtype=float))
+        if per_phase.size != len(self.phase_counts):
+            raise ValueError(
+                f"expected {len(self.phase_counts)} phase durations, got {per_phase.size}"
+            )
+        return (per_phase / np.asarray(self.phase_counts, dtype=float))[self.phase_of]
+
+    def horizon(self, data: OcpData):
+        """What the grid of `data` is keyed by: T, or the phases' durations."""
+        return data.phase_durations if data.phase_durations is not None else data.duration
 
     def _sampled(self, fun, n: int, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """A signal (n rows) at the boundaries (column-major n × N+1) and at the collocation
@@ -777,8 +833,8 @@ class DirectCollocation:
 
     def parameters(self, data: OcpData) -> np.ndarray:
         """The NLP parameter vector for `data`."""
-        Db, Dc = self._sampled(data.disturbance, self.nd, data.duration)
-        Rb, Rc = self._sampled(data.reference, self.nr, data.duration)
+        Db, Dc = self._sampled(data.disturbance, self.nd, self.horizon(data))
+        Rb, Rc = self._sampled(data.reference, self.nr, self.horizon(data))
         parts = [
             np.asarray(data.x_init, dtype=float).ravel(),
             np.asarray(data.params, dtype=float).ravel(),
@@ -799,19 +855,22 @@ class DirectCollocation:
         ubx = np.full(self.n_var, np.inf)
         us = np.asarray(self.model.input_scale, dtype=float)
         a, b = self._offsets["U"]
-        lbx[a:b] = np.tile(np.asarray(data.input_lb) / us, N)
-        ubx[a:b] = np.tile(np.asarray(data.input_ub) / us, N)
+        lbx[a:b] = self._per_interval(data.input_lb, us)
+        ubx[a:b] = self._per_interval(data.input_ub, us)
         a, b = self._offsets["SL"]
         lbx[a:b] = 0.0
         if s.free_time:
             a, b = self._offsets["T"]
-            lo, hi = data.duration_bounds or (1e-3 * data.duration, 1e3 * data.duration)
+            if data.phase_duration_bounds is not None:
+                lo, hi = np.asarray(data.phase_duration_bounds, dtype=float)[self.phase_of].T
+            else:
+                lo, hi = data.duration_bounds or (1e-3 * data.duration, 1e3 * data.duration)
             lbx[a:b], ubx[a:b] = lo, hi
         gscale = np.asarray(s.path_scale, dtype=float)
-        plb = np.asarray(data.path_lb, dtype=float) / gscale
-        pub = np.asarray(data.path_ub, dtype=float) / gscale
+        cols = self._point_intervals()
+        plb = self._per_point(data.path_lb, cols) / gscale[:, None]  # ng × points
+        pub = self._per_point(data.path_ub, cols) / gscale[:, None]
         hard = list(self.hard_rows)
-        hard_lb, hard_ub = plb[hard], pub[hard]
         if self.nz:
             a, b = self._offsets["Z"]
             zs = np.asarray(s.design.scale, dtype=float)
@@ -827,12 +886,25 @@ class DirectCollocation:
                 np.asarray(data.initial_lb, dtype=float) / i_scale,
                 np.asarray(data.initial_ub, dtype=float) / i_scale,
             )
-        parts["path"] = (np.tile(hard_lb, self.n_points), np.tile(hard_ub, self.n_points))
+        parts["path"] = (plb[hard].ravel(order="F"), pub[hard].ravel(order="F"))
         if self.n_soft:
             rows = list(s.soft_rows)
             free = np.full(self.n_soft * self.n_points, np.inf)
-            parts["soft_lower"] = (np.tile(plb[rows], self.n_points), free)  # Gs + s ≥ lb
-            parts["soft_upper"] = (-free, np.tile(pub[rows], self.n_points))  # Gs − s ≤ ub
+            parts["soft_lower"] = (plb[rows].ravel(order="F"), free)  # Gs + s ≥ lb
+            parts["soft_upper"] = (-free, pub[rows].ravel(order="F"))  # Gs − s ≤ ub
+        if self.nh:
+            zero = np.zeros((self.nh, N))
+            parts["hold"] = tuple(
+                (zero if v is None else np.broadcast_to(np.asarray(v, dtype=float), zero.shape))
+                .ravel(order="F")
+                for v in (data.hold_lb, data.hold_ub)
+            )
+        if self.nj:
+            js = np.asarray(s.junction_scale, dtype=float)[:, None]
+            parts["junction"] = tuple(
+                (np.asarray(v, dtype=float).reshape(self.nj, -1) / js).ravel(order="F")
+                for v in (data.junction_lb, data.junction_ub)
+            )
         if self.nT:
             ts = np.asarray(s.terminal_scale, dtype=float)
             parts["terminal"] = (
@@ -848,7 +920,25 @@ class DirectCollocation:
             "ubg": np.concatenate(ubg),
         }
 
-    def pack_guess(self, states_b, states_c, inputs, duration: float, design=None) -> np.ndarray:
+    def _per_interval(self, values, scale: np.ndarray) -> np.ndarray:
+        """Bounds given once (n,) or per interval (n × N), scaled, in the U block's order."""
+        v = np.asarray(values, dtype=float)
+        v = np.repeat(v[:, None], self.N, axis=1) if v.ndim == 1 else v
+        return (v / scale[:, None]).ravel(order="F")
+
+    def _point_intervals(self) -> np.ndarray:
+        """The interval each path-point column belongs to (boundary X_k+1 and interior points
+        of interval k; a free X_0 counts as interval 0's)."""
+        cols = np.tile(np.arange(self.N), 1 + self.n_int)
+        return np.concatenate([cols, [0]]) if self.free_initial else cols
+
+    @staticmethod
+    def _per_point(values, cols: np.ndarray) -> np.ndarray:
+        """Path bounds given once (ng,) or per interval (ng × N), as ng × points."""
+        v = np.asarray(values, dtype=float)
+        return np.repeat(v[:, None], cols.size, axis=1) if v.ndim == 1 else v[:, cols]
+
+    def pack_guess(self, states_b, states_c, inputs, duration, design=None) -> np.ndarray:
         """A scaled primal vector from physical boundary states (nx × N+1), collocation states
         (nx × N × d), inputs (nu × N) and, with a design space, the design variables z."""
         xs = np.asarray(self.model.state_scale, dtype=float)
@@ -865,9 +955,9 @@ class DirectCollocation:
         )
         a, b = self._offsets["U"]
         V[a:b] = (np.asarray(inputs) / us[:, None]).ravel(order="F")
-        if self.structure.free_time:
+        if self.structure.free_time:  # T, or the phases' durations: a copy per interval
             a, b = self._offsets["T"]
-            V[a:b] = duration
+            V[a:b] = self.interval_lengths(duration) * np.asarray(self.phase_counts)[self.phase_of]
         if self.nz:
             if design is None:
                 raise ValueError("this transcription has design variables: pass their guess")
@@ -1068,10 +1158,13 @@ class DirectCollocation:
         inputs = self._slice(primal, "U").reshape(N, nu).T * us[:, None]
         xc = self._slice(primal, "XC").reshape(N, d, nx).transpose(2, 0, 1) * xs[:, None, None]
         if self.structure.free_time:
-            T = float(self._slice(primal, "T")[0])
+            TT = self._slice(primal, "T")
+            firsts = [0, *self.phase_ends[:-1]]
+            horizon = float(TT[0]) if len(firsts) == 1 else tuple(float(TT[k]) for k in firsts)
         else:
-            T = float(self._slice(params, "T", self._poffsets)[0])
-        tb, tc = self.times(T)
+            horizon = float(self._slice(params, "T", self._poffsets)[0])
+        tb, tc = self.times(horizon)
+        T = float(tb[-1])
         sl = self._slice(primal, "SL")
         return {
             "times": tb,
