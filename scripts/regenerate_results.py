@@ -37,6 +37,7 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("hpa_codesign", "solve", "problems/hpa_codesign.yaml"),
     ("vsa_hammer", "solve", "problems/vsa_hammer.yaml"),
     ("periodic_swing", "solve", "problems/periodic_swing.yaml"),
+    ("phases_example", "solve", "problems/phases_example.yaml"),
 )
 
 

@@ -101,6 +101,7 @@ _FIGURE_COLUMNS = {
         ("release [rad/s]", "release_speed", _fmt(1, ".4g")),
         ("vs constant", "release_speed_vs_constant", _fmt(1, ".4f")),
     ),
+    "phases": (("release [rad/s]", "release_speed", _fmt(1, ".4g")),),
     "periodic": (
         ("θ RMS [rad]", "theta_rms_error", _fmt(1, ".3g")),
         ("oil/cycle [mL]", "oil_moved", _fmt(1e6, ".4g")),

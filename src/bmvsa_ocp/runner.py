@@ -182,6 +182,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
             "warm_started": result.warm_started,
         },
         **({"design": result.design} if result.design is not None else {}),
+        **({"phases": ocp.phase_report(sol)} if hasattr(ocp, "phase_report") else {}),
         "metrics": result.metrics,
         "active_limits": result.active,
         "limit_violations": result.violations,

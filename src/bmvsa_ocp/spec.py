@@ -33,7 +33,8 @@ from bmvsa_ocp.models.components import VALVE_TYPES, ModelComponents
 from bmvsa_ocp.models.gas import GAS_LAWS, gas_pressure
 from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.ocp.codesign import CodesignSettings
-from bmvsa_ocp.ocp.kinds import KIND_NAMES, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.ocp.kinds import KIND_NAMES, Phases, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.ocp.phases import make_ocp
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.params import PARAMETER_SETS, JointParameters, Limits
 from bmvsa_ocp.sim.faults import FAULT_TYPES
@@ -501,7 +502,9 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
     if kind.initial.theta is not None:
         theta_key = "problem.initial.theta"
     else:
-        theta_key = "problem.theta_ref" if isinstance(kind, Tracking) else "problem.theta_start"
+        theta_key = {Tracking: "problem.theta_ref", Phases: "problem.initial.theta"}.get(
+            type(kind), "problem.theta_start"
+        )
     for name in ("x1", "x2"):
         x = model_out[name]
         if not (resolved.stroke_min <= x <= resolved.stroke_max):
@@ -619,7 +622,7 @@ def _make_case(file: Path, name: str, raw: dict, overrides: dict, prefix: str) -
     if spec.codesign is not None:
         _check_codesign(file, prefix, spec)
     try:
-        ocp = JointOcp(
+        ocp = make_ocp(
             spec.problem,
             params,
             spec.limits.limits(),

@@ -244,11 +244,11 @@ def design_parameters(params: JointParameters, settings: CodesignSettings, z) ->
 INITIAL_ROW_SCALES = {"theta": 1.0, "omega": 1.0, "omega_dot": 10.0, "log_stiffness_eq": 1.0}
 
 
-def initial_rows(model, names: tuple[str, ...] = INITIAL_ROWS) -> ca.Function:
+def initial_rows(model, names: tuple[str, ...] = INITIAL_ROWS, references: int = 2) -> ca.Function:
     """(x, u, d, r, p) -> the named rows of a free initial state (`INITIAL_ROW_SCALES`; the
-    default, `INITIAL_ROWS`, is a static equilibrium: θ, θ̇, θ̈)."""
+    default, `INITIAL_ROWS`, is a static equilibrium: θ, θ̇, θ̈); r has `references` rows."""
     x, u, d = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("d", model.nd)
-    r, p = ca.SX.sym("r", 2), ca.SX.sym("p", model.np)
+    r, p = ca.SX.sym("r", references), ca.SX.sym("p", model.np)
     y = model.outputs(x, u, d, p)
     out = {name: y[i] for i, name in enumerate(model.output_names)}
     values = {

@@ -895,8 +895,9 @@ class DirectCollocation:
         if self.nh:
             zero = np.zeros((self.nh, N))
             parts["hold"] = tuple(
-                (zero if v is None else np.broadcast_to(np.asarray(v, dtype=float), zero.shape))
-                .ravel(order="F")
+                (
+                    zero if v is None else np.broadcast_to(np.asarray(v, dtype=float), zero.shape)
+                ).ravel(order="F")
                 for v in (data.hold_lb, data.hold_ub)
             )
         if self.nj:

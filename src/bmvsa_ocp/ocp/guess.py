@@ -41,11 +41,14 @@ def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
 def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
     N, d = dc.N, dc.scheme.degree
-    tb, _tc = dc.times(data.duration)
-    h = data.duration / N
+    tb, _tc = dc.times(dc.horizon(data))
+    hs = np.diff(tb)  # interval lengths (phases: each phase its own)
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau
-    q_min, q_max = np.asarray(data.input_lb, dtype=float), np.asarray(data.input_ub, dtype=float)
+    q_min, q_max = (
+        np.broadcast_to(np.asarray(v, dtype=float).reshape(dc.nu, -1), (dc.nu, N))
+        for v in (data.input_lb, data.input_ub)
+    )
     refs_b = ocp.reference(tb)
     dist_b = ocp.disturbance(tb)
     lo, hi = _reachable(ocp)
@@ -64,8 +67,9 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     x = np.asarray(data.x_init, dtype=float).copy()
     xs_b[:, 0] = x
     for k in range(N):
+        h = hs[k]
         q = valve_input(ocp, x, (target(k + 1) - x[OIL]) / h, dist_b[:, k], data.params)
-        q = np.clip(q, q_min, q_max)
+        q = np.clip(q, q_min[:, k], q_max[:, k])
         us[:, k] = q
         for j in range(1, d + 1):
             span = (tau[j] - tau[j - 1]) * h

@@ -8,6 +8,8 @@ max_velocity    the "VSA hammer": from rest at θ_start, pass θ_release at t = 
                 link speed (energy stored in the gas springs and released), T fixed or free
 periodic        one period of a periodic reference, every state periodic, cost on tracking
                 and on the oil moved through the valves
+phases          phases in sequence (each its own duration, cost, limits, end conditions), e.g.
+                stiffen at rest → swing → release (`ocp.phases`)
 
 `stiffness_mode` (max_velocity, periodic): `variable` lets the oil change the stiffness freely;
 `constant` holds the oil's equilibrium stiffness K_joint_eq at one level (chosen by the solver,
@@ -235,7 +237,138 @@ class Periodic(_ChosenStart):
         return self
 
 
+class PhaseEnd(BaseModel):
+    """What holds at the end of a phase; each field unset = free there."""
+
+    model_config = _STRICT
+    theta: float | None = Field(None, description="θ at the phase's end [rad]")
+    omega: float | None = Field(None, description="θ̇ there [rad/s]")
+    at_rest: bool = Field(False, description="θ̇ = θ̈ = 0 there (a static equilibrium)")
+    stiffness: float | None = Field(None, gt=0, description="K_joint_eq of the oil there [N m/rad]")
+
+    @model_validator(mode="after")
+    def _rest(self):
+        if self.at_rest and self.omega not in (None, 0.0):
+            raise ValueError("at_rest means omega = 0: expected no other omega")
+        return self
+
+
+class PhaseLimits(BaseModel):
+    """Limits of one phase that differ from the file's `limits` (unset: the file's)."""
+
+    model_config = _STRICT
+    flow_max: float | None = Field(
+        None, ge=0, description="q_max in this phase [m³/s]; 0 closes the valves"
+    )
+    tension_min: float | None = Field(None, ge=0, description="T_min in this phase [N]")
+
+
+#: Which way a release speed counts: θ̇ (`positive`) or −θ̇ (`negative`).
+ReleaseDirection = Literal["positive", "negative"]
+
+
+class Phase(BaseModel):
+    """One phase of a phased problem: its duration (fixed, or free within bounds), what it
+    tracks (signals in the phase's own time, from 0 at its start), its cost weights, how the
+    stiffness may change, its limits and what holds at its end."""
+
+    model_config = _STRICT
+    name: str = Field(min_length=1, description="names the phase in reports")
+    duration: float | None = Field(None, gt=0, description="s; fixed (or give duration_max)")
+    duration_min: float | None = Field(None, gt=0, description="s; free duration, lower bound")
+    duration_max: float | None = Field(None, gt=0, description="s; free duration, upper bound")
+    duration_guess: float | None = Field(
+        None,
+        gt=0,
+        description="s; free only, default the middle of the bounds (the grid the "
+        "phase's signals are sampled on)",
+    )
+    intervals: int | None = Field(
+        None,
+        ge=1,
+        description="collocation intervals; default: transcription.intervals shared by duration",
+    )
+    theta_ref: Signal | None = Field(None, description="θ reference [rad] (needs weights.theta)")
+    stiffness_ref: Signal | None = Field(
+        None, description="K_joint reference [N m/rad] (needs weights.stiffness)"
+    )
+    weights: Weights = Weights()
+    stiffness_mode: StiffnessMode = "variable"
+    limits: PhaseLimits = Field(default_factory=PhaseLimits)
+    end: PhaseEnd = Field(default_factory=PhaseEnd)
+    release: ReleaseDirection | None = Field(
+        None, description="last phase only: maximise θ̇ (positive) or −θ̇ (negative) at its end"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if (self.duration is None) == (self.duration_max is None):
+            raise ValueError("give exactly one of duration (fixed) and duration_max (free)")
+        if self.duration is not None and (self.duration_min or self.duration_guess):
+            raise ValueError("a fixed duration takes no duration_min or duration_guess")
+        lo, hi = self.duration_bounds
+        if not lo < hi and self.duration is None:
+            raise ValueError("duration_min must be below duration_max")
+        if not lo <= self.guess_duration <= hi:
+            raise ValueError("duration_guess must lie within [duration_min, duration_max]")
+        for key, weight in (("theta_ref", "theta"), ("stiffness_ref", "stiffness")):
+            if (getattr(self, key) is None) != (getattr(self.weights, weight) == 0):
+                raise ValueError(f"{key} and weights.{weight} > 0 go together")
+        return self
+
+    @property
+    def duration_bounds(self) -> tuple[float, float]:
+        """(lower, upper) of the duration [s]: equal for a fixed phase."""
+        if self.duration is not None:
+            return self.duration, self.duration
+        return self.duration_min or 1e-3, self.duration_max
+
+    @property
+    def guess_duration(self) -> float:
+        """The duration the first guess and the signals' grid use [s]."""
+        if self.duration is not None:
+            return self.duration
+        lo, hi = self.duration_bounds
+        return self.duration_guess or 0.5 * (lo + hi)
+
+
+class Phases(_Loaded):
+    """Phases in sequence on one horizon, the state continuous between them: e.g. stiffen at
+    rest, swing, release. Each phase has its own duration, cost, limits and end conditions
+    (`Phase`); the objective is the sum of the phases' costs, plus the release speed of a last
+    phase with `release`."""
+
+    kind: Literal["phases"]
+    initial: InitialState = Field(default_factory=InitialState)
+    phases: list[Phase] = Field(min_length=1, description="in order")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        names = [ph.name for ph in self.phases]
+        if len(set(names)) != len(names):
+            raise ValueError(f"phase names must be unique, got {names}")
+        if any(ph.release for ph in self.phases[:-1]):
+            raise ValueError("only the last phase may have a release")
+        if not self.tau_ext.is_constant and any(ph.duration is None for ph in self.phases):
+            raise ValueError("free phase durations need a constant tau_ext")
+        return self
+
+    @property
+    def objective(self) -> str:
+        """Phases track θ and K_joint themselves: `position`."""
+        return "position"
+
+    @property
+    def direction(self) -> float:
+        """+1 or −1: the last phase's release direction (+1 without a release)."""
+        return -1.0 if self.phases[-1].release == "negative" else 1.0
+
+
 ProblemKind = Annotated[
-    Tracking | PointToPoint | MinimumTime | MaxVelocity | Periodic, Field(discriminator="kind")
+    Tracking | PointToPoint | MinimumTime | MaxVelocity | Periodic | Phases,
+    Field(discriminator="kind"),
 ]
-KIND_NAMES = ("tracking", "point_to_point", "minimum_time", "max_velocity", "periodic")
+#: The kinds' names, in the union's order (derived: one list).
+KIND_NAMES: tuple[str, ...] = tuple(
+    get_args(cls.model_fields["kind"].annotation)[0] for cls in get_args(get_args(ProblemKind)[0])
+)

@@ -80,6 +80,9 @@ ROW_SCALE = {
 TERMINAL_ROWS = ("theta_error", "omega", "omega_dot", "stiffness_error")
 TERMINAL_SCALE = np.array([1.0, 1.0, 10.0, 1.0])
 REFERENCE_NAMES = ("theta_ref", "K_joint_ref")
+#: Phased problems (`ocp.phases`) carry each phase's cost weights as references, piecewise
+#: constant in time: the running cost is w_θ(t) (θ − θ_ref)² + w_K(t) (…)² + w_q(t) Σ (q/…)².
+PHASE_WEIGHT_REFERENCES = ("theta_weight", "stiffness_weight", "flow_weight")
 WEIGHT_NAMES = ("theta", "stiffness", "flow")
 #: The NMPC's further weight, on θ̇² (`joint_structure(rate_cost=True)`): damping asked of
 #: the plan. Offline problems do not have it, so their NLPs are what they were.
@@ -94,6 +97,8 @@ RELEASE_WEIGHT = "release"
 #: What the constant-stiffness modes hold (`OcpStructure.hold`): log K_joint_eq, the oil's
 #: equilibrium stiffness, equal at every boundary to its value at t = 0.
 HOLD_ROWS = ("log_stiffness_eq",)
+#: What a phase may ask at its end (`OcpStructure.junction`): θ, θ̇, θ̈ and log K_joint_eq.
+PHASE_END_ROWS = ("theta", "omega", "omega_dot", "log_stiffness_eq")
 #: Default exact-penalty weight on soft-constraint slacks (per second of violation).
 SOFT_WEIGHT = 1e4
 
@@ -153,6 +158,7 @@ def joint_structure(
     hold_stiffness: bool = False,
     periodic: bool = False,
     time_cost: bool = True,
+    phase_intervals: tuple[int, ...] = (),
 ) -> OcpStructure:
     """The shared structure of all joint OCPs (see the module docstring). Rows named in `soft`
     are exact-penalty (L1) soft constraints, as the stiffness band is (the NMPC softens the
@@ -172,12 +178,15 @@ def joint_structure(
     (`codesign.INITIAL_ROW_SCALES`); `release` adds the Mayer term −w θ̇(T) (`RELEASE_WEIGHT`);
     `hold_stiffness` holds K_joint_eq at its initial level (`HOLD_ROWS`); `periodic` asks
     x(T) = x(0) (implies a free initial state); `time_cost` puts T in the objective of a free
-    horizon (minimum time; not the hammer's)."""
+    horizon (minimum time; not the hammer's). `phase_intervals` makes a phased structure
+    (`ocp.phases`): the weights are references (`PHASE_WEIGHT_REFERENCES`), and every phase
+    ends on the junction rows θ, θ̇, θ̈, log K_joint_eq (`PHASE_END_ROWS`)."""
     free_initial = free_initial or codesign is not None or periodic
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     d = ca.SX.sym("d", model.nd)
-    r = ca.SX.sym("r", len(REFERENCE_NAMES))
+    reference_names = REFERENCE_NAMES + (PHASE_WEIGHT_REFERENCES if phase_intervals else ())
+    r = ca.SX.sym("r", len(reference_names))
     p = ca.SX.sym("p", model.np)
     weight_names = (
         WEIGHT_NAMES
@@ -197,7 +206,12 @@ def joint_structure(
     )
     rows = {**{n: out[n] for n in names if n in out}, STIFFNESS_ROW: k_err}
     path = [rows[n] / v0 if n.startswith("v") else rows[n] for n in names]
-    cost = w[0] * th_err**2 + w[1] * k_err**2 + w[2] * ca.sumsqr(u / model.input_scale)
+    scaled = (r[2], r[3], r[4]) if phase_intervals else (1, 1, 1)
+    cost = (
+        w[0] * scaled[0] * th_err**2
+        + w[1] * scaled[1] * k_err**2
+        + w[2] * scaled[2] * ca.sumsqr(u / model.input_scale)
+    )
     if rate_cost:
         cost += w[weight_names.index(RATE_WEIGHT)] * x[1] ** 2
     if co_contraction_cost:
@@ -215,9 +229,13 @@ def joint_structure(
             "release_cost", [*args, w], [-w[weight_names.index(RELEASE_WEIGHT)] * x[1]]
         )
     hold = ca.Function("hold", args, [ca.log(out["K_joint_eq"])]) if hold_stiffness else None
+    junction = None
+    if phase_intervals:
+        end = initial_rows(model, PHASE_END_ROWS, len(reference_names))
+        junction = ca.Function("junction", args, [end(*args)])
     return OcpStructure(
         model=model,
-        reference_names=REFERENCE_NAMES,
+        reference_names=reference_names,
         weight_names=weight_names,
         stage_cost=ca.Function("stage_cost", [*args, w], [cost]),
         path=ca.Function("path", args, [ca.vertcat(*path)]),
@@ -231,7 +249,7 @@ def joint_structure(
         terminal_scale=TERMINAL_SCALE if terminal else np.ones(0),
         free_time=free_time,
         design=design_space(codesign) if codesign is not None else None,
-        initial=initial_rows(model, initial_names) if free_initial else None,
+        initial=initial_rows(model, initial_names, len(reference_names)) if free_initial else None,
         initial_names=initial_names if free_initial else (),
         initial_scale=np.array([INITIAL_ROW_SCALES[n] for n in initial_names])
         if free_initial
@@ -241,6 +259,12 @@ def joint_structure(
         hold_names=HOLD_ROWS if hold_stiffness else (),
         periodic=periodic,
         time_cost=time_cost,
+        phase_intervals=phase_intervals,
+        junction=junction,
+        junction_names=PHASE_END_ROWS if phase_intervals else (),
+        junction_scale=np.array([INITIAL_ROW_SCALES[n] for n in PHASE_END_ROWS])
+        if phase_intervals
+        else np.ones(0),
     )
 
 
@@ -633,7 +657,7 @@ class JointOcp:
             states_b, states_c, inputs = forward_guess(start, dc, start.data())
             return dc.pack_guess(states_b, states_c, inputs, data.duration, data.design_guess)
         states_b, states_c, inputs = forward_guess(self, dc, data)
-        return dc.pack_guess(states_b, states_c, inputs, data.duration)
+        return dc.pack_guess(states_b, states_c, inputs, dc.horizon(data))
 
     def solve(self, dc: DirectCollocation, warm: CollocationSolution | None = None):
         """Solve on the built transcription `dc`, warm-started from `warm` if given."""

@@ -100,6 +100,7 @@ def figures_of_merit(ocp: JointOcp, table: dict, sol: CollocationSolution) -> di
 KIND_METRICS = {
     "max_velocity": ("release_speed", "stiffness_level", "stiffness_eq_variation"),
     "periodic": ("periodicity_error", "stiffness_level", "stiffness_eq_variation"),
+    "phases": ("release_speed",),
 }
 
 
