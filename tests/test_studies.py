@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from bmvsa_ocp import cli
 from bmvsa_ocp.models import JointModel, equilibrium_state
 from bmvsa_ocp.models.joint import stiffness_range
 from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.spec import SpecError
 from bmvsa_ocp.studies import study as study_mod
 from bmvsa_ocp.studies.static import static_figures, stiffness_curves
 
@@ -230,3 +232,82 @@ def test_heatmap_axes_are_the_design_grid(tmp_path, monkeypatch):
     study_mod.run_study(path, tmp_path / "out", "serial", log=lambda m: None)
     assert {r["precharge_pressure"] for r in seen["rows"]} == {1.1e6, 2.3e6, 3.7e6}
     assert {r["hpa_volume"] for r in seen["rows"]} == {1.0e-4, 1.5e-4, 3.2e-4}
+
+
+# ------------------------------------------------------------------ closed-loop studies
+def closed_loop_study(tmp_path: Path) -> Path:
+    """Two designs, each run 0.4 s in closed loop with the NMPC and the paper's controller."""
+    sim = {
+        "name": "loop",
+        "model": {"parameters": "lugo2019"},
+        "scenario": {
+            "duration": 2.0,
+            "theta_ref": {"type": "sine", "offset": math.pi / 2, "amplitude": 0.2, "frequency": 1},
+            "stiffness_ref": {"type": "sine", "offset": 60.0, "amplitude": 20.0, "frequency": 2},
+            "tau_ext": {"type": "step", "time": 0.2, "before": 0.0, "after": 0.3},
+        },
+        "controllers": [
+            {"name": "nmpc", "type": "nmpc", "sample_time": 0.005},
+            {"name": "paper", "type": "paper", "sample_time": 0.001, "preload_force": 5.0},
+            {"name": "passive", "type": "passive", "sample_time": 0.001},
+        ],
+        "output": {"plots": False},
+    }
+    (tmp_path / "loop.yaml").write_text(yaml.safe_dump(sim))
+    doc = {
+        "name": "cl_study",
+        "designs": {"sweep": {"precharge_pressure": [1.5e6, 2.5e6]}},
+        "closed_loop": {"file": "loop.yaml", "controllers": ["nmpc", "paper"], "duration": 0.4},
+    }
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_closed_loop_study_scores_every_design_in_closed_loop(tmp_path):
+    """Each design is simulated with the named controllers (not the others): the summary
+    gets their tracking, felt stiffness, time outside the limits, oil and step time; the oil
+    each design moves differs (K_joint depends on the gas volumes and C = P0 v0, so the
+    precharge changes the oil a stiffness change takes; v0 alone would not); a pool of
+    workers gives the serial numbers but for the timings."""
+    path = closed_loop_study(tmp_path)
+    study_mod.run_study(path, tmp_path / "serial", "serial", log=lambda m: None)
+    rows = read_rows(tmp_path / "serial")
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    for controller in ("nmpc", "paper"):
+        for col in study_mod.CLOSED_LOOP_COLUMNS:
+            assert f"cl_{controller}_{col}" in rows[0], col
+    assert not any(k.startswith("cl_passive") for k in rows[0])
+    assert all(r["cl_nmpc_verified"] == "True" for r in rows)
+    oil = [float(r["cl_nmpc_oil_moved"]) for r in rows]
+    assert oil[0] > 0 and abs(oil[1] / oil[0] - 1) > 0.01
+    study_mod.run_study(path, tmp_path / "pool", "process", workers=2, log=lambda m: None)
+    timing = ("step_median", "step_p99")
+
+    def untimed(r):
+        return {k: v for k, v in r.items() if not k.endswith(timing)}
+
+    assert [untimed(r) for r in read_rows(tmp_path / "pool")] == [untimed(r) for r in rows]
+
+
+def test_closed_loop_study_names_a_missing_controller(tmp_path):
+    path = closed_loop_study(tmp_path)
+    doc = yaml.safe_load(path.read_text())
+    doc["closed_loop"]["controllers"] = ["nmpc", "pid"]
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(SpecError) as info:
+        study_mod.load_study(path)
+    assert info.value.path == "closed_loop.controllers"
+    assert "'pid'" in info.value.message
+
+
+def test_editing_the_closed_loop_file_recomputes_the_designs(tmp_path):
+    """The simulation file is part of every design's provenance: a resumed study does not
+    reuse designs after it changed."""
+    path = closed_loop_study(tmp_path)
+    spec, designs = study_mod.load_study(path)
+    before = study_mod.design_key(spec, designs[0])
+    loop = tmp_path / "loop.yaml"
+    loop.write_text(loop.read_text().replace("after: 0.3", "after: 0.2"))
+    spec, designs = study_mod.load_study(path)
+    assert study_mod.design_key(spec, designs[0]) != before

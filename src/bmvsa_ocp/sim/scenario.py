@@ -427,16 +427,22 @@ def _plant_parameters(spec: SimulationFile, nominal: JointParameters) -> JointPa
     return params.with_values(**scaled)
 
 
-def load_simulations(path: str | Path, duration: float | None = None) -> list[Simulation]:
+def load_simulations(
+    path: str | Path, duration: float | None = None, model_overrides: dict | None = None
+) -> list[Simulation]:
     """Read and validate a simulation file: one `Simulation` per case (just one without
     `cases`), all validated before anything runs. Raises `SpecError`. `duration` [s], if
-    given, replaces `scenario.duration` in every case (a shortened run of the same file)."""
+    given, replaces `scenario.duration` in every case (a shortened run of the same file);
+    `model_overrides` (parameter → SI value) are set in `model.overrides` of every case after
+    its own settings — a design of a study, which the plant then shares."""
     path = Path(path)
     raw, top = read_file(path, SimulationFile)
-    if duration is not None:
+    if duration is not None or model_overrides:
         raw = copy.deepcopy(raw)
-        raw.setdefault("scenario", {})["duration"] = duration
-        top = _validate(path, raw, "--duration: ")
+        if duration is not None:
+            raw.setdefault("scenario", {})["duration"] = duration
+        _merge_overrides(raw, model_overrides)
+        top = _validate(path, raw, "--duration: " if duration is not None else "design: ")
     if not top.cases:
         return [_resolve(path, top, top.name or path.stem, "--duration: " if duration else "")]
     sims = []
@@ -448,10 +454,18 @@ def load_simulations(path: str | Path, duration: float | None = None) -> list[Si
             if duration is not None and key == "scenario.duration":
                 continue
             _set_path(data, key, value, path, prefix + key)
+        _merge_overrides(data, model_overrides)
         sim = _resolve(path, _validate(path, data, prefix), case.name, prefix)
         sim.baseline = case.baseline
         sims.append(sim)
     return sims
+
+
+def _merge_overrides(data: dict, overrides: dict | None) -> None:
+    """Set `overrides` in data's `model.overrides` (in place)."""
+    if overrides:
+        model = data.setdefault("model", {})
+        model["overrides"] = {**(model.get("overrides") or {}), **overrides}
 
 
 def load_simulation(path: str | Path) -> Simulation:

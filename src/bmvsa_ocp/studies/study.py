@@ -93,6 +93,34 @@ class TaskSpec(BaseModel):
     cases: list[str] | None = Field(None, description="case names (default: all)")
 
 
+class ClosedLoopSpec(BaseModel):
+    """A simulation file run in closed loop for every design (the design's parameters set in
+    its `model.overrides`, which the plant shares; the plant's own overrides stay on top)."""
+
+    model_config = _STRICT
+    file: str = Field(description="simulation file, relative to the study file")
+    controllers: list[str] = Field(min_length=1, description="controller names of that file")
+    cases: list[str] | None = Field(None, description="case names (default: all)")
+    duration: float | None = Field(
+        None, gt=0, description="s; every case run this long instead of its scenario.duration"
+    )
+
+
+#: What a closed-loop design study adds to summary.csv per (case,) controller, prefixed
+#: `cl_[<case>_]<controller>_` (`sim.runner.comparison_rows` columns).
+CLOSED_LOOP_COLUMNS = (
+    "theta_rms_error",
+    "stiffness_rms_error",
+    "K_apparent",
+    "time_outside_total",
+    "oil_moved",
+    "step_median",
+    "step_p99",
+    "fallbacks",
+    "verified",
+)
+
+
 class StudyFile(FileHeader):
     """A design-study file (see the module docstring)."""
 
@@ -102,6 +130,7 @@ class StudyFile(FileHeader):
     heatmap: Heatmap | None = None
     curves: bool = Field(False, description="write the Figs. 5–6 curves of every design")
     task: TaskSpec | None = None
+    closed_loop: ClosedLoopSpec | None = None
 
 
 def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
@@ -127,11 +156,37 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
         spec = spec.model_copy(
             update={"task": spec.task.model_copy(update={"file": str(task_file)})}
         )
+    if spec.closed_loop is not None:
+        spec = spec.model_copy(update={"closed_loop": _checked_closed_loop(path, spec.closed_loop)})
     designs = [
         dict(zip(keys, combo, strict=True))
         for combo in itertools.product(*spec.designs.sweep.values())
     ]
     return spec, designs
+
+
+def _checked_closed_loop(path: Path, cl: ClosedLoopSpec) -> ClosedLoopSpec:
+    """The closed-loop section with its file resolved, its controllers and cases checked
+    against that file (a bad one is a SpecError naming the field)."""
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sim_file = (path.parent / cl.file).resolve()
+    if not sim_file.is_file():
+        raise SpecError(path, "closed_loop.file", f"expected a simulation file, no {sim_file}")
+    sims = load_simulations(sim_file, cl.duration)  # a bad file is a SpecError naming it
+    names = [c.name for c in sims[0].spec.controllers]
+    for name in cl.controllers:
+        if name not in names:
+            raise SpecError(
+                path,
+                "closed_loop.controllers",
+                f"no controller {name!r} in {sim_file.name}: {names}",
+            )
+    cases = [s.name for s in sims]
+    for name in cl.cases or []:
+        if name not in cases or not sims[0].spec.cases:
+            raise SpecError(path, "closed_loop.cases", f"no case {name!r} in {sim_file.name}")
+    return cl.model_copy(update={"file": str(sim_file)})
 
 
 #: Study fields that only choose figures or names: they do not change a design's result.
@@ -141,7 +196,7 @@ _PRESENTATION = {"designs", "name", "description", "heatmap", "curves"}
 def design_key(spec: StudyFile, design: dict) -> str:
     """The provenance key of one design's result (module docstring)."""
     study = spec.model_dump(mode="json", exclude=_PRESENTATION)
-    files = (spec.task.file,) if spec.task is not None else ()
+    files = tuple(section.file for section in (spec.task, spec.closed_loop) if section is not None)
     return provenance_key({"study": study, "design": design}, files)
 
 
@@ -177,7 +232,29 @@ def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) 
         )
     if spec.task is not None:
         row.update(_task_figures(spec.task, params, design, table_dir))
+    if spec.closed_loop is not None:
+        row.update(_closed_loop_figures(spec.closed_loop, overrides))
     return {"status": "ok", "design": design, "parameters": params.as_dict(), "figures": row}
+
+
+def _closed_loop_figures(cl: ClosedLoopSpec, overrides: dict) -> dict:
+    """Run the simulation file's cases and controllers at this design (`CLOSED_LOOP_COLUMNS`
+    of each, prefixed `cl_[<case>_]<controller>_`)."""
+    from bmvsa_ocp.sim.runner import comparison_rows, run_controller
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sims = load_simulations(cl.file, cl.duration, model_overrides=overrides)
+    several = len(sims) > 1 or bool(sims[0].spec.cases)
+    out = {}
+    for sim in sims:
+        if cl.cases and sim.name not in cl.cases:
+            continue
+        built = [sim.controller(c) for c in sim.spec.controllers if c.name in cl.controllers]
+        runs = [run_controller(sim, c) for c in built]
+        for row in comparison_rows([(sim.name, runs)]):
+            prefix = f"cl_{sim.name}_" if several else "cl_"
+            out.update({f"{prefix}{row['controller']}_{k}": row[k] for k in CLOSED_LOOP_COLUMNS})
+    return out
 
 
 _WORKER_SOLVER = None
