@@ -269,7 +269,7 @@ def test_closed_loop_study_scores_every_design_in_closed_loop(tmp_path):
     gets their tracking, felt stiffness, time outside the limits, oil and step time; the oil
     each design moves differs (K_joint depends on the gas volumes and C = P0 v0, so the
     precharge changes the oil a stiffness change takes; v0 alone would not); a pool of
-    workers gives the serial numbers but for the timings."""
+    workers and a Dask cluster give the serial numbers but for the timings."""
     path = closed_loop_study(tmp_path)
     study_mod.run_study(path, tmp_path / "serial", "serial", log=lambda m: None)
     rows = read_rows(tmp_path / "serial")
@@ -288,6 +288,9 @@ def test_closed_loop_study_scores_every_design_in_closed_loop(tmp_path):
         return {k: v for k, v in r.items() if not k.endswith(timing)}
 
     assert [untimed(r) for r in read_rows(tmp_path / "pool")] == [untimed(r) for r in rows]
+    pytest.importorskip("dask.distributed")
+    study_mod.run_study(path, tmp_path / "dask", "dask", workers=2, log=lambda m: None)
+    assert [untimed(r) for r in read_rows(tmp_path / "dask")] == [untimed(r) for r in rows]
 
 
 def test_closed_loop_study_names_a_missing_controller(tmp_path):
