@@ -1,0 +1,115 @@
+"""The example measurement log: a short closed loop of the live controller, recorded.
+
+`record_log` runs the file's scenario with the live `NmpcController` (the simulator of
+`sim/closed_loop.py`, the file's plant and sensors) and records, at every sample, what the
+C step takes — the measurement and the governed references at the horizon's nodes — and
+what the live controller commanded. The controller's memory after the first sample (the
+first plan is solved to convergence by IPOPT, not a step of the generated code) is the C
+code's initial memory; the log's rows are the samples after it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES, memory_of
+from bmvsa_ocp.control.base import ControlOutput, Measurement
+from bmvsa_ocp.control.nmpc import NmpcController
+from bmvsa_ocp.sim.closed_loop import simulate
+from bmvsa_ocp.sim.scenario import Simulation
+
+
+@dataclass
+class MeasurementLog:
+    """Rows of the example log: time, measurement (`MEASUREMENT_NAMES`), governed
+    references at the N+1 nodes (θ_0, K_0, θ_1 …), the live controller's commands and step
+    wall times, whether it fell back; and the memory before the first row."""
+
+    t: np.ndarray  # (n,)
+    meas: np.ndarray  # (n, 6)
+    ref: np.ndarray  # (n, 2 (N+1))
+    q_live: np.ndarray  # (n, nu)
+    step_time: np.ndarray  # (n,) [s] the live step's wall time
+    failed: np.ndarray  # (n,) bool
+    memory0: np.ndarray  # the memory before the first row
+
+
+class _Recorder:
+    """The live controller with its governed references, measurements and commands kept."""
+
+    def __init__(self, controller: NmpcController) -> None:
+        self.c = controller
+        self.name, self.sample_time = controller.name, controller.sample_time
+        self.signal_names = controller.signal_names
+        self.command_names = controller.command_names
+        self.rows: list[tuple] = []
+        self.memory0: np.ndarray | None = None
+        self._governed: np.ndarray | None = None
+        govern = controller._govern
+
+        def recorded(t0):
+            out = govern(t0)
+            self._governed = np.array(out, dtype=float)
+            return out
+
+        controller._govern = recorded
+
+    def reset(self, m: Measurement) -> None:
+        self.c.reset(m)
+
+    def step(self, m: Measurement) -> ControlOutput:
+        import time
+
+        self._governed = None
+        t0 = time.perf_counter()
+        out = self.c.step(m)
+        wall = time.perf_counter() - t0
+        if m.t == 0.0:  # the first sample: its plan is the C code's initial memory
+            self.memory0 = memory_of(self.c)
+        elif self._governed is not None:
+            meas = [m.theta, m.omega, *m.pressures]
+            ref = self._governed.T.ravel()  # θ_0, K_0, θ_1, K_1 …
+            self.rows.append((m.t, meas, ref, np.array(out.flows), wall, out.failed))
+        return out
+
+
+def record_log(sim: Simulation, controller: NmpcController, duration: float) -> MeasurementLog:
+    """Run `controller` on `sim`'s plant and scenario for `duration` [s] and record the log."""
+    rec = _Recorder(controller)
+    sc = sim.spec.scenario
+    simulate(
+        rec,
+        sim.plant,
+        sim.x_init,
+        duration,
+        sim.tau_ext,
+        sim.reference,
+        sim.limits,
+        sim.sensors,
+        faults=sim.faults,
+    )
+    del sc
+    if rec.memory0 is None or not rec.rows:
+        raise ValueError(f"{controller.name}: the run gave no samples to log")
+    t, meas, ref, q, wall, failed = (np.array(col) for col in zip(*rec.rows, strict=True))
+    if len(MEASUREMENT_NAMES) != meas.shape[1]:
+        raise AssertionError("measurement columns")
+    return MeasurementLog(t, meas, ref, q, wall, failed.astype(bool), rec.memory0)
+
+
+def replay_python(step, log: MeasurementLog) -> tuple[np.ndarray, np.ndarray]:
+    """The step Function evaluated in Python (CasADi's virtual machine) over the log, from
+    its initial memory: the commands (n, nu) and each call's wall time [s]."""
+    import time
+
+    mem = log.memory0.copy()
+    out, times = [], []
+    for meas, ref in zip(log.meas, log.ref, strict=True):
+        t0 = time.perf_counter()
+        q, mem, _ = step(meas, ref, mem)
+        times.append(time.perf_counter() - t0)
+        out.append(np.array(q).ravel())
+        mem = np.array(mem).ravel()
+    return np.array(out), np.array(times)

@@ -1,0 +1,311 @@
+"""The NMPC's numeric step as one CasADi Function, from which the C code is generated.
+
+`step_function(controller)` moves into a single graph what `NmpcController.step` does on
+every sample of a steady loop (a sample after the previous one, the previous step
+successful): the momentum observer, the state estimate from the encoder and the gauges, the
+oil-volume observer, the bound tightening by the measured one-step prediction error, the
+cables' reserve and the co-contraction target, the parameter vector of the OCP, the shift of
+the previous primal-dual solution, the one SQP iteration (sqpmethod + qrqp, the same NLP of
+`DirectCollocation`, not JIT-compiled: CasADi generates its derivatives as C), the first
+interval's flows clipped to the valves' range, and the memory the next sample needs.
+
+    bmvsa_nmpc_step(meas[6], ref[2 (N+1)], mem[n_mem]) -> (q[nu], mem_next[n_mem], tau_hat)
+
+* meas: θ [rad], θ̇ [rad/s], P11, P12, P21, P22 [Pa] (what `Measurement` holds);
+* ref: the governed references [θ_ref; K_ref] at the horizon's nodes t_k + i dt, i = 0..N,
+  column after column (θ_0, K_0, θ_1, K_1 …) — the reference governor (`control.governor`)
+  stays outside the step: it is a table and a rate limiter of the reference, not of the
+  measurement, and its output is an input here;
+* mem: the controller's memory (`MemoryLayout`): the warm start (primal, bound and
+  constraint multipliers in the solver's order), the observers' states, the last command,
+  the tightening's back-off and the last plan's one-step prediction.
+
+Not in the step (they stay in Python, `NmpcController`): the first plan (solved to
+convergence by IPOPT before the loop; its memory is the C code's initial memory), the
+fallbacks and the safe hold after a failed step, samples that are not one dt after the
+previous one, and non-ideal model components (refused: `step_function` raises).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.control.governor import STEP_PEAK
+from bmvsa_ocp.control.nmpc import NmpcController, _solver_setup
+from bmvsa_ocp.ocp.collocation import DirectCollocation
+
+#: the step Function's name (the generated C symbol `bmvsa_nmpc_step`)
+STEP_NAME = "bmvsa_nmpc_step"
+#: measurement entries, in order
+MEASUREMENT_NAMES = ("theta", "omega", "P11", "P12", "P21", "P22")
+
+
+@dataclass(frozen=True)
+class MemoryLayout:
+    """Where each part of the controller's memory sits in the flat memory vector."""
+
+    sizes: tuple[tuple[str, int], ...]
+
+    @property
+    def size(self) -> int:
+        """Length of the memory vector."""
+        return sum(n for _, n in self.sizes)
+
+    def slices(self) -> dict[str, slice]:
+        """name -> its slice of the memory vector."""
+        out, start = {}, 0
+        for name, n in self.sizes:
+            out[name] = slice(start, start + n)
+            start += n
+        return out
+
+    def split(self, mem) -> dict:
+        """The parts of `mem` (a NumPy array or a CasADi column) by name."""
+        return {name: mem[s] for name, s in self.slices().items()}
+
+
+def memory_layout(c: NmpcController) -> MemoryLayout:
+    """The memory vector of controller `c`'s step."""
+    dc = c.dc
+    return MemoryLayout(
+        (
+            ("x", dc.n_var),  # the last solution, primal (solver order, scaled)
+            ("lam_x", dc.n_var),  # ... its bound multipliers
+            ("lam_g", dc._n_g),  # ... its constraint multipliers
+            ("momentum0", 1),  # the momentum observer: J θ̇ at its first sample ...
+            ("integral", 1),  # ... and its integral
+            ("oil", 4),  # the oil-volume observer's estimate [m³]
+            ("last_q", dc.nu),  # the command applied over the sample that ended
+            ("backoff", dc.ng),  # the tightening's decaying peak error (path units)
+            ("pred_x", dc.nx),  # the state the last plan predicted for this sample ...
+            ("pred_u", dc.nu),  # ... with its input ...
+            ("pred_d", dc.nd),  # ... and moment
+        )
+    )
+
+
+def check_supported(c: NmpcController) -> None:
+    """Raise ValueError for a controller whose step the generated code does not cover."""
+    s = c.s
+    problems = []
+    if not c.components.ideal:
+        problems.append("non-ideal model components (the state estimate uses predicted states)")
+    if s.solver != "sqp_rti" or s.qpsol != "qrqp":
+        problems.append(f"solver {s.solver}/{s.qpsol} (only sqp_rti with qrqp)")
+    if s.disturbance != "estimate":
+        problems.append("a previewed disturbance (only the momentum observer's estimate)")
+    if c.oil_observer is None:
+        problems.append("no oil-volume observer (oil_observer_gain: null)")
+    if s.tightening_memory is None:
+        problems.append("no tightening (tightening_memory: null)")
+    if not s.warm_duals:
+        problems.append("warm_duals: false")
+    if c.dc.stagewise:
+        problems.append("the stage-wise layout")
+    if problems:
+        raise ValueError(f"{c.name}: no C step for " + "; ".join(problems))
+
+
+def _interpolation(c: NmpcController) -> tuple[np.ndarray, int]:
+    """The linear map from the references at the N+1 nodes to the samples the OCP reads
+    (boundaries, then collocation samples: `DirectCollocation._sampled`), as `np.interp` of
+    `NmpcController._reference` computes them, and the number of boundary samples."""
+    dc, dt = c.dc, c.sample_time
+    flat = dc._grids(c._data.duration)[3]
+    nodes = dt * np.arange(dc.N + 1)
+    eye = np.eye(dc.N + 1)
+    M = np.column_stack([np.interp(flat, nodes, eye[i]) for i in range(dc.N + 1)])
+    return M, dc.N + 1  # (samples × nodes)
+
+
+def codegen_collocation(c: NmpcController) -> DirectCollocation:
+    """The same transcription as `c.dc`, its solver built without JIT (the code generator
+    writes its derivative functions as C itself)."""
+    solver, opts = _solver_setup(replace(c.s, jit=False))
+    s = c.s
+    from bmvsa_ocp.ocp.collocation import CollocationScheme
+
+    return DirectCollocation(
+        c.dc.structure,
+        s.horizon,
+        CollocationScheme(s.points, s.degree),
+        solver,
+        opts,
+        path_points=s.path_points,
+    )
+
+
+def step_function(c: NmpcController, dc: DirectCollocation | None = None) -> ca.Function:
+    """The numeric step of controller `c` (module docstring) as one CasADi Function, on the
+    transcription `dc` (default: `codegen_collocation(c)`). Its numbers — parameters, limits,
+    weights, gains, the governor's moment bound — are constants of the graph."""
+    check_supported(c)
+    dc = dc or codegen_collocation(c)
+    p = c.params
+    pv = np.asarray(c._data.params, dtype=float)
+    dt, N, nx, nu, nd = c.sample_time, dc.N, dc.nx, dc.nu, dc.nd
+    layout = memory_layout(c)
+    meas = ca.MX.sym("meas", len(MEASUREMENT_NAMES))
+    ref = ca.MX.sym("ref", 2 * (N + 1))
+    mem = ca.MX.sym("mem", layout.size)
+    m = layout.split(mem)
+    theta, omega = meas[0], meas[1]
+    P = [meas[2 + i] for i in range(4)]
+
+    # the momentum observer (`MomentObserver.update`, ideal components)
+    S, r = p.piston_area, p.pulley_radius
+    obs = c.observer
+    tau = r * (S * (P[1] - P[0]) - S * (P[3] - P[2]))
+    momentum = obs._inertia * omega
+    damping = obs._damping * omega
+    tau_g = -p.link_weight_moment * ca.cos(theta)
+    tau_hat = obs.gain * (momentum - m["momentum0"] - m["integral"])
+    integral = m["integral"] + dt * (tau - damping + tau_g + tau_hat)
+
+    # the state estimate (`estimate_state`, isothermal gas, rigid cables)
+    C, v0, x0 = p.gas_constant, p.hpa_volume, p.mid_stroke
+    v = [C / Pi for Pi in P]
+    x1 = x0 + r * (theta - p.theta_mid)
+    x2 = x0 - r * (theta - p.theta_mid)
+    measured_oil = ca.vertcat(
+        v0 - v[0] - S * (x1 - x0),
+        v0 - v[1] + S * (x1 - x0),
+        v0 - v[2] - S * (x2 - x0),
+        v0 - v[3] + S * (x2 - x0),
+    )
+    # the oil-volume observer (`OilVolumeObserver.update`)
+    oo = c.oil_observer
+    predicted_oil = m["oil"] + oo.dt * m["last_q"]
+    oil = predicted_oil + oo.gain * oo.dt * (measured_oil - predicted_oil)
+    x = ca.vertcat(theta, omega, oil)
+
+    # the tightening (`NmpcController._tighten`)
+    path = dc.structure.path
+    r01 = ca.DM([0.0, 1.0])
+    error = ca.fabs(
+        path(x, m["pred_u"], m["pred_d"], r01, pv) - path(m["pred_x"], m["pred_u"], m["pred_d"], r01, pv)
+    )
+    keep = np.ones(dc.ng)
+    keep[c._tension_rows] = 0.0
+    error = error * ca.DM(keep)
+    decay = float(np.exp(-dt / c.s.tightening_memory))
+    backoff = ca.fmax(error, decay * m["backoff"])
+    base_lb, base_ub = c._base_lb, c._base_ub
+    span = np.where(np.isfinite(base_ub - base_lb), base_ub - base_lb, np.inf)
+    b = ca.fmin(backoff, ca.DM(0.25 * span))
+    lb_rows = [base_lb[i] + b[i] for i in range(dc.ng)]
+    ub_rows = [base_ub[i] - b[i] for i in range(dc.ng)]
+    bound = c.moment_bound
+    reserve = [
+        STEP_PEAK * ca.fmax(bound - tau_hat, 0.0) / (2 * r),
+        STEP_PEAK * ca.fmax(bound + tau_hat, 0.0) / (2 * r),
+    ]
+    for j, row in enumerate(c._tension_rows):
+        lb_rows[row] = lb_rows[row] + reserve[j]
+    # the co-contraction target (`NmpcController._co_contraction_target`)
+    t_pre = p.cable_pretension
+    excess = [
+        lb_rows[c._tension_rows[0]] - t_pre + tau_hat / (2 * r),
+        lb_rows[c._tension_rows[1]] - t_pre - tau_hat / (2 * r),
+    ]
+    target = ca.fmax(ca.fmax(excess[0], excess[1]), 0.0) + STEP_PEAK * bound / (2 * r)
+
+    # the bounds of the path rows (`DirectCollocation.path_bounds_updater`)
+    gscale = np.asarray(dc.structure.path_scale, dtype=float)
+    plb = [lb_rows[i] / gscale[i] for i in range(dc.ng)]
+    pub = [ub_rows[i] / gscale[i] for i in range(dc.ng)]
+    base = c._bounds  # lbx, ubx as they are; lbg, ubg with the path blocks replaced
+    lbg, ubg = ca.MX(base.lbg), ca.MX(base.ubg)
+    hard, soft = list(dc.hard_rows), list(dc.structure.soft_rows)
+    blocks = {b.name for b in dc.constraint_layout()}
+
+    def tiled(rows, idx):
+        return ca.repmat(ca.vertcat(*[rows[i] for i in idx]), dc.n_points, 1)
+
+    if hard and "path" in blocks:
+        sl = dc.block_slice("path")
+        lbg[range(sl.start, sl.stop)] = tiled(plb, hard)
+        ubg[range(sl.start, sl.stop)] = tiled(pub, hard)
+    if soft:
+        sl = dc.block_slice("soft_lower")
+        lbg[range(sl.start, sl.stop)] = tiled(plb, soft)
+        sl = dc.block_slice("soft_upper")
+        ubg[range(sl.start, sl.stop)] = tiled(pub, soft)
+
+    # the parameter vector (`DirectCollocation.parameters`)
+    M, nb = _interpolation(c)
+    R = ca.reshape(ref, 2, N + 1)
+    vals = ca.mtimes(R, ca.DM(M.T))  # 2 × samples
+    d = dc.scheme.degree
+    weights = ca.vertcat(ca.DM(np.asarray(c.s.cost_weights, dtype=float)), target)
+    params = ca.vertcat(
+        x,
+        ca.DM(pv),
+        weights,
+        ca.DM([c._data.soft_weight, c._data.duration]),
+        ca.repmat(tau_hat, nd * (N + 1), 1),
+        ca.repmat(tau_hat, nd * d * N, 1),
+        ca.vec(vals[:, :nb]),
+        ca.vec(vals[:, nb:]),
+    )
+    if params.numel() != dc.n_par:
+        raise AssertionError(f"parameter vector of {params.numel()} entries, NLP {dc.n_par}")
+
+    # the warm start shifted one interval, one SQP iteration
+    w0, lx0, lg0 = dc._shift_fn(m["x"], m["lam_x"], m["lam_g"])
+    res = dc.solver(
+        x0=w0, lam_x0=lx0, lam_g0=lg0, p=params, lbx=base.lbx, ubx=base.ubx, lbg=lbg, ubg=ubg
+    )
+    W = res["x"]
+    xs = ca.DM(np.asarray(dc.model.state_scale, dtype=float))
+    us = ca.DM(np.asarray(dc.model.input_scale, dtype=float))
+    a = dc._offsets["U"][0]
+    u0 = W[a : a + nu] * us
+    a = dc._offsets["X"][0]
+    x_next = W[a + nx : a + 2 * nx] * xs
+    q = ca.fmin(ca.fmax(u0, ca.DM(c._input_lb)), ca.DM(c._input_ub))
+    mem_next = ca.vertcat(
+        W,
+        res["lam_x"],
+        res["lam_g"],
+        m["momentum0"],
+        integral,
+        oil,
+        q,
+        backoff,
+        x_next,
+        u0,
+        ca.repmat(tau_hat, nd, 1),
+    )
+    return ca.Function(
+        STEP_NAME, [meas, ref, mem], [q, mem_next, tau_hat], ["meas", "ref", "mem"],
+        ["q", "mem_next", "tau_hat"],
+    )
+
+
+def memory_of(c: NmpcController) -> np.ndarray:
+    """The live controller's memory after its last step, as the step Function's `mem`."""
+    start, pred = c._start, c._prediction
+    if start is None or pred is None or c.oil_observer.estimate is None:
+        raise ValueError(f"{c.name}: no plan to take the memory from (a failed last step?)")
+    obs = c.observer
+    parts = [
+        np.array(start.x0).ravel(),
+        np.array(start.lam_x0).ravel(),
+        np.array(start.lam_g0).ravel(),
+        [obs._p0],
+        [obs._integral],
+        c.oil_observer.estimate,
+        c._last_flows,
+        c._backoff,
+        pred[0],
+        pred[1],
+        np.atleast_1d(pred[2]),
+    ]
+    out = np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
+    if out.size != memory_layout(c).size:
+        raise AssertionError("memory layout and controller disagree")
+    return out
