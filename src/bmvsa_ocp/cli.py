@@ -6,6 +6,8 @@
     bmvsa-ocp simulate FILE [--out DIR] [--no-plots] [--duration S]  closed-loop simulation file
     bmvsa-ocp study FILE [--out DIR] [--executor process|serial|dask] [--workers N]
                     [--scheduler tcp://HOST:PORT]
+    bmvsa-ocp codegen FILE --controller NAME [--out DIR] [--case NAME] [--duration S]
+                                                  C code of an NMPC controller's step
 
 Exit codes: 0 every case is a valid reference; 1 at least one case failed, violated a limit
 or could not be verified (all cases are still written, marked); 2 bad input (nothing written);
@@ -79,6 +81,22 @@ def _parser() -> argparse.ArgumentParser:
         help="run every case for this many seconds instead of its scenario.duration",
     )
     _force_option(simulate)
+    codegen = sub.add_parser(
+        "codegen", help="C code of an NMPC controller's step, with a Makefile and a replay"
+    )
+    codegen.add_argument("file", type=Path, help="simulation file (YAML)")
+    codegen.add_argument("--controller", required=True, help="name of an nmpc controller")
+    codegen.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: codegen/<controller>/)"
+    )
+    codegen.add_argument("--case", default=None, help="the file's case (default: its first)")
+    codegen.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="length of the example log [s] (default 2)",
+    )
+    _force_option(codegen)
     return parser
 
 
@@ -256,6 +274,32 @@ def _cmd_study(args, out: Console, err: Console) -> int:
     return EXIT_OK
 
 
+def _cmd_codegen(args, out: Console, err: Console) -> int:
+    from bmvsa_ocp.codegen.emit import DEFAULT_DURATION, generate
+    from bmvsa_ocp.provenance import check_output_folder
+    from bmvsa_ocp.spec import SpecError
+
+    out_dir = args.out or Path("codegen") / args.controller
+    check_output_folder(out_dir, args.force)
+    duration = DEFAULT_DURATION if args.duration is None else args.duration
+    try:
+        summary = generate(args.file, args.controller, out_dir, args.case, duration)
+    except SpecError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
+    except ValueError as exc:
+        _print_error(err, exc)
+        return EXIT_BAD_INPUT
+    _say(
+        out,
+        f"wrote the C step of {summary['controller']} and a {summary['rows']}-row log to "
+        f"{out_dir} (the step in Python vs the live controller: max |Δq|/q_max "
+        f"{summary['python_step_vs_live_max_rel_error']:.2e}); build: make -C {out_dir}, "
+        f"run: (cd {out_dir} && ./replay log.csv)",
+    )
+    return EXIT_OK
+
+
 def _cmd_validate(args, out: Console, err: Console) -> int:
     """Problem, simulation (a `scenario` section) and study files (a `designs` section)."""
     from bmvsa_ocp.sim.scenario import load_simulations
@@ -327,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         "info": _cmd_info,
         "simulate": _cmd_simulate,
         "study": _cmd_study,
+        "codegen": _cmd_codegen,
     }
     from bmvsa_ocp.provenance import OutputFolderError
 

@@ -25,8 +25,9 @@ from pathlib import Path
 from bmvsa_ocp import __version__
 
 #: What every output folder has (solve: summary.csv; simulate: comparison.csv; study:
-#: designs/ from its first design on, then summary.csv and metadata.json).
-KNOWN_OUTPUTS = ("summary.csv", "comparison.csv", "metadata.json", "designs")
+#: designs/ from its first design on, then summary.csv and metadata.json; codegen:
+#: codegen.json).
+KNOWN_OUTPUTS = ("summary.csv", "comparison.csv", "metadata.json", "designs", "codegen.json")
 
 
 class OutputFolderError(RuntimeError):

@@ -138,7 +138,9 @@ def codegen_collocation(c: NmpcController) -> DirectCollocation:
     )
 
 
-def step_function(c: NmpcController, dc: DirectCollocation | None = None) -> ca.Function:
+def step_function(
+    c: NmpcController, dc: DirectCollocation | None = None, name: str = STEP_NAME
+) -> ca.Function:
     """The numeric step of controller `c` (module docstring) as one CasADi Function, on the
     transcription `dc` (default: `codegen_collocation(c)`). Its numbers — parameters, limits,
     weights, gains, the governor's moment bound — are constants of the graph."""
@@ -185,9 +187,8 @@ def step_function(c: NmpcController, dc: DirectCollocation | None = None) -> ca.
     # the tightening (`NmpcController._tighten`)
     path = dc.structure.path
     r01 = ca.DM([0.0, 1.0])
-    error = ca.fabs(
-        path(x, m["pred_u"], m["pred_d"], r01, pv) - path(m["pred_x"], m["pred_u"], m["pred_d"], r01, pv)
-    )
+    u_pred, d_pred = m["pred_u"], m["pred_d"]
+    error = ca.fabs(path(x, u_pred, d_pred, r01, pv) - path(m["pred_x"], u_pred, d_pred, r01, pv))
     keep = np.ones(dc.ng)
     keep[c._tension_rows] = 0.0
     error = error * ca.DM(keep)
@@ -281,7 +282,10 @@ def step_function(c: NmpcController, dc: DirectCollocation | None = None) -> ca.
         ca.repmat(tau_hat, nd, 1),
     )
     return ca.Function(
-        STEP_NAME, [meas, ref, mem], [q, mem_next, tau_hat], ["meas", "ref", "mem"],
+        name,
+        [meas, ref, mem],
+        [q, mem_next, tau_hat],
+        ["meas", "ref", "mem"],
         ["q", "mem_next", "tau_hat"],
     )
 
