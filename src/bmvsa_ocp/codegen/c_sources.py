@@ -110,14 +110,15 @@ void bmvsa_nmpc_free(bmvsa_nmpc_t* c) {{
 
 REPLAY = r"""/* replay.c: the C controller over a measurement log (log.csv of `bmvsa-ocp codegen`).
  *
- *   ./replay LOG [REPEATS]
+ *   ./replay LOG [REPEATS [COMMANDS.csv]]
  *
  * Each row: t, the measurement, the governed references, and the Python controller's
  * commands (q..). The C step is called on the row's measurement and references, its wall
  * time taken (clock_gettime, CLOCK_MONOTONIC), its command compared with Python's. The whole
  * log is replayed REPEATS times (default 1), each from the initial memory. Last line:
  *   median_us=... p99_us=... max_rel_error=...
- * (error: max over rows and valves of |q_C - q_Python| / q_max). */
+ * (error: max over rows and valves of |q_C - q_Python| / q_max). COMMANDS.csv, if given,
+ * receives the C commands of the first replay (17 significant digits). */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
@@ -147,12 +148,17 @@ int main(int argc, char** argv) {
   double* rows = NULL;
   double *times, q[BMVSA_NMPC_NU], max_err = 0.0, max_us;
   size_t n = 0, cap = 0, i, rep, repeats = 1, failed = 0, total;
+  FILE* dump = NULL;
   if (argc < 2) {
-    fprintf(stderr, "usage: %s LOG [REPEATS]\n", argv[0]);
+    fprintf(stderr, "usage: %s LOG [REPEATS [COMMANDS.csv]]\n", argv[0]);
     return 2;
   }
   if (argc > 2) repeats = (size_t)atol(argv[2]);
   if (repeats < 1) repeats = 1;
+  if (argc > 3 && !(dump = fopen(argv[3], "w"))) {
+    perror(argv[3]);
+    return 2;
+  }
   f = fopen(argv[1], "r");
   if (!f) {
     perror(argv[1]);
@@ -206,6 +212,9 @@ int main(int argc, char** argv) {
       int k, flag = bmvsa_nmpc_step(&controller, row + 1, row + 1 + BMVSA_NMPC_NMEAS, q, NULL);
       times[rep * n + i] = now_us() - t0;
       if (flag) ++failed;
+      if (dump && rep == 0)
+        for (k = 0; k < BMVSA_NMPC_NU; ++k)
+          fprintf(dump, k + 1 < BMVSA_NMPC_NU ? "%.17g," : "%.17g\n", q[k]);
       for (k = 0; k < BMVSA_NMPC_NU; ++k) {
         double e = fabs(q[k] - q_py[k]) / BMVSA_NMPC_Q_MAX;
         if (!(e <= max_err)) max_err = isnan(e) ? INFINITY : e;
@@ -213,6 +222,7 @@ int main(int argc, char** argv) {
     }
     bmvsa_nmpc_free(&controller);
   }
+  if (dump) fclose(dump);
   qsort(times, total, sizeof(double), cmp);
   max_us = times[total - 1];
   printf("rows=%zu repeats=%zu failed_steps=%zu max_us=%.1f\n", n, repeats, failed, max_us);

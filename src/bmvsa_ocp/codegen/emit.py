@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from bmvsa_ocp import __version__
-from bmvsa_ocp.codegen import c_sources
+from bmvsa_ocp.codegen import c_sources, patch
 from bmvsa_ocp.codegen.log import MeasurementLog, record_log, replay_python
 from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES, memory_layout, step_function
 from bmvsa_ocp.export import atomic_directory
@@ -107,6 +107,8 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
     cg = ca.CodeGenerator(f"{CASADI_FILE}.c", {"with_header": True})
     cg.add(step)
     cg.generate(str(tmp) + "/")
+    source = tmp / f"{CASADI_FILE}.c"
+    source.write_text(patch.reuse_factorization(source.read_text(), c.dc.n_var + c.dc._n_g))
     sizes = {
         key: int(step.sz_arg() if key == "arg" else getattr(step, f"sz_{key}")())
         for key in ("arg", "res", "iw", "w")
