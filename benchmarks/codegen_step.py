@@ -1,0 +1,115 @@
+"""Benchmark: the generated C step of the default NMPC against the Python step, in one run.
+
+For each case of problems/nmpc_vs_paper.yaml asked for (default: paper and stress), runs
+`bmvsa-ocp codegen` for controller `nmpc` (the live Python controller in closed loop over
+`--duration` seconds: its step times are the Python figures), builds the folder with `make`
+and runs `./replay log.csv REPEATS`. Per case:
+
+* the C step's median / p99 / max wall time [µs] (replay's own clock_gettime figures, over
+  every row of every repeat) and max |q_C − q_Python| / q_max;
+* the live Python step's median / p99 (`NmpcController.step`, JIT-compiled solver, in the
+  closed loop that made the log) and the step Function evaluated by CasADi in Python (median);
+* C median ÷ Python median, and the build time (`make`, both compilations).
+
+Usage (from the repository root)::
+
+    python benchmarks/codegen_step.py                      # paper and stress, 2 s, 5 repeats
+    python benchmarks/codegen_step.py --json out.json      # also write every figure as JSON
+    python benchmarks/codegen_step.py --quick              # smoke test: paper, 0.3 s, 1 repeat
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from bmvsa_ocp.codegen.emit import generate
+from common import environment, finish
+
+ROOT = Path(__file__).resolve().parents[1]
+FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
+LAST = re.compile(r"median_us=(\S+) p99_us=(\S+) max_rel_error=(\S+)")
+MAX = re.compile(r"max_us=(\S+)")
+
+
+def run_case(case: str, duration: float, repeats: int, work: Path) -> dict:
+    """Generate, build and replay one case; the figures of both implementations."""
+    out = work / case
+    summary = generate(FILE, "nmpc", out, case, duration)
+    t0 = time.perf_counter()
+    subprocess.run(["make", "-s"], cwd=out, check=True, capture_output=True)
+    build = time.perf_counter() - t0
+    run = subprocess.run(
+        ["./replay", "log.csv", str(repeats)], cwd=out, check=True, capture_output=True, text=True
+    )
+    median, p99, error = (float(x) for x in LAST.search(run.stdout.splitlines()[-1]).groups())
+    return {
+        "case": case,
+        "rows": summary["rows"],
+        "repeats": repeats,
+        "c_median_us": median,
+        "c_p99_us": p99,
+        "c_max_us": float(MAX.search(run.stdout).group(1)),
+        "c_max_rel_error": error,
+        "python_live_median_us": summary["python_live_step_median_us"],
+        "python_live_p99_us": summary["python_live_step_p99_us"],
+        "python_step_function_median_us": summary["python_step_function_median_us"],
+        "python_step_vs_live_max_rel_error": summary["python_step_vs_live_max_rel_error"],
+        "c_over_python_median": median / summary["python_live_step_median_us"],
+        "make_s": build,
+        "generated_c_kib": summary["generated_c_kib"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cases", nargs="+", default=["paper", "stress"])
+    parser.add_argument("--duration", type=float, default=2.0, help="log length [s]")
+    parser.add_argument("--repeats", type=int, default=5, help="replays of the log")
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--quick", action="store_true", help="paper, 0.3 s, one replay")
+    args = parser.parse_args()
+    if args.quick:
+        args.cases, args.duration, args.repeats = ["paper"], 0.3, 1
+    console = Console()
+    started = time.perf_counter()
+    out = {"environment": environment(), "duration": args.duration, "cases": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in args.cases:
+            out["cases"].append(run_case(case, args.duration, args.repeats, Path(tmp)))
+    table = Table(title="NMPC step: generated C against Python (same run)")
+    for col in (
+        "case",
+        "rows × repeats",
+        "C median / p99 / max [µs]",
+        "C max |Δq|/q_max",
+        "Python live median / p99 [µs]",
+        "step Function in Python, median [µs]",
+        "C ÷ Python (median)",
+        "make [s]",
+    ):
+        table.add_column(col)
+    for r in out["cases"]:
+        table.add_row(
+            r["case"],
+            f"{r['rows']} × {r['repeats']}",
+            f"{r['c_median_us']:.0f} / {r['c_p99_us']:.0f} / {r['c_max_us']:.0f}",
+            f"{r['c_max_rel_error']:.2e}",
+            f"{r['python_live_median_us']:.0f} / {r['python_live_p99_us']:.0f}",
+            f"{r['python_step_function_median_us']:.0f}",
+            f"{r['c_over_python_median']:.2f}",
+            f"{r['make_s']:.1f}",
+        )
+    console.print(table)
+    finish(out, started, args.json, console)
+
+
+if __name__ == "__main__":
+    main()
