@@ -21,6 +21,7 @@ nav:
   - Input-file reference: field-reference.md
   - Output tables: outputs.md
   - Command line: cli.md
+  - C code for the target: codegen.md
   - Physics: physics.md
   - Architecture: architecture.md
   - Extending: extending.md
@@ -31,6 +32,7 @@ nav:
       - OCP transcription: api/ocp.md
       - Controllers: api/control.md
       - Closed-loop simulation: api/sim.md
+      - C code generation: api/codegen.md
       - Design studies: api/studies.md
       - Files, runs and checks: api/files.md
 markdown_extensions:
