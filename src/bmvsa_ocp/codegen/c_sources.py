@@ -8,14 +8,17 @@ HEADER = """\
  * bmvsa-ocp {version} with CasADi {casadi}.
  *
  * Parameters baked in: the design's parameters, limits, cost weights, observer gains,
- * the moment bound of the tightening ({moment_bound:g} N m), the horizon (N = {horizon},
- * dt = {dt:g} s) and the initial memory (the converged first plan of the example log).
- * Passed in at every step: the measurement and the governed references at the N+1 nodes.
+ * the reference governor's feasible set and rate limits, the moment bound
+ * ({moment_bound:g} N m), the horizon (N = {horizon}, dt = {dt:g} s) and the initial memory
+ * (the converged first plan of the example log).
+ * Passed in at every step: the time, the measurement and the requested references at the
+ * horizon's N+1 nodes t + i dt.
  *
  * One step (what NmpcController.step does on a steady sample; docs/codegen.md):
- * momentum observer, state estimate, oil-volume observer, bound tightening, shift of the
- * warm start, one SQP iteration (qrqp), the first interval's flows clipped to +-q_max.
- * Not covered: the first plan (IPOPT), fallbacks / safe hold after a failed step.
+ * reference governor, momentum observer, state estimate, oil-volume observer, bound
+ * tightening, shift of the warm start, one SQP iteration (qrqp), the first interval's flows
+ * clipped to +-q_max. Not covered: the first plan (IPOPT), fallbacks / safe hold after a
+ * failed step. Not thread-safe (static memory in the generated code).
  */
 #ifndef BMVSA_NMPC_H
 #define BMVSA_NMPC_H
@@ -26,7 +29,7 @@ extern "C" {{
 
 #define BMVSA_NMPC_NMEAS {nmeas}      /* theta, omega, P11, P12, P21, P22 */
 #define BMVSA_NMPC_HORIZON {horizon}
-#define BMVSA_NMPC_NREF {nref}      /* theta_ref_0, K_ref_0, ..., theta_ref_N, K_ref_N */
+#define BMVSA_NMPC_NREF {nref}      /* requested theta_ref_0, K_ref_0, ..., K_ref_N */
 #define BMVSA_NMPC_NU {nu}          /* {commands} */
 #define BMVSA_NMPC_NMEM {nmem}
 #define BMVSA_NMPC_SAMPLE_TIME {dt!r}
@@ -46,10 +49,11 @@ typedef struct {{
 
 /* The initial memory (the example log's first plan); call before the first step. */
 void bmvsa_nmpc_init(bmvsa_nmpc_t* c);
-/* One sample: q[BMVSA_NMPC_NU] the flows to hold until the next sample [m^3/s];
- * tau_hat (may be NULL) the moment estimate [N m]. Returns 0, or nonzero if the solver
- * returned an error or a non-finite command (then q is all zero: valves closed). */
-int bmvsa_nmpc_step(bmvsa_nmpc_t* c, const double meas[BMVSA_NMPC_NMEAS],
+/* One sample at time t [s], one sample time after the previous one: q[BMVSA_NMPC_NU] the
+ * flows to hold until the next sample [m^3/s]; tau_hat (may be NULL) the moment estimate
+ * [N m]. Returns 0, or nonzero if the generated code returned an error or a command is not
+ * finite (then q is all zero, valves closed, and the memory is not advanced). */
+int bmvsa_nmpc_step(bmvsa_nmpc_t* c, double t, const double meas[BMVSA_NMPC_NMEAS],
                     const double ref[BMVSA_NMPC_NREF], double q[BMVSA_NMPC_NU], double* tau_hat);
 void bmvsa_nmpc_free(bmvsa_nmpc_t* c);
 
@@ -81,13 +85,14 @@ void bmvsa_nmpc_init(bmvsa_nmpc_t* c) {{
   c->handle = {fn}_checkout();
 }}
 
-int bmvsa_nmpc_step(bmvsa_nmpc_t* c, const double meas[BMVSA_NMPC_NMEAS],
+int bmvsa_nmpc_step(bmvsa_nmpc_t* c, double t, const double meas[BMVSA_NMPC_NMEAS],
                     const double ref[BMVSA_NMPC_NREF], double q[BMVSA_NMPC_NU], double* tau_hat) {{
   double tau = 0.0;
   int k, flag, next = 1 - c->cur;
-  c->arg[0] = meas;
-  c->arg[1] = ref;
-  c->arg[2] = c->mem[c->cur];
+  c->arg[0] = &t;
+  c->arg[1] = meas;
+  c->arg[2] = ref;
+  c->arg[3] = c->mem[c->cur];
   c->res[0] = q;
   c->res[1] = c->mem[next];
   c->res[2] = &tau;
@@ -112,7 +117,7 @@ REPLAY = r"""/* replay.c: the C controller over a measurement log (log.csv of `b
  *
  *   ./replay LOG [REPEATS [COMMANDS.csv]]
  *
- * Each row: t, the measurement, the governed references, and the Python controller's
+ * Each row: t, the measurement, the requested references, and the Python controller's
  * commands (q..). The C step is called on the row's measurement and references, its wall
  * time taken (clock_gettime, CLOCK_MONOTONIC), its command compared with Python's. The whole
  * log is replayed REPEATS times (default 1), each from the initial memory. Last line:
@@ -209,7 +214,8 @@ int main(int argc, char** argv) {
       const double* row = rows + i * NCOL;
       const double* q_py = row + 1 + BMVSA_NMPC_NMEAS + BMVSA_NMPC_NREF;
       double t0 = now_us();
-      int k, flag = bmvsa_nmpc_step(&controller, row + 1, row + 1 + BMVSA_NMPC_NMEAS, q, NULL);
+      int k, flag =
+          bmvsa_nmpc_step(&controller, row[0], row + 1, row + 1 + BMVSA_NMPC_NMEAS, q, NULL);
       times[rep * n + i] = now_us() - t0;
       if (flag) ++failed;
       if (dump && rep == 0)

@@ -2,7 +2,8 @@
 
 `record_log` runs the file's scenario with the live `NmpcController` (the simulator of
 `sim/closed_loop.py`, the file's plant and sensors) and records, at every sample, what the
-C step takes — the measurement and the governed references at the horizon's nodes — and
+C step takes — the time, the measurement and the requested references at the horizon's
+nodes (the scenario's reference signals there) — and
 what the live controller commanded. The controller's memory after the first sample (the
 first plan is solved to convergence by IPOPT, not a step of the generated code) is the C
 code's initial memory; the log's rows are the samples after it.
@@ -23,7 +24,7 @@ from bmvsa_ocp.sim.scenario import Simulation
 
 @dataclass
 class MeasurementLog:
-    """Rows of the example log: time, measurement (`MEASUREMENT_NAMES`), governed
+    """Rows of the example log: time, measurement (`MEASUREMENT_NAMES`), requested
     references at the N+1 nodes (θ_0, K_0, θ_1 …), the live controller's commands and step
     wall times, whether it fell back; and the memory before the first row."""
 
@@ -34,10 +35,11 @@ class MeasurementLog:
     step_time: np.ndarray  # (n,) [s] the live step's wall time
     failed: np.ndarray  # (n,) bool
     memory0: np.ndarray  # the memory before the first row
+    governed: np.ndarray  # (n, 2 (N+1)) what the live governor made of `ref`
 
 
 class _Recorder:
-    """The live controller with its governed references, measurements and commands kept."""
+    """The live controller with its references, measurements and commands kept."""
 
     def __init__(self, controller: NmpcController) -> None:
         self.c = controller
@@ -68,10 +70,13 @@ class _Recorder:
         wall = time.perf_counter() - t0
         if m.t == 0.0:  # the first sample: its plan is the C code's initial memory
             self.memory0 = memory_of(self.c)
-        elif self._governed is not None:
+        elif self._governed is not None:  # a sample that planned (the governor ran)
             meas = [m.theta, m.omega, *m.pressures]
-            ref = self._governed.T.ravel()  # θ_0, K_0, θ_1, K_1 …
-            self.rows.append((m.t, meas, ref, np.array(out.flows), wall, out.failed))
+            nodes = m.t + self.c.sample_time * np.arange(self.c.dc.N + 1)  # as `_govern`
+            requested = [self.c.reference.theta(nodes), self.c.reference.stiffness(nodes)]
+            ref = np.array(requested, dtype=float).T.ravel()  # θ_0, K_0, θ_1, K_1 …
+            governed = self._governed.T.ravel()
+            self.rows.append((m.t, meas, ref, np.array(out.flows), wall, out.failed, governed))
         return out
 
 
@@ -93,10 +98,10 @@ def record_log(sim: Simulation, controller: NmpcController, duration: float) -> 
     del sc
     if rec.memory0 is None or not rec.rows:
         raise ValueError(f"{controller.name}: the run gave no samples to log")
-    t, meas, ref, q, wall, failed = (np.array(col) for col in zip(*rec.rows, strict=True))
+    t, meas, ref, q, wall, failed, governed = (np.array(col) for col in zip(*rec.rows, strict=True))
     if len(MEASUREMENT_NAMES) != meas.shape[1]:
         raise AssertionError("measurement columns")
-    return MeasurementLog(t, meas, ref, q, wall, failed.astype(bool), rec.memory0)
+    return MeasurementLog(t, meas, ref, q, wall, failed.astype(bool), rec.memory0, governed)
 
 
 def replay_python(step, log: MeasurementLog) -> tuple[np.ndarray, np.ndarray]:
@@ -106,9 +111,9 @@ def replay_python(step, log: MeasurementLog) -> tuple[np.ndarray, np.ndarray]:
 
     mem = log.memory0.copy()
     out, times = [], []
-    for meas, ref in zip(log.meas, log.ref, strict=True):
+    for t, meas, ref in zip(log.t, log.meas, log.ref, strict=True):
         t0 = time.perf_counter()
-        q, mem, _ = step(meas, ref, mem)
+        q, mem, _ = step(t, meas, ref, mem)
         times.append(time.perf_counter() - t0)
         out.append(np.array(q).ravel())
         mem = np.array(mem).ravel()

@@ -9,16 +9,17 @@ the previous primal-dual solution, the one SQP iteration (sqpmethod + qrqp, the 
 `DirectCollocation`, not JIT-compiled: CasADi generates its derivatives as C), the first
 interval's flows clipped to the valves' range, and the memory the next sample needs.
 
-    bmvsa_nmpc_step(meas[6], ref[2 (N+1)], mem[n_mem]) -> (q[nu], mem_next[n_mem], tau_hat)
+    bmvsa_nmpc_step(t, meas[6], ref[2 (N+1)], mem[n_mem]) -> (q[nu], mem_next[n_mem], tau_hat)
 
+* t: the sample's time [s] (the reference governor's clock);
 * meas: θ [rad], θ̇ [rad/s], P11, P12, P21, P22 [Pa] (what `Measurement` holds);
-* ref: the governed references [θ_ref; K_ref] at the horizon's nodes t_k + i dt, i = 0..N,
-  column after column (θ_0, K_0, θ_1, K_1 …) — the reference governor (`control.governor`)
-  stays outside the step: it is a table and a rate limiter of the reference, not of the
-  measurement, and its output is an input here;
+* ref: the requested references [θ_ref; K_ref] at the horizon's nodes t + i dt, i = 0..N,
+  column after column (θ_0, K_0, θ_1, K_1 …), as the scenario's reference signals give them;
+  the reference governor (`control.governor`: the feasible set's table and the rate limiter,
+  `governor_function`) is in the step;
 * mem: the controller's memory (`MemoryLayout`): the warm start (primal, bound and
   constraint multipliers in the solver's order), the observers' states, the last command,
-  the tightening's back-off and the last plan's one-step prediction.
+  the tightening's back-off, the last plan's one-step prediction and the governor's state.
 
 Not in the step (they stay in Python, `NmpcController`): the first plan (solved to
 convergence by IPOPT before the loop; its memory is the C code's initial memory), the
@@ -33,7 +34,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from bmvsa_ocp.control.governor import STEP_PEAK
+from bmvsa_ocp.control.governor import REFERENCE_FLOW_SHARE, STEP_PEAK
 from bmvsa_ocp.control.nmpc import NmpcController, _solver_setup
 from bmvsa_ocp.ocp.collocation import DirectCollocation
 
@@ -83,6 +84,7 @@ def memory_layout(c: NmpcController) -> MemoryLayout:
             ("pred_x", dc.nx),  # the state the last plan predicted for this sample ...
             ("pred_u", dc.nu),  # ... with its input ...
             ("pred_d", dc.nd),  # ... and moment
+            ("governor", 3),  # the governor's last sample: t, θ, K governed
         )
     )
 
@@ -121,6 +123,73 @@ def _interpolation(c: NmpcController) -> tuple[np.ndarray, int]:
     return M, dc.N + 1  # (samples × nodes)
 
 
+def _interp(x, xp: np.ndarray, fp: np.ndarray):
+    """`np.interp(x, xp, fp)` for x in [xp[0], xp[-1]], symbolic, with numpy's arithmetic:
+    slope (fp[j+1] − fp[j]) / (xp[j+1] − xp[j]) times (x − xp[j]), plus fp[j]."""
+    slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])
+    out = ca.SX(float(fp[-1]))
+    for j in range(len(xp) - 2, -1, -1):
+        inside = float(slopes[j]) * (x - float(xp[j])) + float(fp[j])
+        out = ca.if_else(x < float(xp[j + 1]), inside, out)
+    return out
+
+
+def governor_function(c: NmpcController) -> ca.Function:
+    """`NmpcController._govern` as an SX Function: (t0, requested [θ; K] at the N+1 nodes,
+    state [t, θ, K]) -> (governed [θ; K] at the nodes, next state), with the same operations
+    as `FeasibleReferences.govern`, `bounds_at` and `RateLimits.follow`. Without a governor
+    (`governor: false`) the references pass as they are and the state is kept."""
+    N, dt = c.dc.N, c.sample_time
+    t0 = ca.SX.sym("t0")
+    req = ca.SX.sym("ref", 2, N + 1)
+    state = ca.SX.sym("state", 3)
+    if c.feasible is None:
+        return ca.Function("governor", [t0, req, state], [req, state])
+    f = c.feasible
+    lo_th, hi_th = f.theta_range
+    grid, k_min, k_max = f._feasible_grid
+
+    def bounds_at(theta):
+        th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
+        return _interp(th, grid, k_min), _interp(th, grid, k_max)
+
+    def govern(theta, stiffness):
+        th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
+        lo, hi = bounds_at(th)
+        return th, ca.fmin(ca.fmax(stiffness, lo), ca.fmax(lo, hi))
+
+    rates = c.rates
+    w_max = rates.theta_rate_max()
+
+    def follow_step(th, k, h, th_target, k_target):
+        dth = ca.fmin(ca.fmax(th_target - th, -w_max * h), w_max * h)
+        angle_free = ca.if_else(h > 0, 1.0 - ca.fabs(dth) / (w_max * h), 0.0)
+        volume = 2 * rates.pulley_radius * rates.piston_area * (rates.gas_constant / k) ** 0.5
+        q = REFERENCE_FLOW_SHARE * angle_free * rates.flow_max
+        dk_max = 2 * k * q / volume * h
+        return th + dth, k + ca.fmin(ca.fmax(k_target - k, -dk_max), dk_max)
+
+    nodes = [t0 + float(x) for x in dt * np.arange(N + 1)]  # t0 + dt * arange, as numpy
+    target = [govern(req[0, i], req[1, i]) for i in range(N + 1)]
+    t_prev, th_prev, k_prev = state[0], state[1], state[2]
+    restart = ca.logic_or(t0 - t_prev > 1.5 * dt, t0 < t_prev)
+    th1, k1 = follow_step(th_prev, k_prev, t0 - t_prev, *target[0])
+    th = [ca.if_else(restart, target[0][0], th1)]
+    k = [ca.if_else(restart, target[0][1], k1)]
+    for i in range(1, N + 1):
+        a, b = follow_step(th[-1], k[-1], nodes[i] - nodes[i - 1], *target[i])
+        th.append(a)
+        k.append(b)
+    governed_k = []
+    for th_i, k_i in zip(th, k, strict=True):
+        lo, hi = bounds_at(th_i)
+        governed_k.append(ca.fmin(ca.fmax(k_i, lo), ca.fmax(lo, hi)))
+    governed = ca.vertcat(ca.horzcat(*th), ca.horzcat(*governed_k))
+    return ca.Function(
+        "governor", [t0, req, state], [governed, ca.vertcat(t0, th[0], governed_k[0])]
+    )
+
+
 def codegen_collocation(c: NmpcController) -> DirectCollocation:
     """The same transcription as `c.dc`, its solver built without JIT (the code generator
     writes its derivative functions as C itself)."""
@@ -150,6 +219,7 @@ def step_function(
     pv = np.asarray(c._data.params, dtype=float)
     dt, N, nx, nu, nd = c.sample_time, dc.N, dc.nx, dc.nu, dc.nd
     layout = memory_layout(c)
+    t = ca.MX.sym("t")
     meas = ca.MX.sym("meas", len(MEASUREMENT_NAMES))
     ref = ca.MX.sym("ref", 2 * (N + 1))
     mem = ca.MX.sym("mem", layout.size)
@@ -238,7 +308,7 @@ def step_function(
 
     # the parameter vector (`DirectCollocation.parameters`)
     M, nb = _interpolation(c)
-    R = ca.reshape(ref, 2, N + 1)
+    R, governor = governor_function(c)(t, ca.reshape(ref, 2, N + 1), m["governor"])
     vals = ca.mtimes(R, ca.DM(M.T))  # 2 × samples
     d = dc.scheme.degree
     weights = ca.vertcat(ca.DM(np.asarray(c.s.cost_weights, dtype=float)), target)
@@ -280,12 +350,13 @@ def step_function(
         x_next,
         u0,
         ca.repmat(tau_hat, nd, 1),
+        governor,
     )
     return ca.Function(
         name,
-        [meas, ref, mem],
+        [t, meas, ref, mem],
         [q, mem_next, tau_hat],
-        ["meas", "ref", "mem"],
+        ["t", "meas", "ref", "mem"],
         ["q", "mem_next", "tau_hat"],
     )
 
@@ -308,6 +379,7 @@ def memory_of(c: NmpcController) -> np.ndarray:
         pred[0],
         pred[1],
         np.atleast_1d(pred[2]),
+        c._governor_state if c._governor_state is not None else np.zeros(3),
     ]
     out = np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
     if out.size != memory_layout(c).size:
