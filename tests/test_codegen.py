@@ -9,6 +9,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bmvsa_ocp.cli import EXIT_BAD_INPUT, EXIT_OK, main
@@ -52,3 +53,25 @@ def test_codegen_refuses_a_controller_it_does_not_cover(tmp_path, capsys):
     assert main(argv) == EXIT_BAD_INPUT
     assert "not nmpc" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_step_function_governs_and_steps_as_the_live_controller():
+    """On the stress scenario, whose stiffness reference the governor clips, the governor of
+    the step (`governor_function`) gives the live governor's references bit for bit, and the
+    step Function evaluated by CasADi the live controller's commands (no C build here)."""
+    from bmvsa_ocp.codegen.log import record_log, replay_python
+    from bmvsa_ocp.codegen.step import governor_function, memory_layout, step_function
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sim = next(s for s in load_simulations(FILE) if s.name == "stress")
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    step, governor = step_function(c), governor_function(c)
+    log = record_log(sim, c, 0.5)  # the governor clips K from t = 0.4 s on
+    assert (abs(log.governed - log.ref).max(axis=1) > 1e-9).any()  # the governor acts
+    n = c.dc.N + 1
+    state = log.memory0[memory_layout(c).slices()["governor"]]
+    for t, ref, live in zip(log.t, log.ref, log.governed, strict=True):
+        governed, state = governor(t, ref.reshape(n, 2).T, state)
+        assert (np.array(governed).T.ravel() == live).all()
+    q, _ = replay_python(step, log)
+    assert abs(q - log.q_live).max() / c.limits.flow_max <= 1e-8
