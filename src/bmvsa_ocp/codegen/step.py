@@ -2,7 +2,7 @@
 
 `step_function(controller)` moves into a single graph what `NmpcController.step` does on
 every sample of a steady loop (a sample after the previous one, the previous step
-successful): the momentum observer, the state estimate from the encoder and the gauges, the
+successful): the reference governor, the momentum observer, the state estimate from the encoder and the gauges, the
 oil-volume observer, the bound tightening by the measured one-step prediction error, the
 cables' reserve and the co-contraction target, the parameter vector of the OCP, the shift of
 the previous primal-dual solution, the one SQP iteration (sqpmethod + qrqp, the same NLP of
@@ -36,7 +36,7 @@ import numpy as np
 
 from bmvsa_ocp.control.governor import REFERENCE_FLOW_SHARE, STEP_PEAK
 from bmvsa_ocp.control.nmpc import NmpcController, _solver_setup
-from bmvsa_ocp.ocp.collocation import DirectCollocation
+from bmvsa_ocp.ocp.collocation import CollocationScheme, DirectCollocation
 
 #: the step Function's name (the generated C symbol `bmvsa_nmpc_step`)
 STEP_NAME = "bmvsa_nmpc_step"
@@ -195,8 +195,6 @@ def codegen_collocation(c: NmpcController) -> DirectCollocation:
     writes its derivative functions as C itself)."""
     solver, opts = _solver_setup(replace(c.s, jit=False))
     s = c.s
-    from bmvsa_ocp.ocp.collocation import CollocationScheme
-
     return DirectCollocation(
         c.dc.structure,
         s.horizon,
