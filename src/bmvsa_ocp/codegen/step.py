@@ -3,8 +3,8 @@
 `step_function(controller)` moves into a single graph what `NmpcController.step` does on
 every sample of a steady loop (a sample after the previous one, the previous step
 successful): the reference governor, the momentum observer, the state estimate from the
-encoder and the gauges, the oil-volume observer, the bound tightening by the measured one-
-step prediction error, the cables' reserve and the co-contraction target, the parameter
+encoder and the gauges, the oil-volume observer, the bound tightening by the measured
+one-step prediction error, the cables' reserve and the co-contraction target, the parameter
 vector of the OCP, the shift of the previous primal-dual solution, the one SQP iteration
 (sqpmethod + qrqp, the same NLP of `DirectCollocation`, not JIT-compiled: CasADi generates
 its derivatives as C), the first interval's flows clipped to the valves' range, and the
