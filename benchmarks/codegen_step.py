@@ -6,7 +6,8 @@ For each case of problems/nmpc_vs_paper.yaml asked for (default: paper and stres
 and runs `./replay log.csv REPEATS`. Per case:
 
 * the C step's median / p99 / max wall time [µs] (replay's own clock_gettime figures, over
-  every row of every repeat) and max |q_C − q_Python| / q_max;
+  every row of every repeat), the same in the thread's CPU time (what the step costs whatever
+  else the machine runs), and max |q_C − q_Python| / q_max;
 * the live Python step's median / p99 (`NmpcController.step`, JIT-compiled solver, in the
   closed loop that made the log) and the step Function evaluated by CasADi in Python (median);
 * C median ÷ Python median, and the build time (`make`, both compilations).
@@ -36,7 +37,8 @@ from common import environment, finish
 ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
 LAST = re.compile(r"median_us=(\S+) p99_us=(\S+) max_rel_error=(\S+)")
-MAX = re.compile(r"max_us=(\S+)")
+MAX = re.compile(r"^rows=.* max_us=(\S+)", re.M)
+CPU = re.compile(r"cpu_median_us=(\S+) cpu_p99_us=(\S+) cpu_max_us=(\S+)")
 
 
 def run_case(case: str, duration: float, repeats: int, work: Path) -> dict:
@@ -50,6 +52,7 @@ def run_case(case: str, duration: float, repeats: int, work: Path) -> dict:
         ["./replay", "log.csv", str(repeats)], cwd=out, check=True, capture_output=True, text=True
     )
     median, p99, error = (float(x) for x in LAST.search(run.stdout.splitlines()[-1]).groups())
+    cpu_median, cpu_p99, cpu_max = (float(x) for x in CPU.search(run.stdout).groups())
     return {
         "case": case,
         "rows": summary["rows"],
@@ -58,6 +61,9 @@ def run_case(case: str, duration: float, repeats: int, work: Path) -> dict:
         "c_p99_us": p99,
         "c_max_us": float(MAX.search(run.stdout).group(1)),
         "c_max_rel_error": error,
+        "c_cpu_median_us": cpu_median,
+        "c_cpu_p99_us": cpu_p99,
+        "c_cpu_max_us": cpu_max,
         "python_live_median_us": summary["python_live_step_median_us"],
         "python_live_p99_us": summary["python_live_step_p99_us"],
         "python_step_function_median_us": summary["python_step_function_median_us"],
@@ -89,6 +95,7 @@ def main() -> None:
         "case",
         "rows × repeats",
         "C median / p99 / max [µs]",
+        "C CPU time median / p99 [µs]",
         "C max |Δq|/q_max",
         "Python live median / p99 [µs]",
         "step Function in Python, median [µs]",
@@ -101,6 +108,7 @@ def main() -> None:
             r["case"],
             f"{r['rows']} × {r['repeats']}",
             f"{r['c_median_us']:.0f} / {r['c_p99_us']:.0f} / {r['c_max_us']:.0f}",
+            f"{r['c_cpu_median_us']:.0f} / {r['c_cpu_p99_us']:.0f}",
             f"{r['c_max_rel_error']:.2e}",
             f"{r['python_live_median_us']:.0f} / {r['python_live_p99_us']:.0f}",
             f"{r['python_step_function_median_us']:.0f}",

@@ -120,7 +120,9 @@ REPLAY = r"""/* replay.c: the C controller over a measurement log (log.csv of `b
  * Each row: t, the measurement, the requested references, and the Python controller's
  * commands (q..). The C step is called on the row's measurement and references, its wall
  * time taken (clock_gettime, CLOCK_MONOTONIC), its command compared with Python's. The whole
- * log is replayed REPEATS times (default 1), each from the initial memory. Last line:
+ * log is replayed REPEATS times (default 1), each from the initial memory. The line before
+ * the last gives the same figures in the thread's CPU time (CLOCK_THREAD_CPUTIME_ID: what the
+ * step costs whatever else the machine runs). Last line:
  *   median_us=... p99_us=... max_rel_error=...
  * (error: max over rows and valves of |q_C - q_Python| / q_max). COMMANDS.csv, if given,
  * receives the C commands of the first replay (17 significant digits). */
@@ -141,9 +143,9 @@ static int cmp(const void* a, const void* b) {
   return (x > y) - (x < y);
 }
 
-static double now_us(void) {
+static double now_us(clockid_t clock) {
   struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
+  clock_gettime(clock, &ts);
   return 1e6 * (double)ts.tv_sec + 1e-3 * (double)ts.tv_nsec;
 }
 
@@ -151,7 +153,7 @@ int main(int argc, char** argv) {
   FILE* f;
   char line[1 << 16];
   double* rows = NULL;
-  double *times, q[BMVSA_NMPC_NU], max_err = 0.0, max_us;
+  double *times, *cpu, q[BMVSA_NMPC_NU], max_err = 0.0, max_us;
   size_t n = 0, cap = 0, i, rep, repeats = 1, failed = 0, total;
   FILE* dump = NULL;
   if (argc < 2) {
@@ -208,15 +210,18 @@ int main(int argc, char** argv) {
   }
   total = n * repeats;
   times = malloc(total * sizeof(double));
+  cpu = malloc(total * sizeof(double));
+  if (!times || !cpu) return 3;
   for (rep = 0; rep < repeats; ++rep) {
     bmvsa_nmpc_init(&controller);
     for (i = 0; i < n; ++i) {
       const double* row = rows + i * NCOL;
       const double* q_py = row + 1 + BMVSA_NMPC_NMEAS + BMVSA_NMPC_NREF;
-      double t0 = now_us();
+      double c0 = now_us(CLOCK_THREAD_CPUTIME_ID), t0 = now_us(CLOCK_MONOTONIC);
       int k, flag =
           bmvsa_nmpc_step(&controller, row[0], row + 1, row + 1 + BMVSA_NMPC_NMEAS, q, NULL);
-      times[rep * n + i] = now_us() - t0;
+      times[rep * n + i] = now_us(CLOCK_MONOTONIC) - t0;
+      cpu[rep * n + i] = now_us(CLOCK_THREAD_CPUTIME_ID) - c0;
       if (flag) ++failed;
       if (dump && rep == 0)
         for (k = 0; k < BMVSA_NMPC_NU; ++k)
@@ -230,11 +235,15 @@ int main(int argc, char** argv) {
   }
   if (dump) fclose(dump);
   qsort(times, total, sizeof(double), cmp);
+  qsort(cpu, total, sizeof(double), cmp);
   max_us = times[total - 1];
   printf("rows=%zu repeats=%zu failed_steps=%zu max_us=%.1f\n", n, repeats, failed, max_us);
+  printf("cpu_median_us=%.1f cpu_p99_us=%.1f cpu_max_us=%.1f\n", cpu[(total - 1) / 2],
+         cpu[(size_t)ceil(0.99 * (double)(total - 1))], cpu[total - 1]);
   printf("median_us=%.1f p99_us=%.1f max_rel_error=%.3e\n", times[(total - 1) / 2],
          times[(size_t)ceil(0.99 * (double)(total - 1))], max_err);
   free(times);
+  free(cpu);
   free(rows);
   return 0;
 }
