@@ -11,11 +11,12 @@ code's initial memory; the log's rows are the samples after it.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES, memory_of
+from bmvsa_ocp.codegen.step import memory_of
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.nmpc import NmpcController
 from bmvsa_ocp.sim.closed_loop import simulate
@@ -62,8 +63,6 @@ class _Recorder:
         self.c.reset(m)
 
     def step(self, m: Measurement) -> ControlOutput:
-        import time
-
         self._governed = None
         t0 = time.perf_counter()
         out = self.c.step(m)
@@ -83,7 +82,6 @@ class _Recorder:
 def record_log(sim: Simulation, controller: NmpcController, duration: float) -> MeasurementLog:
     """Run `controller` on `sim`'s plant and scenario for `duration` [s] and record the log."""
     rec = _Recorder(controller)
-    sc = sim.spec.scenario
     simulate(
         rec,
         sim.plant,
@@ -95,20 +93,15 @@ def record_log(sim: Simulation, controller: NmpcController, duration: float) -> 
         sim.sensors,
         faults=sim.faults,
     )
-    del sc
     if rec.memory0 is None or not rec.rows:
         raise ValueError(f"{controller.name}: the run gave no samples to log")
     t, meas, ref, q, wall, failed, governed = (np.array(col) for col in zip(*rec.rows, strict=True))
-    if len(MEASUREMENT_NAMES) != meas.shape[1]:
-        raise AssertionError("measurement columns")
     return MeasurementLog(t, meas, ref, q, wall, failed.astype(bool), rec.memory0, governed)
 
 
 def replay_python(step, log: MeasurementLog) -> tuple[np.ndarray, np.ndarray]:
     """The step Function evaluated in Python (CasADi's virtual machine) over the log, from
     its initial memory: the commands (n, nu) and each call's wall time [s]."""
-    import time
-
     mem = log.memory0.copy()
     out, times = [], []
     for t, meas, ref in zip(log.t, log.meas, log.ref, strict=True):
