@@ -1,0 +1,77 @@
+"""`bmvsa-ocp codegen`: the C step of the default NMPC, built with make and replayed over its
+example log, gives the Python controller's commands (issue 12, item 3)."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bmvsa_ocp.cli import EXIT_BAD_INPUT, EXIT_OK, main
+
+ROOT = Path(__file__).resolve().parents[1]
+FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
+LAST_LINE = re.compile(r"median_us=(\S+) p99_us=(\S+) max_rel_error=(\S+)$")
+
+
+@pytest.mark.skipif(
+    shutil.which("make") is None or shutil.which("gcc") is None, reason="needs make and gcc"
+)
+def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
+    out = tmp_path / "c"
+    argv = ["codegen", str(FILE), "--controller", "nmpc", "--out", str(out), "--duration", "0.3"]
+    assert main(argv) == EXIT_OK
+    names = {p.name for p in out.iterdir()}
+    for name in ("bmvsa_nmpc.h", "bmvsa_nmpc.c", "replay.c", "Makefile", "log.csv"):
+        assert name in names
+    summary = json.loads((out / "codegen.json").read_text())
+    assert summary["rows"] == 60  # t = 5 ms … 0.3 s (the sample at t = 0 is IPOPT's)
+    # the step Function evaluated by CasADi against the live (JIT-compiled) controller
+    assert summary["python_step_vs_live_max_rel_error"] <= 1e-8
+    subprocess.run(["make", "-s"], cwd=out, check=True, timeout=300)
+    run = subprocess.run(
+        ["./replay", "log.csv"], cwd=out, check=True, capture_output=True, text=True, timeout=60
+    )
+    last = run.stdout.strip().splitlines()[-1]
+    match = LAST_LINE.match(last)
+    assert match, last
+    median_us, p99_us, error = (float(x) for x in match.groups())
+    print(f"C step on {summary['rows']} rows: {last}")  # timing is reported, not asserted
+    assert error <= 1e-8
+    assert 0 < median_us <= p99_us
+    assert "failed_steps=0" in run.stdout
+
+
+def test_codegen_refuses_a_controller_it_does_not_cover(tmp_path, capsys):
+    out = tmp_path / "c"
+    argv = ["codegen", str(FILE), "--controller", "paper", "--out", str(out)]
+    assert main(argv) == EXIT_BAD_INPUT
+    assert "not nmpc" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_the_step_function_governs_and_steps_as_the_live_controller():
+    """On the stress scenario, whose stiffness reference the governor clips, the governor of
+    the step (`governor_function`) gives the live governor's references bit for bit, and the
+    step Function evaluated by CasADi the live controller's commands (no C build here)."""
+    from bmvsa_ocp.codegen.log import record_log, replay_python
+    from bmvsa_ocp.codegen.step import governor_function, memory_layout, step_function
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sim = next(s for s in load_simulations(FILE) if s.name == "stress")
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    step, governor = step_function(c), governor_function(c)
+    log = record_log(sim, c, 0.5)  # the governor clips K from t = 0.4 s on
+    assert (abs(log.governed - log.ref).max(axis=1) > 1e-9).any()  # the governor acts
+    n = c.dc.N + 1
+    state = log.memory0[memory_layout(c).slices()["governor"]]
+    for t, ref, live in zip(log.t, log.ref, log.governed, strict=True):
+        governed, state = governor(t, ref.reshape(n, 2).T, state)
+        assert (np.array(governed).T.ravel() == live).all()
+    q, _ = replay_python(step, log)
+    assert abs(q - log.q_live).max() / c.limits.flow_max <= 1e-8
