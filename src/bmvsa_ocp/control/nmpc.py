@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
+from bmvsa_ocp.control.diagnosis import FaultDiagnosis
 from bmvsa_ocp.control.governor import (
     STEP_PEAK,
     FeasibleReferences,
@@ -150,6 +151,8 @@ class NmpcSettings:
     #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the
     #: joint's fastest mode: an open-loop plan is not trusted longer
     fallback_steps: int = 10
+    #: detect, isolate and accommodate faults from the residuals (`control.diagnosis`)
+    fault_diagnosis: bool = True
     options: dict = field(default_factory=dict)
 
     @property
@@ -292,6 +295,7 @@ class NmpcController:
         use_oil_observer = gain and components.orifice is None
         self.oil_observer = OilVolumeObserver(self.sample_time, gain) if use_oil_observer else None
         self._input_lb, self._input_ub = self.model.input_bounds(self.limits, self.params)
+        self._nominal_inputs = (self._input_lb.copy(), self._input_ub.copy())  # all valves
         self._last_flows = np.zeros(self.model.nu)
         lb, ub = path_bounds(self.limits, self.params.hpa_volume, structure.path_names)
         backoff = self.s.gas_volume_margin  # the gas rows are v / v0 (`path_bounds`)
@@ -327,6 +331,12 @@ class NmpcController:
         self._plan_age = 0  # ... and how many samples ago it was made
         self.failures = 0
         self._consecutive = 0  # failed steps in a row
+        self.diagnosis: FaultDiagnosis | None = None  # made new at every reset
+
+    @property
+    def fault_events(self) -> list:
+        """The faults detected in this run (`control.diagnosis.FaultEvent`)."""
+        return self.diagnosis.events if self.diagnosis is not None else []
 
     # ----------------------------------------------------------------- loop
     def reset(self, measurement: Measurement) -> None:
@@ -339,6 +349,12 @@ class NmpcController:
         self.failures = self._consecutive = 0
         self._backoff[:], self._prediction = 0.0, None
         self._governor_state = None
+        self._restore_inputs()
+        self.diagnosis = (
+            FaultDiagnosis(self.params, self.sample_time, self.limits.flow_max, self.moment_bound)
+            if self.s.fault_diagnosis and self.components.ideal
+            else None
+        )
         self._prepare(measurement)
         self._prev_t = measurement.t
         sol = self._solve_initial()
@@ -478,10 +494,11 @@ class NmpcController:
         self._prediction = (sol.states[:, 1], u, d)
 
     def _prepare(self, m: Measurement) -> float:
-        """State estimate, disturbance and references of this sample into the OCP data."""
-        tau_hat = self.observer.update(m)
+        """State estimate, disturbance and references of this sample into the OCP data (the
+        measurement first screened and the faults accommodated, `control.diagnosis`)."""
         data = self._data
-        x = estimate_state(self.params, m, self.components, self._predicted_state())
+        m, x = self._screened(m)
+        tau_hat = self.observer.update(m)
         if self.oil_observer is not None:
             x[OIL] = self.oil_observer.update(x[OIL], self._last_flows)
         data.x_init = x
@@ -489,6 +506,48 @@ class NmpcController:
         data.reference = self._reference(m.t)
         self._tighten(x, tau_hat)
         return tau_hat
+
+    def _screened(self, m: Measurement) -> tuple[Measurement, np.ndarray]:
+        """The measurement as the diagnosis corrects it, and the state estimated from it; a
+        stuck valve found here is fixed in the model's input bounds."""
+        predicted = self._predicted_state()
+        diag = self.diagnosis
+        if diag is None:
+            return m, estimate_state(self.params, m, self.components, predicted)
+        ahead = self._prediction[0] if self._prediction is not None else None
+        bias, stuck = diag.bias.copy(), dict(diag.stuck)
+        screened = diag.screen(m, ahead)
+        x = estimate_state(self.params, screened, self.components, predicted)
+        x[OIL] = diag.oil_residuals(screened, x[OIL], self._last_flows)
+        if not np.array_equal(bias, diag.bias):  # a bias found now: out of this sample too
+            screened = Measurement(
+                m.t, screened.theta, m.omega, screened.pressures - (diag.bias - bias)
+            )
+        if diag.stuck != stuck:
+            self._fix_stuck_valves(diag.stuck)
+        return screened, x
+
+    def _fix_stuck_valves(self, stuck: dict) -> None:
+        """Valve i delivers `stuck[i]` whatever is commanded: the plan takes it as given."""
+        lb, ub = self._input_lb.copy(), self._input_ub.copy()
+        for i, flow in stuck.items():
+            lb[i] = ub[i] = float(
+                np.clip(flow, self._nominal_inputs[0][i], self._nominal_inputs[1][i])
+            )
+        self._input_lb, self._input_ub = lb, ub
+        self._data.input_lb, self._data.input_ub = lb, ub
+        self._rebound = self.dc.path_bounds_updater(self._data)
+        self._bounds = self.dc.solver_bounds(self._data)
+
+    def _restore_inputs(self) -> None:
+        """Every valve available again (a new run)."""
+        if not np.array_equal(self._input_lb, self._nominal_inputs[0]) or not np.array_equal(
+            self._input_ub, self._nominal_inputs[1]
+        ):
+            self._input_lb, self._input_ub = (a.copy() for a in self._nominal_inputs)
+            self._data.input_lb, self._data.input_ub = self._input_lb, self._input_ub
+            self._rebound = self.dc.path_bounds_updater(self._data)
+            self._bounds = self.dc.solver_bounds(self._data)
 
     def _predicted_state(self) -> np.ndarray | None:
         """The last plan's state at this sample (for what no sensor measures), if any."""
@@ -501,6 +560,8 @@ class NmpcController:
         shifted previous plan (falling back to it if the solve fails) and apply the first
         interval's flows."""
         tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
+        if self.diagnosis is not None and self.diagnosis.hold is not None:
+            return self._declared_hold(tau_hat)
         if self._start is None:
             sol = self._solve_initial()
             start, converged = None, True
@@ -548,6 +609,15 @@ class NmpcController:
         q = np.clip(q, self._input_lb, self._input_ub)
         self._last_flows = q
         return ControlOutput(q, signals, failed=not ok)
+
+    def _declared_hold(self, tau_hat: float) -> ControlOutput:
+        """The diagnosis found a fault no re-plan can absorb: valves closed, and said so."""
+        q = np.zeros(self.model.nu)
+        self._last_flows = q
+        self._prediction = None  # no plan predicts the held joint
+        signals = dict.fromkeys(self.signal_names, np.nan)
+        signals.update(tau_ext_estimate=tau_hat, nmpc_fallback=0.0, nmpc_safe_hold=1.0)
+        return ControlOutput(q, signals, failed=False)
 
     def _solve(self, dc: DirectCollocation, start, bounds) -> CollocationSolution | None:
         """One solve; None if the solver raises (a failed step like any other)."""

@@ -201,6 +201,8 @@ class SimulationResult:
     slack: dict | None = None
     #: one record per injected fault (`FaultSchedule.records`), empty without faults
     faults: list[dict] = field(default_factory=list)
+    #: every fault the controller detected (`control.diagnosis.FaultEvent.as_dict`)
+    detections: list[dict] = field(default_factory=list)
 
 
 def simulate(
@@ -286,8 +288,16 @@ def simulate(
     if faults:
         names = ("theta", "omega", *GAUGES)
         table.update({f"{c}_measured": measured[i] for i, c in enumerate(names)})
+    detections = [e.as_dict() for e in getattr(controller, "fault_events", ())]
     return SimulationResult(
-        table, controller.name, dt, wall, int(failed.sum()), slack, schedule.records(t[-1])
+        table,
+        controller.name,
+        dt,
+        wall,
+        int(failed.sum()),
+        slack,
+        schedule.records(t[-1], detections),
+        detections,
     )
 
 

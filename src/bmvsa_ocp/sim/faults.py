@@ -236,25 +236,56 @@ class FaultSchedule:
                 p[GAUGES.index(f.gauge)] = np.nan
         return p
 
-    def records(self, log_end: float) -> list[dict]:
+    def records(self, log_end: float, detections: list[dict] = ()) -> list[dict]:
         """One entry per fault for metadata.json: its spec, its `time`, whether the run reached
-        it (`injected`), when it took effect, and `detected_at`/`action` — null: detection and
-        accommodation are issue 14's item 2, not this simulator's."""
+        it (`injected`), when it took effect, and `detected_at`/`action`: the controller's
+        first detection of that fault type and target at or after it took effect
+        (`control.diagnosis`), null if it made none."""
         out = []
         for i, f in enumerate(self.faults):
             if isinstance(f, GasLeakFault):  # continuous: from `time` exactly
                 start = f.time if f.time <= log_end + TIME_TOLERANCE else None
             else:
                 start = self.active_from.get(i)
+            found = _first_detection(f, start, detections)
             entry = {
                 "spec": f.model_dump(mode="json"),
                 "time": f.time,
                 "injected": start is not None,
                 "active_from": start,
-                "detected_at": None,
-                "action": None,
+                "detected_at": None if found is None else found["detected_at"],
+                "action": None if found is None else found["action"],
             }
             if i in self.held_spools:
                 entry["held_spool_command"] = self.held_spools[i]
             out.append(entry)
         return out
+
+
+def fault_target(fault) -> str:
+    """What a fault acts on, as detections name it: the valve, the gauge, the accumulator, or
+    `encoder`."""
+    for key in ("valve", "gauge", "accumulator"):
+        if hasattr(fault, key):
+            return getattr(fault, key)
+    return "encoder"
+
+
+def _first_detection(fault, start: float | None, detections) -> dict | None:
+    """The first detection of this fault's type and target at or after it took effect."""
+    if start is None:
+        return None
+    hits = [
+        d
+        for d in detections
+        if d["type"] == fault.type
+        and d["target"] == fault_target(fault)
+        and d["detected_at"] >= start - TIME_TOLERANCE
+    ]
+    return min(hits, key=lambda d: d["detected_at"]) if hits else None
+
+
+def false_alarms(faults, detections) -> list[dict]:
+    """The detections that match no injected fault (type and target), in time order."""
+    known = {(f.type, fault_target(f)) for f in faults}
+    return [d for d in detections if (d["type"], d["target"]) not in known]

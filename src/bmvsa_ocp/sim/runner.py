@@ -7,8 +7,9 @@ OCP tables. Then the comparison figures and the reproduction report (`sim/report
 
 metadata.json's `faults` lists every fault of `scenario.faults` with its spec, `time`, whether
 the run reached it (`injected`), when it took effect (`active_from`: the first sample at or
-after `time` for valves and sensors, `time` itself for a gas leak), and `detected_at: null`,
-`action: null`: detection and accommodation are issue 14's item 2; this runner only injects.
+after `time` for valves and sensors, `time` itself for a gas leak), and when the controller
+detected it and what it did (`detected_at`, `action`; null for a controller without
+detection, `control.diagnosis`); `false_alarms` lists its detections that match no fault.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from bmvsa_ocp.excursions import LIMITS_BY_NAME
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_table
 from bmvsa_ocp.provenance import provenance_key
 from bmvsa_ocp.sim.closed_loop import SimulationResult, simulate
+from bmvsa_ocp.sim.faults import false_alarms
 from bmvsa_ocp.sim.metrics import closed_loop_metrics
 from bmvsa_ocp.sim.monitor import left, limit_report
 from bmvsa_ocp.sim.scenario import Simulation
@@ -136,6 +138,7 @@ def _metadata(sim: Simulation, case: ClosedLoopCase) -> dict:
         },
         "controller_failures": res.failures,
         "faults": res.faults,
+        "false_alarms": false_alarms(sim.faults, res.detections),
         "wall_time": res.wall_time,
         "valid": case.verified,
     }

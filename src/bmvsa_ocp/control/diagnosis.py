@@ -1,0 +1,208 @@
+"""Fault detection, isolation and accommodation for the NMPC (issue 14, item 2).
+
+What the controller has: the encoder, the four gauges, the flows it commanded and its own
+model's prediction of every sample (the last plan's next state). Each fault leaves its own
+mark on the residuals between them:
+
+- **gauge dropout**: a reading that is not a number. Detected at once; the chamber's pressure
+  is replaced by its model estimate (C over the gas volume of the predicted oil at the
+  measured angle) until the gauge reads again.
+- **encoder glitch**: θ measured − θ predicted over one sample larger than any moment within
+  the load could make it, ½ (2 τ_b + τ_m)/J_eff dt² with a floor (`GLITCH_FLOOR`). The jump is
+  taken as an offset and removed from every later reading.
+- **gauge bias**: the oil a gauge implies jumps in one sample by more than valves or leaks can
+  move (`BIAS_JUMP` of v0; two valves at q_max move 2 q_max dt, far less). The jump is mapped
+  back to a pressure offset, which is removed from that gauge's later readings (isolated).
+- **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
+  at a rate the commanded flow does not explain (`DRIFT` of v0 over the window). A valve can
+  deliver at most q_max: an apparent flow beyond `LEAK_FLOW` q_max is no valve, it is the gas
+  constant of that accumulator falling (its gauge reads less than the model's C/v), a leak.
+  Otherwise the valve is taken as stuck at the flow the gauge shows, and that flow is fixed in
+  the NMPC's model: it re-plans with the three valves left. If the line still shows oil the
+  flows do not explain two windows later, the hypothesis was wrong (a fixed valve explains a
+  stuck one): it is a leak. A leak changes the model itself: the controller declares a safe
+  hold (valves closed) and says so.
+
+Every detection is an event (type, target, time, action, estimate); `sim/runner.py` matches
+them with the injected faults for metadata.json, and lists events that match none as false
+alarms. The thresholds are derived from the design and the sample time, not tuned per run.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.models.kinematics import gas_volumes, piston_positions
+from bmvsa_ocp.params import JointParameters
+
+GAUGES = ("P11", "P12", "P21", "P22")
+VALVES = ("q11", "q12", "q21", "q22")
+ACCUMULATORS = ("11", "12", "21", "22")
+#: smallest one-sample θ prediction error taken for a glitch [rad] (≈ 16 counts of a 16-bit
+#: encoder over 2π: quantisation and model error stay far below it)
+GLITCH_FLOOR = 1.5e-3
+#: a jump of the gauge-implied oil within one sample beyond this fraction of v0 is a bias (a
+#: valve moves at most q_max dt ≈ 1e-3 v0 per sample at Table I's 5 ms; 5 kPa of gauge noise
+#: ≈ 2.5e-3 v0)
+BIAS_JUMP = 2e-2
+#: the flow residual: averaged over `WINDOW` [s], beyond `FLOW_RESIDUAL` q_max for `PERSIST`
+#: samples (with 5 kPa gauge noise its average's scatter is ~7 % of q_max at Table I)
+WINDOW = 0.04
+FLOW_RESIDUAL = 0.3
+PERSIST = 3
+#: an apparent flow beyond this multiple of q_max is not a valve's: the gas constant falls
+LEAK_FLOW = 1.1
+
+
+@dataclass
+class FaultEvent:
+    """One detection: what, where, when, and what the controller did about it."""
+
+    type: str
+    target: str
+    detected_at: float
+    action: str
+    estimate: float | None = None
+
+    def as_dict(self) -> dict:
+        """The event for metadata.json."""
+        return dict(vars(self))
+
+
+@dataclass
+class FaultDiagnosis:
+    """The residuals of the module docstring, sample by sample, and what they decided."""
+
+    params: JointParameters
+    sample_time: float
+    flow_max: float
+    moment_bound: float = 0.0
+    events: list[FaultEvent] = field(default_factory=list)
+    #: accommodation state: the encoder's offset, the gauges' biases [Pa], the gauges out,
+    #: the valves stuck (index -> flow), a declared safe hold (its reason)
+    encoder_offset: float = 0.0
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    out: set = field(default_factory=set)
+    stuck: dict = field(default_factory=dict)
+    hold: str | None = None
+
+    def __post_init__(self) -> None:
+        p = self.params
+        load = 2 * self.moment_bound + 0.1  # a moment step within the load, and model error
+        reach = 0.5 * load / p.effective_inertia * self.sample_time**2
+        self.glitch_threshold = max(GLITCH_FLOOR, 3 * reach)
+        self._residuals: deque = deque(maxlen=max(2, round(WINDOW / self.sample_time)))
+        self._drift: np.ndarray | None = None
+        self._persist = np.zeros(4, dtype=int)
+        self._stuck_at: dict[int, float] = {}
+
+    # ------------------------------------------------------------- screening
+    def screen(self, m: Measurement, predicted: np.ndarray | None) -> Measurement:
+        """The measurement the estimator should use: the encoder's offset and the gauges'
+        biases removed, dropped-out gauges replaced by their model estimate (from the state
+        `predicted` for this sample by the last plan, if any)."""
+        theta, omega = m.theta - self.encoder_offset, m.omega
+        if predicted is not None and abs(theta - predicted[0]) > self.glitch_threshold:
+            jump = theta - predicted[0]
+            self.encoder_offset += jump
+            theta -= jump
+            # a rate differenced from the encoder sees the jump as one spike: this sample's
+            # rate is the prediction's
+            omega = float(predicted[1])
+            self._event("encoder_glitch", "encoder", m.t, "offset removed from the encoder", jump)
+        pressures = np.asarray(m.pressures, dtype=float) - self.bias
+        for i, name in enumerate(GAUGES):
+            if np.isfinite(pressures[i]):
+                if name in self.out:
+                    self.out.discard(name)
+                continue
+            if name not in self.out:
+                self.out.add(name)
+                self._event("gauge_dropout", name, m.t, "replaced by its model estimate")
+            pressures[i] = self._model_pressure(i, theta, predicted)
+        return Measurement(m.t, theta, omega, pressures)
+
+    def _model_pressure(self, i: int, theta: float, predicted: np.ndarray | None) -> float:
+        """Chamber i's pressure from the predicted oil at the measured angle (C / v, eq. 2-3)."""
+        p = self.params
+        if predicted is None:
+            return float(p.gas_constant / p.hpa_volume)  # at precharge
+        return float(p.gas_constant / self._volume(i, theta, predicted[2 + i]))
+
+    def _volume(self, i: int, theta: float, oil: float) -> float:
+        """Chamber i's gas volume [m³] at angle θ with `oil` added to its line (eq. 3, 17)."""
+        vec = self.params.vector()
+        x = piston_positions(theta, vec)[i // 2]
+        pair = [0.0, 0.0]
+        pair[i % 2] = oil
+        volume = gas_volumes(x, *pair, vec)[i % 2]
+        return max(float(volume), 1e-3 * self.params.hpa_volume)
+
+    # ------------------------------------------------------------- oil residuals
+    def oil_residuals(self, m: Measurement, oil: np.ndarray, flows: np.ndarray) -> np.ndarray:
+        """After the estimate: `oil` is what the (screened) gauges imply [m³], `flows` what was
+        commanded over the sample that ended [m³/s]. Returns `oil` with a bias jump found here
+        taken out, after checking for one and for a flow residual."""
+        v0, dt = self.params.hpa_volume, self.sample_time
+        oil = np.asarray(oil, dtype=float).copy()
+        flows = np.asarray(flows, dtype=float)
+        if self._drift is None:
+            self._drift = oil.copy()
+            return oil
+        predicted = self._drift + dt * flows
+        jump = oil - predicted
+        for i in np.flatnonzero(np.abs(jump) > BIAS_JUMP * v0):
+            if GAUGES[i] in self.out:
+                continue
+            bias = self._pressure_offset(i, m, oil[i], predicted[i])
+            self.bias[i] += bias
+            oil[i] = predicted[i]
+            self._event("gauge_bias", GAUGES[i], m.t, "bias estimated and removed", bias)
+        # the drift observer: z follows the commanded flows and is pulled to the gauges at
+        # L = 2 / WINDOW; L (y − z) is the flow the commands do not explain, averaged over
+        # the window
+        gain = 2.0 / WINDOW
+        innovation = oil - predicted
+        self._drift = predicted + gain * dt * innovation
+        self._residuals.append(gain * innovation)
+        if len(self._residuals) == self._residuals.maxlen:
+            self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows)
+        return oil
+
+    def _pressure_offset(self, i: int, m: Measurement, oil_read: float, oil_true: float) -> float:
+        """The pressure offset [Pa] that makes gauge i imply `oil_read` instead of `oil_true`."""
+        C = self.params.gas_constant
+        return C / self._volume(i, m.theta, oil_read) - C / self._volume(i, m.theta, oil_true)
+
+    def _flow_residuals(self, t: float, residual: np.ndarray, flows: np.ndarray) -> None:
+        """A line whose gauges show oil moving at a rate the commands do not explain (by more
+        than `FLOW_RESIDUAL` q_max, for `PERSIST` samples): a stuck valve, or a leak."""
+        over = np.abs(residual) > FLOW_RESIDUAL * self.flow_max
+        self._persist = np.where(over, self._persist + 1, 0)
+        for i in np.flatnonzero(self._persist >= PERSIST):
+            if GAUGES[i] in self.out or self.hold:
+                continue
+            apparent = float(flows[i] + residual[i])  # the flow the gauge shows [m³/s]
+            if i in self.stuck:
+                # the valve's flow is fixed in the model at what the gauge showed, and still
+                # the gauge shows oil the flows do not explain: not a valve, the gas leaks
+                if t - self._stuck_at[i] < 2 * WINDOW:
+                    continue
+                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
+                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", apparent)
+            elif abs(apparent) > LEAK_FLOW * self.flow_max:
+                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
+                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", apparent)
+            else:
+                self.stuck[i] = apparent
+                self._stuck_at[i] = t
+                action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
+                self._event("valve_stuck", VALVES[i], t, action, apparent)
+
+    def _event(self, kind: str, target: str, t: float, action: str, estimate=None) -> None:
+        value = None if estimate is None else float(estimate)
+        self.events.append(FaultEvent(kind, target, float(t), action, value))

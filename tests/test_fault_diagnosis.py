@@ -1,0 +1,137 @@
+"""Fault detection and accommodation in the NMPC (issue 14, item 2; `control.diagnosis`).
+
+A paper-type scenario (θ ± π/4 at 0.5 Hz, K_d 50 ± 25 N m/rad, a 0.5 N m square moment at
+1 Hz), 0.6 s, one fault at 0.3 s per run. For each fault type: it is detected within 0.1 s
+with the right type and target, the action is the one the diagnosis declares, its estimate is
+close to the injected magnitude, nothing else is flagged, and the joint stays inside its
+limits (time outside ≤ 0.05 s) with a log that verifies — but for the gas leak, whose safe
+hold does not keep the cables taut (below). Without a fault nothing is flagged.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from bmvsa_ocp.sim.faults import false_alarms
+from bmvsa_ocp.sim.runner import run_controller
+from bmvsa_ocp.sim.scenario import load_simulations
+
+FAULT_TIME = 0.3
+FAULTS = {
+    "none": None,
+    "valve_stuck": {"type": "valve_stuck", "valve": "q12", "flow": 2.0e-5},
+    "gauge_dropout": {"type": "gauge_dropout", "gauge": "P21", "duration": 0.2},
+    "gauge_bias": {"type": "gauge_bias", "gauge": "P11", "bias": 2.0e5},
+    "gas_leak": {"type": "gas_leak", "accumulator": "22", "rate": 0.5},
+    "encoder_glitch": {"type": "encoder_glitch", "offset": 0.02},
+}
+#: (target, the estimate the diagnosis should find, its relative tolerance)
+EXPECTED = {
+    "valve_stuck": ("q12", 2.0e-5, 0.2),
+    "gauge_dropout": ("P21", None, None),
+    "gauge_bias": ("P11", 2.0e5, 0.05),
+    "gas_leak": ("22", None, None),
+    "encoder_glitch": ("encoder", 0.02, 0.1),
+}
+
+
+@cache
+def run(name: str):
+    """One 0.6 s closed loop of the default NMPC with fault `name` at 0.3 s."""
+    fault = FAULTS[name]
+    doc = {
+        "name": name,
+        "model": {"parameters": "lugo2019"},
+        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
+        "scenario": {
+            "duration": 0.6,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": math.pi / 4,
+                "frequency": 0.5,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
+            "tau_ext": {
+                "type": "square",
+                "baseline": 0.0,
+                "amplitude": 0.5,
+                "frequency": 1.0,
+                "phase": 0.5,
+            },
+            "faults": [] if fault is None else [{**fault, "time": FAULT_TIME}],
+        },
+        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_")) / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    return sim, run_controller(sim, ctrl)
+
+
+def test_without_a_fault_nothing_is_flagged():
+    _, case = run("none")
+    assert case.result.detections == []
+    assert case.verified
+
+
+@pytest.mark.parametrize("name", list(EXPECTED))
+def test_each_fault_is_detected_within_a_tenth_of_a_second_and_accommodated(name):
+    sim, case = run(name)
+    res = case.result
+    (record,) = res.faults
+    target, value, rel = EXPECTED[name]
+    assert record["detected_at"] is not None, res.detections
+    assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
+    assert record["action"]
+    assert false_alarms(sim.faults, res.detections) == []
+    first = next(d for d in res.detections if d["type"] == name and d["target"] == target)
+    if value is not None:
+        assert first["estimate"] == pytest.approx(value, rel=rel)
+    assert case.verified, case.resim_errors
+    if name == "gas_leak":  # see test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed
+        return
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) <= 0.05, outside
+    assert res.slack is None
+
+
+def test_a_stuck_valve_is_fixed_in_the_plan():
+    """After detection the NMPC commands the stuck valve's measured flow: it plans with it."""
+    _, case = run("valve_stuck")
+    tab = case.result.table
+    at = next(d["detected_at"] for d in case.result.detections if d["type"] == "valve_stuck")
+    after = tab["t"] > at + 1e-9
+    estimate = case.result.detections[0]["estimate"]
+    assert np.allclose(tab["q12_cmd"][after], estimate, rtol=1e-9, atol=1e-12)
+
+
+def test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed():
+    """A leak changes the model itself: the NMPC closes the valves and says so. At 0.5 /s the
+    leaking chamber's force falls fast enough that cable 2 goes slack 10 ms after the hold
+    (the rigid-cable plant then stops the log): the hold is declared, not a rescue."""
+    _, case = run("gas_leak")
+    tab = case.result.table
+    at = case.result.faults[0]["detected_at"]
+    ran = np.isfinite(tab["nmpc_safe_hold"])  # the row where the log stops has no step
+    after = (tab["t"] > at + 1e-9) & ran
+    assert after.any() and np.all(tab["nmpc_safe_hold"][after] == 1.0)
+    cmds = np.vstack([tab[f"{q}_cmd"] for q in ("q11", "q12", "q21", "q22")])
+    assert np.all(cmds[:, after] == 0.0)
+
+
+def test_a_dropped_gauge_costs_no_tracking():
+    """The model's estimate stands in for the gauge: θ RMS within 5 % of the fault-free run."""
+    _, clean = run("none")
+    _, dropped = run("gauge_dropout")
+    assert dropped.metrics["theta_rms_error"] == pytest.approx(
+        clean.metrics["theta_rms_error"], rel=0.05
+    )
