@@ -203,6 +203,11 @@ class NmpcSpec(BaseModel):
         description="failed steps in a row that apply the shifted last plan; then valves closed",
     )
     disturbance: Literal["estimate", "preview"] = _NMPC.disturbance
+    fault_diagnosis: bool = Field(
+        _NMPC.fault_diagnosis,
+        description="detect, isolate and accommodate faults from the residuals "
+        "(control/diagnosis.py; ideal-component models)",
+    )
     observer_gain: float = Field(
         _NMPC.observer_gain, gt=0, description="moment observer bandwidth [1/s]"
     )
