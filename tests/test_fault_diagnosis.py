@@ -42,16 +42,24 @@ EXPECTED = {
 }
 
 
+#: the robust scenario's sensors: a 16-bit encoder, the rate differenced from it, 5 kPa gauges
+NOISY = {
+    "encoder_resolution": 2 * math.pi / 65536,
+    "pressure_noise": 5000.0,
+    "velocity": "difference",
+}
+
+
 @cache
-def run(name: str):
-    """One 0.6 s closed loop of the default NMPC with fault `name` at 0.3 s."""
+def run(name: str, noisy: bool = False, duration: float = 0.6):
+    """One closed loop of the default NMPC with fault `name` at 0.3 s."""
     fault = FAULTS[name]
     doc = {
         "name": name,
         "model": {"parameters": "lugo2019"},
         "plant": {"integrator": "cvodes", "tolerance": 1e-9},
         "scenario": {
-            "duration": 0.6,
+            "duration": duration,
             "theta_ref": {
                 "type": "sine",
                 "offset": math.pi / 2,
@@ -69,6 +77,7 @@ def run(name: str):
             "faults": [] if fault is None else [{**fault, "time": FAULT_TIME}],
         },
         "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+        **({"sensors": NOISY} if noisy else {}),
     }
     path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_")) / f"{name}.yaml"
     path.write_text(yaml.safe_dump(doc), encoding="utf-8")
@@ -81,6 +90,12 @@ def test_without_a_fault_nothing_is_flagged():
     _, case = run("none")
     assert case.result.detections == []
     assert case.verified
+
+
+def test_noisy_sensors_raise_no_false_alarm():
+    """Quantised encoder, differenced rate, 5 kPa gauge noise, 2 s without a fault."""
+    _, case = run("none", noisy=True, duration=2.0)
+    assert case.result.detections == []
 
 
 @pytest.mark.parametrize("name", list(EXPECTED))
