@@ -38,6 +38,7 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("vsa_hammer", "solve", "problems/vsa_hammer.yaml"),
     ("periodic_swing", "solve", "problems/periodic_swing.yaml"),
     ("phases_example", "solve", "problems/phases_example.yaml"),
+    ("hpa_closed_loop", "study", "problems/hpa_closed_loop.yaml"),
 )
 
 
