@@ -39,6 +39,7 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("periodic_swing", "solve", "problems/periodic_swing.yaml"),
     ("phases_example", "solve", "problems/phases_example.yaml"),
     ("hpa_closed_loop", "study", "problems/hpa_closed_loop.yaml"),
+    ("hpa_search", "study", "problems/hpa_search.yaml"),
 )
 
 

@@ -291,7 +291,7 @@ def _format_loc(loc) -> str:
 
 
 _UNION_TAGS = frozenset(
-    {"tracking", "point_to_point", "minimum_time"}
+    set(KIND_NAMES)
     | {"constant", "step", "ramp", "sine", "square", "table"}
     | set(FAULT_TYPES)
     | set(VALVE_TYPES)

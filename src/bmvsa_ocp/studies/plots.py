@@ -45,11 +45,35 @@ def heatmap(rows: list[dict], x: str, y: str, metric: str, path: Path) -> None:
 
 def pareto_front(cost: np.ndarray, value: np.ndarray) -> np.ndarray:
     """Mask of the designs no other design beats on both (less cost, more value)."""
-    front = np.ones(len(cost), dtype=bool)
-    for i in range(len(cost)):
-        better = (cost <= cost[i]) & (value >= value[i]) & ((cost < cost[i]) | (value > value[i]))
-        front[i] = not better.any()
-    return front
+    from bmvsa_ocp.studies.search import non_dominated
+
+    return non_dominated(np.column_stack([cost, -np.asarray(value, dtype=float)]))
+
+
+def search_front(rows: list[dict], objectives: dict[str, str], path: Path) -> None:
+    """A search's designs in its first two objectives (the first alone against the
+    generation if there is one), the final non-dominated front marked."""
+    names = list(objectives)
+    x = np.array([r.get(names[0], np.nan) for r in rows], dtype=float)
+    y = (
+        np.array([r.get(names[1], np.nan) for r in rows], dtype=float)
+        if len(names) > 1
+        else np.array([r["generation"] for r in rows], dtype=float)
+    )
+    front = np.array([bool(r.get("pareto")) for r in rows])
+    generation = np.array([r["generation"] for r in rows])
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
+    points = ax.scatter(x[~front], y[~front], c=generation[~front], cmap="viridis", marker="x")
+    order = np.argsort(x[front])
+    ax.plot(x[front][order], y[front][order], "ko--", mfc="none", ms=9, lw=1, label="front")
+    fig.colorbar(points, ax=ax, label="generation")
+    ax.set_xlabel(f"{names[0]} ({objectives[names[0]]})")
+    ax.set_ylabel(f"{names[1]} ({objectives[names[1]]})" if len(names) > 1 else "generation")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"search: {len(rows)} valid designs, {int(front.sum())} on the front")
+    save_figure(fig, path)
 
 
 def pareto(rows: list[dict], path: Path, deflection: float | None = None) -> None:

@@ -35,12 +35,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
 from bmvsa_ocp.params import PARAMETER_NAMES
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
+from bmvsa_ocp.studies.search import SearchSpec, non_dominated, objective_values, run_search
 from bmvsa_ocp.studies.static import static_figures
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
@@ -48,15 +49,25 @@ DESIGN_FIELDS = (*PARAMETER_NAMES, "precharge_pressure")
 
 
 class DesignSweep(BaseModel):
-    """The designs of a study: a cartesian product over design fields."""
+    """The designs of a study: a cartesian product over design fields (`sweep`), or those a
+    search proposes over ranges of them (`search`, `studies/search.py`); exactly one."""
 
     model_config = _STRICT
-    sweep: dict[str, list[float]] = Field(min_length=1)
+    sweep: dict[str, list[float]] | None = Field(
+        None, min_length=1, description="design field → values: the cartesian product"
+    )
+    search: SearchSpec | None = Field(None, description="NSGA-II over ranges of design fields")
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.sweep is None) == (self.search is None):
+            raise ValueError("give exactly one of sweep (a grid) and search (NSGA-II)")
+        return self
 
     @field_validator("sweep")
     @classmethod
     def _fields(cls, v):
-        for key, values in v.items():
+        for key, values in (v or {}).items():
             if key not in DESIGN_FIELDS:
                 raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
             if not values or any(x <= 0 for x in values):
@@ -137,7 +148,10 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
     """The validated study and its designs (dicts of parameter overrides), in sweep order."""
     path = Path(path)
     _, spec = read_file(path, StudyFile)
-    keys = list(spec.designs.sweep)
+    searching = spec.designs.search is not None
+    keys = list(spec.designs.search.ranges if searching else spec.designs.sweep)
+    if spec.heatmap is not None and searching:
+        raise SpecError(path, "heatmap", "a heatmap needs a grid: expected designs.sweep")
     if spec.heatmap is not None:
         for axis in ("x", "y"):
             if getattr(spec.heatmap, axis) not in keys:
@@ -158,11 +172,32 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
         )
     if spec.closed_loop is not None:
         spec = spec.model_copy(update={"closed_loop": _checked_closed_loop(path, spec.closed_loop)})
+    if searching:
+        _check_objectives(path, spec)
+        return spec, []  # proposed generation by generation (`search.run_search`)
     designs = [
         dict(zip(keys, combo, strict=True))
         for combo in itertools.product(*spec.designs.sweep.values())
     ]
     return spec, designs
+
+
+def _check_objectives(path: Path, spec: StudyFile) -> None:
+    """Every search objective is a figure this study produces (static, task or closed loop)."""
+    params = spec.model.joint_parameters()
+    known = set(static_figures(params, spec.limits.limits(), [], spec.model.components()))
+    known |= {"meets_requirement"} if spec.requirement is not None else set()
+    for name in spec.designs.search.objectives:
+        if name in known or (name.startswith("task_") and spec.task is not None):
+            continue
+        if name.startswith("cl_") and spec.closed_loop is not None:
+            continue
+        raise SpecError(
+            path,
+            "designs.search.objectives",
+            f"{name!r} is not a figure of this study: expected one of {sorted(known)}, "
+            "task_* (with a task) or cl_<controller>_* (with a closed_loop)",
+        )
 
 
 def _checked_closed_loop(path: Path, cl: ClosedLoopSpec) -> ClosedLoopSpec:
@@ -317,29 +352,62 @@ def run_study(
     (out_dir / "designs").mkdir(parents=True, exist_ok=True)
     for stale in ("summary.csv", "metadata.json"):  # no stale summary beside new designs
         (out_dir / stale).unlink(missing_ok=True)
-    keys = {design_id(d): design_key(spec, d) for d in designs}
-    reuse = _prune(out_dir / "designs", keys, log)
-    todo = [d for d in designs if design_id(d) not in reuse]
-    log(
-        f"{len(designs)} designs, {len(reuse)} already done, {len(todo)} to run ({executor}; "
-        "a result is reused only under the same provenance key)"
-    )
     spec_json = spec.model_dump_json()
     fn = partial(_safe_evaluate, table_dir=str(out_dir / "designs") if spec.task else None)
-    for design, result in _execute(fn, todo, spec_json, executor, workers, scheduler):
-        result["provenance"] = keys[design_id(design)]
-        with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
-            write_json(handle, result)
-    results = [
-        json.loads((out_dir / "designs" / f"{design_id(d)}.json").read_text()) for d in designs
-    ]
+
+    def evaluate(batch: list[dict], reuse: set) -> list[dict]:
+        """Run the designs of `batch` not in `reuse`, write each; all their results."""
+        todo = list({design_id(d): d for d in batch if design_id(d) not in reuse}.values())
+        for design, result in _execute(fn, todo, spec_json, executor, workers, scheduler):
+            result["provenance"] = design_key(spec, design)
+            with atomic_file(out_dir / "designs" / f"{design_id(design)}.json") as handle:
+                write_json(handle, result)
+            reuse.add(design_id(design))
+        return [
+            json.loads((out_dir / "designs" / f"{design_id(d)}.json").read_text()) for d in batch
+        ]
+
+    if spec.designs.search is not None:
+        reuse = _prune(out_dir / "designs", None, log, partial(design_key, spec))
+        log(f"search: {len(reuse)} designs already done (reused under the same provenance key)")
+        history = run_search(spec, lambda batch: evaluate(batch, reuse), log)
+        results = _search_results(spec, history)
+    else:
+        keys = {design_id(d): design_key(spec, d) for d in designs}
+        reuse = _prune(out_dir / "designs", keys, log)
+        log(
+            f"{len(designs)} designs, {len(reuse)} already done, "
+            f"{len(designs) - len(reuse)} to run ({executor}; "
+            "a result is reused only under the same provenance key)"
+        )
+        results = evaluate(designs, reuse)
     _write_outputs(spec, results, out_dir)
     return results
 
 
-def _prune(folder: Path, keys: dict[str, str], log) -> set[str]:
+def _search_results(spec: StudyFile, history: list) -> list[dict]:
+    """Every evaluation of a search, in order, with its generation and whether it is on the
+    final non-dominated front of the valid designs (each design once, at its first
+    evaluation)."""
+    objectives = spec.designs.search.objectives
+    seen, results = set(), []
+    for generation, design, result in history:
+        if design_id(design) in seen:
+            continue
+        seen.add(design_id(design))
+        results.append({**result, "generation": generation})
+    valid = [r for r in results if r["status"] == "ok"]
+    front = non_dominated([objective_values(r, objectives) for r in valid]) if valid else []
+    for r, on in zip(valid, front, strict=True):
+        r["pareto"] = bool(on)
+    return results
+
+
+def _prune(folder: Path, keys: dict[str, str] | None, log, key_of=None) -> set[str]:
     """The ids of the designs in `folder` that can be reused (`ok`, key matching); every other
-    design result there (and its tables) is removed, with a line saying why."""
+    design result there (and its tables) is removed, with a line saying why. A search knows
+    no design list in advance (`keys` None): its designs are kept when `key_of(design)`, the
+    key the study gives them now, is the one they were written under."""
     reuse, why = set(), {"not in the study": 0, "inputs or code changed": 0, "failed": 0}
     for path in folder.glob("*.json"):
         ident = path.stem
@@ -347,9 +415,14 @@ def _prune(folder: Path, keys: dict[str, str], log) -> set[str]:
             result = json.loads(path.read_text())
         except (OSError, ValueError):
             result = {}
-        if ident not in keys:
+        expected = (
+            keys.get(ident)
+            if keys is not None
+            else (key_of(result["design"]) if "design" in result else None)
+        )
+        if keys is not None and ident not in keys:
             reason = "not in the study"
-        elif result.get("provenance") != keys[ident]:
+        elif result.get("provenance") != expected:
             reason = "inputs or code changed"
         elif result.get("status") != "ok":
             reason = "failed"
@@ -419,6 +492,8 @@ def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
     rows = []
     for res in results:
         row = {"design": design_id(res["design"]), "status": res["status"], **res["design"]}
+        if "generation" in res:  # a search's
+            row.update(generation=res["generation"], pareto=res.get("pareto", False))
         # a design field given exactly wins over the same quantity recomputed among the
         # figures (C/v0 carries round-off: the heatmap would see spurious extra levels)
         row.update({k: v for k, v in res.get("figures", {}).items() if k not in res["design"]})
@@ -460,6 +535,10 @@ def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
     if ok:
         req = spec.requirement
         pareto(ok, out_dir / "pareto.png", req.deflection if req else None)
+    if ok and spec.designs.search is not None:
+        from bmvsa_ocp.studies.plots import search_front
+
+        search_front(ok, spec.designs.search.objectives, out_dir / "front.png")
 
 
 def _write_curves(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
