@@ -42,8 +42,8 @@ class SearchRange(BaseModel):
     """The bounds of one design field [its SI unit]."""
 
     model_config = _STRICT
-    min: float = Field(gt=0)
-    max: float = Field(gt=0)
+    min: float = Field(gt=0, description="lower bound [the field's SI unit]")
+    max: float = Field(gt=0, description="upper bound [the field's SI unit]")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -61,8 +61,8 @@ class SearchSpec(BaseModel):
         min_length=1, description="summary figure → min or max"
     )
     population: int = Field(8, ge=2, le=500, description="designs per generation")
-    generations: int = Field(4, ge=1, le=200)
-    seed: int = Field(0, ge=0)
+    generations: int = Field(4, ge=1, le=200, description="populations proposed in turn")
+    seed: int = Field(0, ge=0, description="NSGA-II's random seed: equal seeds, equal designs")
 
     @field_validator("ranges")
     @classmethod
