@@ -1,9 +1,9 @@
 # The smallest accumulators against closed-loop stiffness tracking: NSGA-II over the HPA gas
 # volume and the precharge (continuous ranges), every design scored by 2 s of the closed-loop
-# task of problems/closed_loop_task.yaml with the default NMPC. Smaller accumulators are
-# stiffer at rest (K ∝ P0 S² / v0 with the gas at v0), so below some size the lowest stiffness
-# the task asks (25 N m/rad) is out of reach and the NMPC's stiffness error grows: the front
-# is that trade. Resumable: a re-run proposes the same designs and reuses them.
+# task of problems/closed_loop_task.yaml with the default NMPC. Objectives: the total HPA
+# volume and the NMPC's stiffness RMS error, both minimised. Within these ranges they do not
+# conflict (results/hpa_search): the smallest, lowest-precharge corner wins both, so the front
+# is one design there. Resumable: a re-run proposes the same designs and reuses them.
 name: hpa_search
 description: NSGA-II over v0 and P0, total HPA volume against closed-loop stiffness error.
 model: {parameters: lugo2019}
