@@ -29,6 +29,7 @@ import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.diagnosis import FaultDiagnosis
+from bmvsa_ocp.control.ekf import EkfNoise, ExtendedKalmanFilter
 from bmvsa_ocp.control.governor import (
     STEP_PEAK,
     FeasibleReferences,
@@ -153,6 +154,13 @@ class NmpcSettings:
     fallback_steps: int = 10
     #: detect, isolate and accommodate faults from the residuals (`control.diagnosis`)
     fault_diagnosis: bool = True
+    #: the state and moment estimate: `observer` (the gauges through the gas law, the
+    #: measured rate, the momentum and oil observers) or `ekf` (`control.ekf`: θ̇ and τ_ext
+    #: from the encoder and the gauges alone, no rate needed)
+    estimator: str = "observer"
+    #: the EKF's sensor noise: encoder resolution [rad per count] and gauge σ [Pa]
+    ekf_encoder_resolution: float = 2 * np.pi / 65536
+    ekf_gauge_noise: float = 5000.0
     options: dict = field(default_factory=dict)
 
     @property
@@ -294,6 +302,21 @@ class NmpcController:
         # spool position, not a flow, and the gauges are used as they are
         use_oil_observer = gain and components.orifice is None
         self.oil_observer = OilVolumeObserver(self.sample_time, gain) if use_oil_observer else None
+        if self.s.estimator not in ("observer", "ekf"):
+            raise ValueError(f"estimator must be 'observer' or 'ekf', got {self.s.estimator!r}")
+        if self.s.estimator == "ekf" and not components.ideal:
+            raise ValueError("the EKF runs on the ideal model (estimator: observer otherwise)")
+        self.ekf = (
+            ExtendedKalmanFilter(
+                self.model,
+                self.params,
+                self.sample_time,
+                self.limits.flow_max,
+                EkfNoise(self.s.ekf_encoder_resolution, self.s.ekf_gauge_noise),
+            )
+            if self.s.estimator == "ekf"
+            else None
+        )
         self._input_lb, self._input_ub = self.model.input_bounds(self.limits, self.params)
         self._nominal_inputs = (self._input_lb.copy(), self._input_ub.copy())  # all valves
         self._last_flows = np.zeros(self.model.nu)
@@ -344,6 +367,8 @@ class NmpcController:
         self.observer.reset()
         if self.oil_observer is not None:
             self.oil_observer.reset()
+        if self.ekf is not None:
+            self.ekf.z = None
         self._last_flows = np.zeros(self.model.nu)
         self._start, self._plan, self._plan_age = None, None, 0
         self.failures = self._consecutive = 0
@@ -498,8 +523,14 @@ class NmpcController:
         measurement first screened and the faults accommodated, `control.diagnosis`)."""
         data = self._data
         m, x = self._screened(m)
-        tau_hat = self.observer.update(m)
-        if self.oil_observer is not None:
+        if self.ekf is not None:
+            if self.ekf.z is None:  # the first sample: at rest where the gauges say
+                self.ekf.reset(np.concatenate([[m.theta, 0.0], x[2:]]))
+            x, tau_hat = self.ekf.update(m, self._last_flows)
+            self.observer.estimate = tau_hat  # what a step without a solve reports
+        else:
+            tau_hat = self.observer.update(m)
+        if self.oil_observer is not None and self.ekf is None:
             x[OIL] = self.oil_observer.update(x[OIL], self._last_flows)
         data.x_init = x
         data.disturbance = self._disturbance(m.t, tau_hat)

@@ -203,6 +203,17 @@ class NmpcSpec(BaseModel):
         description="failed steps in a row that apply the shifted last plan; then valves closed",
     )
     disturbance: Literal["estimate", "preview"] = _NMPC.disturbance
+    estimator: Literal["observer", "ekf"] = Field(
+        _NMPC.estimator,
+        description="`observer` (gas law, measured rate, momentum observer) or `ekf` (θ̇ and "
+        "τ_ext from the encoder and the gauges, control/ekf.py)",
+    )
+    ekf_encoder_resolution: float = Field(
+        _NMPC.ekf_encoder_resolution, gt=0, description="the EKF's encoder resolution [rad]"
+    )
+    ekf_gauge_noise: float = Field(
+        _NMPC.ekf_gauge_noise, gt=0, description="the EKF's gauge σ [Pa]"
+    )
     fault_diagnosis: bool = Field(
         _NMPC.fault_diagnosis,
         description="detect, isolate and accommodate faults from the residuals "
