@@ -14,7 +14,8 @@ mark on the residuals between them:
   move (`BIAS_JUMP` of v0; two valves at q_max move 2 q_max dt, far less). The jump is mapped
   back to a pressure offset, which is removed from that gauge's later readings (isolated).
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
-  at a rate the commanded flow does not explain (`DRIFT` of v0 over the window). A valve can
+  at a rate the commanded flow does not explain, by more than an allowance for noise and for
+  a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
   deliver at most q_max: an apparent flow beyond `LEAK_FLOW` q_max is no valve, it is the gas
   constant of that accumulator falling (its gauge reads less than the model's C/v), a leak.
   Otherwise the valve is taken as stuck at the flow the gauge shows, and that flow is fixed in
@@ -49,13 +50,19 @@ GLITCH_FLOOR = 1.5e-3
 #: valve moves at most q_max dt ≈ 1e-3 v0 per sample at Table I's 5 ms; 5 kPa of gauge noise
 #: ≈ 2.5e-3 v0)
 BIAS_JUMP = 2e-2
-#: the flow residual: averaged over `WINDOW` [s], beyond `FLOW_RESIDUAL` q_max for `PERSIST`
-#: samples (with 5 kPa gauge noise its average's scatter is ~7 % of q_max at Table I)
+#: the flow residual: averaged over `WINDOW` [s]; what exceeds an allowance of `FLOW_RESIDUAL`
+#: q_max (with 5 kPa gauge noise the average's scatter is ~7 % of q_max at Table I) is summed
+#: (a CUSUM) until it makes `CUSUM_VOLUME` of v0 of oil the commands do not explain. Model
+#: mismatch shows here too: on the robust scenario of problems/nmpc_vs_paper.yaml (a gas with
+#: heat transfer, τ_th = 1 s, C +10 %) the residual reaches 0.4 q_max for ~20 ms; counting
+#: samples over a fixed threshold raised a false stuck valve there, the CUSUM does not (10 s)
 WINDOW = 0.04
-FLOW_RESIDUAL = 0.3
-PERSIST = 3
+FLOW_RESIDUAL = 0.25
+CUSUM_VOLUME = 1e-3
+#: samples of the residual that say how large the unexplained flow is at detection
+RECENT = 2
 #: an apparent flow beyond this multiple of q_max is not a valve's: the gas constant falls
-LEAK_FLOW = 1.1
+LEAK_FLOW = 1.05
 
 
 @dataclass
@@ -97,7 +104,7 @@ class FaultDiagnosis:
         self.glitch_threshold = max(GLITCH_FLOOR, 3 * reach)
         self._residuals: deque = deque(maxlen=max(2, round(WINDOW / self.sample_time)))
         self._drift: np.ndarray | None = None
-        self._persist = np.zeros(4, dtype=int)
+        self._cusum = np.zeros(4)  # [m³]
         self._stuck_at: dict[int, float] = {}
 
     # ------------------------------------------------------------- screening
@@ -170,7 +177,8 @@ class FaultDiagnosis:
         self._drift = predicted + gain * dt * innovation
         self._residuals.append(gain * innovation)
         if len(self._residuals) == self._residuals.maxlen:
-            self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows)
+            allowance = FLOW_RESIDUAL * self.flow_max
+            self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance)
         return oil
 
     def _pressure_offset(self, i: int, m: Measurement, oil_read: float, oil_true: float) -> float:
@@ -178,15 +186,18 @@ class FaultDiagnosis:
         C = self.params.gas_constant
         return C / self._volume(i, m.theta, oil_read) - C / self._volume(i, m.theta, oil_true)
 
-    def _flow_residuals(self, t: float, residual: np.ndarray, flows: np.ndarray) -> None:
+    def _flow_residuals(self, t: float, residual, flows, allowance: float) -> None:
         """A line whose gauges show oil moving at a rate the commands do not explain (by more
-        than `FLOW_RESIDUAL` q_max, for `PERSIST` samples): a stuck valve, or a leak."""
-        over = np.abs(residual) > FLOW_RESIDUAL * self.flow_max
-        self._persist = np.where(over, self._persist + 1, 0)
-        for i in np.flatnonzero(self._persist >= PERSIST):
+        than `allowance` [m³/s], summed to `CUSUM_VOLUME`): a stuck valve, or a leak."""
+        excess = (np.abs(residual) - allowance) * self.sample_time
+        self._cusum = np.maximum(0.0, self._cusum + excess)
+        for i in np.flatnonzero(self._cusum > CUSUM_VOLUME * self.params.hpa_volume):
             if GAUGES[i] in self.out or self.hold:
                 continue
-            apparent = float(flows[i] + residual[i])  # the flow the gauge shows [m³/s]
+            # the flow the gauge shows now [m³/s]: the latest residuals (the window's mean lags
+            # a leak that grows)
+            recent = np.mean(list(self._residuals)[-RECENT:], axis=0)[i]
+            apparent = float(flows[i] + recent)
             if i in self.stuck:
                 # the valve's flow is fixed in the model at what the gauge showed, and still
                 # the gauge shows oil the flows do not explain: not a valve, the gas leaks

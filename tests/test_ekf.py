@@ -1,0 +1,81 @@
+"""The EKF of `control.ekf` (issue 12, item 4): θ̇ and τ_ext from the encoder and the gauges.
+
+The plant is the ideal joint at rest on 60 N m/rad with the valves closed, a 0.5 N m moment
+step at 0.1 s and a lightly damped swing after it; the sensors are a 16-bit encoder and 5 kPa
+gauges. The filter must know the rate far better than differencing the encoder, follow the
+moment step, and keep the oil volumes (which do not move) to a fraction of the gauges' noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.control.ekf import EkfNoise, ExtendedKalmanFilter
+from bmvsa_ocp.models.joint import equilibrium_state, joint_model
+from bmvsa_ocp.ocp.guess import _rk4_step
+from bmvsa_ocp.params import JointParameters, Limits
+
+DT = 0.005
+RESOLUTION = 2 * np.pi / 65536
+GAUGE_SIGMA = 5000.0
+
+
+def _swing(seconds: float = 0.6):
+    """The true states, the moment and the measurements, sample by sample."""
+    params = JointParameters()
+    model = joint_model("isothermal")
+    x = equilibrium_state(params, np.pi / 2, 60.0, mean_force=10.0)
+    step = _rk4_step(model.name, model.ode)
+    pressures = model.output_function(("P11", "P12", "P21", "P22"))
+    rng = np.random.default_rng(3)
+    p, u = params.vector(), np.zeros(4)
+    truth, moments, meas = [], [], []
+    for k in range(round(seconds / DT) + 1):
+        t = k * DT
+        tau = 0.5 if t >= 0.1 else 0.0
+        P = np.array(pressures(x, u, tau, p)).ravel() + rng.normal(0, GAUGE_SIGMA, 4)
+        theta = np.round(x[0] / RESOLUTION) * RESOLUTION
+        truth.append(x.copy())
+        moments.append(tau)
+        meas.append(Measurement(t, theta, np.nan, P))
+        for _ in range(10):
+            x = np.array(step(x, u, tau, p, DT / 10)).ravel()
+    return params, model, np.array(truth), np.array(moments), meas
+
+
+def test_ekf_knows_the_rate_the_moment_and_the_oil():
+    params, model, truth, _, meas = _swing()
+    flow_max = Limits().resolved(params).flow_max
+    ekf = ExtendedKalmanFilter(model, params, DT, flow_max, EkfNoise(RESOLUTION, GAUGE_SIGMA))
+    ekf.reset(truth[0])
+    states, taus = [], []
+    for m in meas[1:]:
+        x, tau = ekf.update(m, np.zeros(4))
+        states.append(x)
+        taus.append(tau)
+    states, taus = np.array(states), np.array(taus)
+    true = truth[1:]
+    rate_error = np.sqrt(np.mean((states[:, 1] - true[:, 1]) ** 2))
+    theta = np.array([m.theta for m in meas])
+    differenced = np.diff(theta) / DT
+    difference_error = np.sqrt(np.mean((differenced - true[:, 1]) ** 2))
+    assert rate_error < difference_error / 3, (rate_error, difference_error)
+    t = np.array([m.t for m in meas[1:]])
+    settled = t >= 0.2  # 0.1 s after the step; the gauges' noise alone is ±0.13 N m of moment
+    assert abs(taus[settled].mean() - 0.5) < 0.02
+    assert np.sqrt(np.mean((taus[settled] - 0.5) ** 2)) < 0.08
+    assert abs(taus[t < 0.1].mean()) < 0.02
+    assert np.abs(states[:, 2:6] - true[:, 2:6]).max() < 1e-3 * params.hpa_volume
+
+
+def test_a_dropped_gauge_is_left_out_of_the_correction():
+    params, model, truth, _, meas = _swing(0.3)
+    ekf = ExtendedKalmanFilter(model, params, DT, 3.3e-5)
+    ekf.reset(truth[0])
+    for m in meas[1:]:
+        pressures = m.pressures.copy()
+        pressures[1] = np.nan
+        x, _ = ekf.update(Measurement(m.t, m.theta, m.omega, pressures), np.zeros(4))
+        assert np.all(np.isfinite(x))
+    assert abs(x[3] - truth[-1][3]) < 1e-3 * params.hpa_volume
