@@ -42,7 +42,7 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
     N, d = dc.N, dc.scheme.degree
     tb, _tc = dc.times(dc.horizon(data))
-    hs = np.diff(tb)  # interval lengths (phases: each phase its own)
+    hs = dc.interval_lengths(dc.horizon(data))  # T / N (phases: each phase its own)
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau
     q_min, q_max = (
