@@ -54,6 +54,9 @@ log = logging.getLogger(__name__)
 SOFT_STATE_ROWS = BASE_ROWS
 #: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+#: QP solvers of `sqp_rti` that exploit the horizon's stage structure (Riccati recursions, on
+#: the stage-wise layout of `DirectCollocation`: `stagewise`, `stage_structure`)
+STRUCTURED_QPSOLS = ("fatrop", "hpipm")
 #: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`
 #: and `RATE_WEIGHT`).
 #: Under `equilibrium` both tracking terms are functions of the oil alone:
@@ -261,18 +264,20 @@ class NmpcController:
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
-        self.dc = DirectCollocation(
-            structure, self.s.horizon, scheme, solver, opts, path_points=self.s.path_points
+        # a structure-exploiting solver reads the stage-wise layout (the NLP: fatrop; the QP of
+        # the real-time iteration: fatrop, hpipm); the first, converged solve shares it
+        stagewise = self.s.solver == "fatrop" or (
+            self.s.solver == "sqp_rti" and self.s.qpsol in STRUCTURED_QPSOLS
         )
+        layout = {"path_points": self.s.path_points, "stagewise": stagewise}
+        self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts, **layout)
         # the first step (and any step without a previous plan) is solved to convergence by
         # IPOPT on the same transcription (not timed, not JIT-compiled)
         init_setup = _solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200, jit=False))
         self._init = (
             self.dc
             if solver in ("ipopt", "fatrop")
-            else DirectCollocation(
-                structure, self.s.horizon, scheme, *init_setup, path_points=self.s.path_points
-            )
+            else DirectCollocation(structure, self.s.horizon, scheme, *init_setup, **layout)
         )
         # the references the NMPC tracks: the requested ones, governed into the set this design
         # holds under its load (control/governor.py)

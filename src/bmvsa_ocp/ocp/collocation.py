@@ -362,6 +362,7 @@ class DirectCollocation:
         solver: str = "ipopt",
         solver_options: dict | None = None,
         path_points: Literal["all", "boundaries"] = "all",
+        stagewise: bool | None = None,
     ) -> None:
         if intervals < 1:
             raise ValueError(f"intervals must be ≥ 1, got {intervals}")
@@ -370,7 +371,10 @@ class DirectCollocation:
         self.N = intervals
         self.scheme = scheme or CollocationScheme()
         options = dict(solver_options or {})  # `_solver_options` pops from it: a copy
-        self.stagewise = solver == "fatrop"  # stage-wise order for fatrop's structure detection
+        # the stage-wise order (`_stage_variable_order`, `_stage_constraint_order`): for a
+        # structure-exploiting solver — fatrop as the NLP solver, or as sqpmethod's QP solver
+        # (fatrop, hpipm: `stage_structure`); None: exactly when the NLP solver is fatrop
+        self.stagewise = solver == "fatrop" if stagewise is None else bool(stagewise)
         if path_points not in ("all", "boundaries"):
             raise ValueError(f"path_points must be 'all' or 'boundaries', got {path_points!r}")
         # where path rows are imposed: every distinct state point, or the boundaries only
@@ -386,7 +390,7 @@ class DirectCollocation:
             or structure.terminal_cost is not None
         ):
             raise ValueError(
-                "the fatrop (stage-wise) layout needs Radau points, a fixed horizon, no "
+                "the stage-wise (fatrop, hpipm) layout needs Radau points, a fixed horizon, no "
                 "terminal constraints and no design variables"
             )
         self._grid_cache: dict[float, tuple[np.ndarray, ...]] = {}
@@ -563,6 +567,25 @@ class DirectCollocation:
                             order += list(start + (g * self.N + k) * b.rows + np.arange(b.rows))
         return np.array(order, dtype=int)
 
+    def stage_structure(self) -> dict[str, object]:
+        """The stage dimensions of the stage-wise layout, as CasADi's structure-exploiting QP
+        interfaces (hpipm, fatrop with `structure_detection: manual`) take them: N, nx (N+1),
+        nu (N+1, the last 0: hpipm's convention) and ng (N+1) — per stage k < N, x_k (nx), u_k
+        = [q_k, the collocation states and the slacks of interval k] and the rows of g after
+        stage k's continuity gap (the initial condition in stage 0, the defects, the path and
+        soft rows of k); stage N is x_N alone, without rows."""
+        if not self.stagewise:
+            raise ValueError("stage dimensions need the stage-wise layout (stagewise=True)")
+        N, d = self.N, self.scheme.degree
+        nu = self.nu + self.nx * d + self.n_soft * (1 + self.n_int)
+        lead = sum(b.rows * b.groups for b in self._constraints if b.stage == "lead")
+        start = sum(b.size for b in self._constraints if b.stage == "start")
+        stage = sum(b.rows * b.groups for b in self._constraints if b.stage == "stage")
+        ng = [start + stage] + [stage] * (N - 1) + [0]
+        if lead != self.nx or sum(ng) + N * lead != self._n_g:
+            raise ValueError("the constraint layout does not split into stages")
+        return {"N": N, "nx": [self.nx] * (N + 1), "nu": [nu] * N + [0], "ng": ng}
+
     def _equality_rows(self) -> np.ndarray:
         """True for the rows of g (block layout) that are equalities by construction."""
         return np.concatenate([np.full(b.size, b.equality, dtype=bool) for b in self._constraints])
@@ -729,8 +752,11 @@ class DirectCollocation:
         if self.stagewise:
             self._gperm = self._stage_constraint_order()
             gall = gall[self._gperm]
-            opts["equality"] = [bool(e) for e in self._equality_rows()[self._gperm]]
-            opts["structure_detection"] = "auto"
+            if solver == "fatrop":
+                opts["equality"] = [bool(e) for e in self._equality_rows()[self._gperm]]
+                opts["structure_detection"] = "auto"
+            elif solver == "sqpmethod" and opts.get("qpsol") in ("fatrop", "hpipm"):
+                opts["qpsol_options"] = self._structured_qp_options(opts)
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
         self.solver_name = solver
         self.solver = jit.nlpsol("ocp", solver, nlp, opts)
@@ -738,6 +764,17 @@ class DirectCollocation:
         self._model_parameters = ca.Function("model_parameters", [W, P], [zout, p])
         if not self.free_initial:  # the receding-horizon shift assumes a fixed initial state
             self._build_shift()
+
+    def _structured_qp_options(self, opts: dict) -> dict:
+        """sqpmethod's `qpsol_options` with the stage dimensions of this layout for its
+        structure-exploiting QP solver (hpipm: N, nx, nu, ng; fatrop: the same, with
+        `structure_detection: manual`), unless they are given."""
+        qp = dict(opts.get("qpsol_options", {}))
+        if "N" not in qp and qp.get("structure_detection") != "auto":
+            qp.update(self.stage_structure())
+            if opts["qpsol"] == "fatrop":
+                qp["structure_detection"] = "manual"
+        return qp
 
     def _build_shift(self) -> None:
         """The one-interval shift of primal and dual vectors as an index map (it only moves
