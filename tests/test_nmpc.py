@@ -3,6 +3,7 @@ the fast path against IPOPT on one OCP, and the fallback on a forced solver fail
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -191,6 +192,86 @@ def test_stagewise_fatrop_layout_solves_the_same_ocp():
     # both stop at tol 1e-6: the angles agree to 1e-4 rad over the horizon (6e-5 measured at
     # its end, where the optimum is flattest)
     np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-4)
+
+
+def _sqp(ctrl, qpsol: str, stagewise: bool, max_iter: int) -> DirectCollocation:
+    """sqpmethod on `ctrl`'s transcription, in the block or the stage-wise layout."""
+    qp = {"error_on_fail": False}
+    if qpsol == "qrqp":
+        qp.update(print_iter=False, print_header=False)
+    opts = {
+        "qpsol": qpsol,
+        "qpsol_options": qp,
+        "max_iter": max_iter,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "error_on_fail": False,
+        "convexify_strategy": "eigen-clip",
+        "tol_pr": 1e-9,
+        "tol_du": 1e-9,
+    }
+    dc = ctrl.dc
+    return DirectCollocation(
+        dc.structure, dc.N, dc.scheme, "sqpmethod", opts, dc.path_points, stagewise=stagewise
+    )
+
+
+def _off_reference_data(ctrl):
+    x0 = equilibrium_state(P, HALF_PI + 0.05, 60.0, 30.0)
+    pressures = np.array(
+        JointModel().output_function(("P11", "P12", "P21", "P22"))(
+            x0, np.zeros(4), [0.0], P.vector()
+        )
+    ).ravel()
+    ctrl._prepare(Measurement(0.0, x0[0], 0.0, pressures))
+    return ctrl._data, ctrl._cold_guess(ctrl._data.x_init)
+
+
+def test_stagewise_layout_with_sqpmethod_takes_the_same_steps():
+    """The stage-wise layout is a permutation for sqpmethod too: one real-time iteration with
+    qrqp takes the same step in either layout (to 1e-8), and sqpmethod iterated with hpipm
+    (Riccati over the layout's `stage_structure`) reaches qrqp's optimum of the block layout."""
+    ctrl = nmpc(PAPER, objective="position", jit=False)
+    data, guess = _off_reference_data(ctrl)
+    block, stages = _sqp(ctrl, "qrqp", False, 1), _sqp(ctrl, "qrqp", True, 1)
+    st = stages.stage_structure()
+    assert st["N"] == ctrl.dc.N and len(st["ng"]) == len(st["nu"]) == ctrl.dc.N + 1
+    assert sum(st["nx"]) + sum(st["nu"]) == stages.n_var
+    a, b = block.solve(data, guess), stages.solve(data, guess)
+    np.testing.assert_allclose(b.primal, a.primal, atol=1e-8)
+    converged = ("Solve_Succeeded", "Search_Direction_Becomes_Too_Small")
+    a = _sqp(ctrl, "qrqp", False, 100).solve(data, guess)
+    b = _sqp(ctrl, "hpipm", True, 100).solve(data, guess)
+    assert a.status in converged and b.status in converged, (a.status, b.status)
+    assert b.objective == pytest.approx(a.objective, rel=1e-4)
+    np.testing.assert_allclose(b.inputs[:, 0], a.inputs[:, 0], atol=1e-4 * P.hpa_volume)
+    np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-5)
+
+
+@pytest.mark.skipif(not ca.has_conic("hpipm"), reason="hpipm is not available")
+def test_hpipm_real_time_iteration_keeps_the_limits_and_tracks_like_qrqp():
+    """`qpsol: hpipm` (the stage-wise layout, Riccati QP) in closed loop on the stress
+    scenario through its first moment step (2 s): every limit kept as with qrqp, no fallback,
+    and θ, K_joint tracked like qrqp's within 5 % RMS."""
+    duration = 2.5
+    runs = {
+        q: closed_loop(nmpc(STRESS, qpsol=q, jit=False), STRESS, duration)
+        for q in ("qrqp", "hpipm")
+    }
+    for res in runs.values():
+        mon = limit_report(res.table, Limits(), P)
+        assert mon["gas_volume_min"]["worst_excursion"] < 1e-4 * P.hpa_volume
+        assert mon["gas_volume_max"]["worst_excursion"] < 1e-4 * P.hpa_volume
+        assert mon["tension_min"]["worst_excursion"] < 0.05
+        assert res.failures == 0
+
+    def rms(res, key):
+        t = res.table
+        return np.sqrt(np.mean((t[key] - t[f"{key}_ref"]) ** 2))
+
+    for key in ("theta", "K_joint"):
+        assert rms(runs["hpipm"], key) == pytest.approx(rms(runs["qrqp"], key), rel=0.05)
 
 
 def test_momentum_observer_recovers_the_external_moment():

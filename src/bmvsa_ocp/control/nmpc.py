@@ -11,7 +11,8 @@ disturbance or mismatch never makes a step infeasible; flows are hard bounds.
 Solvers: `ipopt` (the reference, interior point, full convergence each step), `fatrop`
 (structure-exploiting interior point on the stage-wise layout of `DirectCollocation`) and
 `sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
-qrqp, osqp, highs … — warm-started from the shifted solution; the default). A failed step
+qrqp, the default, or hpipm on the stage-wise layout, osqp, highs … — warm-started from the
+shifted solution; the default). A failed step
 (solver status, a non-finite solution, or a solver that raises) falls back to the shifted
 previous plan's next input, is logged and counted; after `fallback_steps` consecutive
 failures, or without any plan (a failed first solve), the controller goes to a declared safe
@@ -56,7 +57,10 @@ SOFT_STATE_ROWS = BASE_ROWS
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
 #: QP solvers of `sqp_rti` that exploit the horizon's stage structure (Riccati recursions, on
 #: the stage-wise layout of `DirectCollocation`: `stagewise`, `stage_structure`)
-STRUCTURED_QPSOLS = ("fatrop", "hpipm")
+STRUCTURED_QPSOLS = ("hpipm", "fatrop")
+#: hpipm's residual tolerances under `qpsol: hpipm` (stationarity, equality, inequality,
+#: complementarity)
+HPIPM_TOLERANCES = {f"res_{r}_max": 1e-6 for r in "gbdm"}
 #: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`
 #: and `RATE_WEIGHT`).
 #: Under `equilibrium` both tracking terms are functions of the oil alone:
@@ -117,6 +121,8 @@ class NmpcSettings:
     weights: tuple[float, float, float, float, float] | None = None
     soft_weight: float = SOFT_WEIGHT
     solver: str = "sqp_rti"
+    #: QP solver of `sqp_rti`: qrqp (active set, sparse QR; the default) or a structure-exploiting
+    #: one on the stage-wise layout (`STRUCTURED_QPSOLS`: hpipm), or any CasADi conic plugin
     qpsol: str = "qrqp"
     disturbance: str = "estimate"  # or "preview"
     observer_gain: float = 50.0
@@ -190,6 +196,11 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
                 "error_on_fail": False,
             },
             "highs": {"error_on_fail": False},
+            # interior point: hpipm's balance mode at residuals 1e-6 takes 4 iterations where
+            # its robust default takes 6, closed loops alike (benchmarks/qp_solvers.py); its
+            # own iteration cap (15) bounds a step
+            "hpipm": {"error_on_fail": False, "hpipm": {"mode": "balance", **HPIPM_TOLERANCES}},
+            "fatrop": {"error_on_fail": False, "fatrop": {"print_level": 0}},
         }.get(s.qpsol, {"error_on_fail": False})
         opts = {
             "qpsol": s.qpsol,

@@ -129,6 +129,15 @@ def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
     return hashlib.sha256((meta + graph).encode()).hexdigest()[:32]
 
 
+#: QP plugins of sqpmethod that CasADi 3.8 can save but not load back ("does not support
+#: deserialize"): a solver using one is compiled at every build, never cached
+UNSERIALIZABLE_QPSOLS = ("hpipm", "fatrop")
+
+
+def _not_serializable(opts: dict) -> bool:
+    return opts.get("qpsol") in UNSERIALIZABLE_QPSOLS
+
+
 def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
     """`casadi.nlpsol(name, solver, nlp, opts)`, JIT-compiled when ``opts["jit"]`` is true:
     loaded from the cache if this exact solver was compiled before, else compiled and saved.
@@ -140,7 +149,7 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
         plain = {k: v for k, v in opts.items() if not k.startswith(("jit", "compiler"))}
         return ca.nlpsol(name, solver, nlp, plain)
     path = cache_directory() / f"{name}-{_key(name, solver, nlp, opts)}.casadi"
-    if path.exists():
+    if path.exists() and not _not_serializable(opts):
         try:
             with _clean_build():
                 return ca.Function.load(str(path))
@@ -148,6 +157,8 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
             log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
     with _clean_build():
         function = ca.nlpsol(name, solver, nlp, opts)
+    if _not_serializable(opts):
+        return function  # compiled at every build: its plugin cannot be loaded back
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
         tmp_path = Path(tmp.name)

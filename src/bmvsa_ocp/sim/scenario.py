@@ -191,9 +191,7 @@ class NmpcSpec(BaseModel):
         _NMPC.soft_weight, gt=0, description="exact-penalty weight on slacks"
     )
     solver: Literal["ipopt", "fatrop", "sqp_rti"] = _NMPC.solver
-    qpsol: Literal["qrqp", "hpipm", "fatrop", "osqp", "highs", "qpoases", "proxqp", "daqp"] = (
-        _NMPC.qpsol
-    )
+    qpsol: Literal["qrqp", "hpipm", "osqp", "highs", "qpoases", "proxqp", "daqp"] = _NMPC.qpsol
     sqp_iterations: int = Field(
         _NMPC.sqp_iterations, ge=1, le=50, description="SQP iterations per sample (sqp_rti)"
     )
