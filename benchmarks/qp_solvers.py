@@ -12,14 +12,16 @@ process's load does not inflate), each as a ratio to the default's (qrqp) of the
     hpipm        `qpsol: hpipm` as the library sets it up (interior point, Riccati recursion
                  over the stage-wise layout of DirectCollocation: N, nx, nu, ng from
                  `stage_structure`; balance mode, residual tolerances 1e-6)
-    hpipm_robust hpipm in its own default (robust) mode and tolerances
+    hpipm_robust hpipm in its own default (robust) mode and tolerances (1e-8)
+    hpipm_balance  hpipm in balance mode at its default tolerances (1e-8)
+    hpipm_cap10  `hpipm` with at most 10 interior-point iterations per QP
 
 and, only when asked (--variants; each loses by 5-70x on the median, measured: README):
 fatrop (fatrop's interior point on the QP, manual structure), osqp, proxqp, daqp, qpoases.
 
 "QP cpu": the QP solver's own CPU time per step (sqpmethod's t_proc_QP); "NLP cpu": the
-whole sqpmethod call (t_proc_total: derivatives, convexification, QP); the rest of a step's CPU
-time is the controller's Python (observers, governor, bounds, shift).
+whole sqpmethod call (its t_proc_* parts: derivatives, convexification, QP); the rest of a
+step's CPU time is the controller's Python (observers, governor, bounds, shift).
 
 Usage (from the repository root)::
 
@@ -27,6 +29,7 @@ Usage (from the repository root)::
     python benchmarks/qp_solvers.py --duration 3           # every case shortened to 3 s
     python benchmarks/qp_solvers.py --cases table1_low --variants qrqp hpipm --repeats 2
     python benchmarks/qp_solvers.py --json out.json
+    python benchmarks/qp_solvers.py --stage-sizes         # hpipm per iteration vs stage size
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from bmvsa_ocp.control.nmpc import NmpcController
+from bmvsa_ocp.control.nmpc import HPIPM_TOLERANCES, NmpcController
 from bmvsa_ocp.sim.closed_loop import simulate
 from bmvsa_ocp.sim.monitor import limit_report
 from bmvsa_ocp.sim.scenario import load_simulations
@@ -63,6 +66,19 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "hpipm_robust": {
         "qpsol": "hpipm",
         "options": {"qpsol_options": {"error_on_fail": False, "hpipm": {"mode": "robust"}}},
+    },
+    "hpipm_balance": {
+        "qpsol": "hpipm",
+        "options": {"qpsol_options": {"error_on_fail": False, "hpipm": {"mode": "balance"}}},
+    },
+    "hpipm_cap10": {
+        "qpsol": "hpipm",
+        "options": {
+            "qpsol_options": {
+                "error_on_fail": False,
+                "hpipm": {"mode": "balance", "iter_max": 10, **HPIPM_TOLERANCES},
+            }
+        },
     },
     "fatrop": {"qpsol": "fatrop"},
     "osqp": {"qpsol": "osqp"},
@@ -99,7 +115,8 @@ class CpuTimed:
         except RuntimeError:
             st = {}
         self.qp.append(float(st.get("t_proc_QP", np.nan)))
-        self.nlp.append(float(st.get("t_proc_total", np.nan)))
+        parts = [v for k, v in st.items() if k.startswith("t_proc_")]
+        self.nlp.append(float(sum(parts)) if parts else np.nan)
         return out
 
 
@@ -220,6 +237,59 @@ def print_case(case: str, rows: list[dict[str, Any]]) -> None:
     console.print(table)
 
 
+#: (nu, ng) per stage: the NMPC's (4 flows + 12 collocation states + 8 slacks; 12 defect rows
+#: + 16 soft rows), without the collocation states, without them and the slacks
+STAGE_SIZES = ((24, 28), (12, 16), (4, 8))
+
+
+def stage_sizes(N: int = 20, nx: int = 6, iterations: int = 10, reps: int = 50) -> list[dict]:
+    """hpipm's CPU time per interior-point iteration on random stage-structured QPs of the
+    NMPC's horizon (N = 20, nx = 6) at `STAGE_SIZES`: what the collocation states and the
+    slacks in u_k cost a Riccati solver. Every solve runs exactly `iterations` iterations
+    (tolerances 0), so the time is per iteration whatever the data."""
+    import casadi as ca
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for nu, ng in STAGE_SIZES:
+        n = nx + nu
+        nv = N * n + nx
+        H = np.zeros((nv, nv))
+        A = []
+        for k in range(N):
+            o = k * n
+            M = rng.standard_normal((n, n))
+            H[o : o + n, o : o + n] = M @ M.T + np.eye(n)
+            dyn = np.zeros((nx, nv))
+            dyn[:, o : o + n] = 0.3 * rng.standard_normal((nx, n))
+            dyn[:, o + n : o + n + nx] = np.eye(nx)
+            path = np.zeros((ng, nv))
+            path[:, o : o + n] = rng.standard_normal((ng, n))
+            A += [dyn, path]
+        H[N * n :, N * n :] = np.eye(nx)
+        H, A = ca.sparsify(ca.DM(H)), ca.sparsify(ca.DM(np.vstack(A)))
+        bound = np.tile(np.r_[np.zeros(nx), np.ones(ng)], N)
+        args = {"h": H, "g": rng.standard_normal(nv), "a": A, "lba": -bound, "uba": bound}
+        args.update(lbx=-10 * np.ones(nv), ubx=10 * np.ones(nv))
+        structure = {"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [ng] * N + [0]}
+        for mode in ("balance", "robust"):
+            hp = {"mode": mode, "iter_max": iterations, **{f"res_{r}_max": 0.0 for r in "gbdm"}}
+            opts = {"error_on_fail": False, **structure, "hpipm": hp}
+            qp = ca.conic("stage_sizes", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
+            qp(**args)
+            t0 = time.process_time()
+            for _ in range(reps):
+                qp(**args)
+            per_solve = (time.process_time() - t0) / reps
+            its = int(qp.stats()["iter_count"])
+            rows.append({"nu": nu, "ng": ng, "mode": mode, "per_iteration": per_solve / its})
+            console.print(
+                f"hpipm, N {N}, nx {nx}, nu {nu}, ng {ng}, {mode}: "
+                f"{1e3 * per_solve / its:.3f} ms CPU per iteration ({its} iterations)"
+            )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=None, help="shorten every case [s]")
@@ -227,9 +297,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=DEFAULT_VARIANTS)
     parser.add_argument("--repeats", type=int, default=1, help="closed loops per variant")
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    parser.add_argument(
+        "--stage-sizes",
+        action="store_true",
+        help="only time hpipm per iteration on random QPs of the NMPC's stage sizes",
+    )
     args = parser.parse_args(argv)
     started = time.perf_counter()
     out: dict[str, Any] = {"environment": environment(), "duration": args.duration, "cases": {}}
+    if args.stage_sizes:
+        out["stage_sizes"] = stage_sizes()
+        finish(out, started, args.json, console)
+        return 0
     variants = list(args.variants)
     for case in args.cases:
         sim = {s.name: s for s in load_simulations(CASES[case], args.duration)}[case]
