@@ -11,12 +11,13 @@ process's load does not inflate), each as a ratio to the default's (qrqp) of the
                  whole KKT matrix) warm-started from the shifted primal-dual plan
     hpipm        `qpsol: hpipm` as the library sets it up (interior point, Riccati recursion
                  over the stage-wise layout of DirectCollocation: N, nx, nu, ng from
-                 `stage_structure`; balance mode, residual tolerances 1e-6)
-    hpipm_robust hpipm in its own default (robust) mode and tolerances (1e-8)
-    hpipm_balance  hpipm in balance mode at its default tolerances (1e-8)
-    hpipm_cap10  `hpipm` with at most 10 interior-point iterations per QP
+                 `stage_structure`; balance mode, HPIPM's tolerances)
+    hpipm_fast   hpipm, every residual tolerance 1e-6 (`nmpc.HPIPM_FAST`)
+    hpipm_robust hpipm in its own default (robust) mode
+    hpipm_cap10  hpipm_fast with at most 10 interior-point iterations per QP
 
-and, only when asked (--variants; each loses by 5-70x on the median, measured: README):
+and, only when asked (--variants; each loses, by 1.6-73x on the median or 7-800x on the p99:
+benchmarks/README.md):
 fatrop (fatrop's interior point on the QP, manual structure), osqp, proxqp, daqp, qpoases.
 
 "QP cpu": the QP solver's own CPU time per step (sqpmethod's t_proc_QP); "NLP cpu": the
@@ -45,7 +46,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from bmvsa_ocp.control.nmpc import HPIPM_TOLERANCES, NmpcController
+from bmvsa_ocp.control.nmpc import HPIPM_FAST, NmpcController
 from bmvsa_ocp.sim.closed_loop import simulate
 from bmvsa_ocp.sim.monitor import limit_report
 from bmvsa_ocp.sim.scenario import load_simulations
@@ -67,17 +68,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "qpsol": "hpipm",
         "options": {"qpsol_options": {"error_on_fail": False, "hpipm": {"mode": "robust"}}},
     },
-    "hpipm_balance": {
+    "hpipm_fast": {
         "qpsol": "hpipm",
-        "options": {"qpsol_options": {"error_on_fail": False, "hpipm": {"mode": "balance"}}},
+        "options": {"qpsol_options": {"error_on_fail": False, "hpipm": HPIPM_FAST}},
     },
     "hpipm_cap10": {
         "qpsol": "hpipm",
         "options": {
-            "qpsol_options": {
-                "error_on_fail": False,
-                "hpipm": {"mode": "balance", "iter_max": 10, **HPIPM_TOLERANCES},
-            }
+            "qpsol_options": {"error_on_fail": False, "hpipm": {**HPIPM_FAST, "iter_max": 10}}
         },
     },
     "fatrop": {"qpsol": "fatrop"},
@@ -86,7 +84,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "daqp": {"qpsol": "daqp"},
     "qpoases": {"qpsol": "qpoases"},
 }
-DEFAULT_VARIANTS = ("qrqp", "hpipm", "hpipm_robust")
+DEFAULT_VARIANTS = ("qrqp", "hpipm", "hpipm_fast", "hpipm_robust")
 BASELINE = "qrqp"
 UNCOUNTED_LIMITS = ("flow_max",)
 

@@ -58,9 +58,10 @@ RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
 #: QP solvers of `sqp_rti` that exploit the horizon's stage structure (Riccati recursions, on
 #: the stage-wise layout of `DirectCollocation`: `stagewise`, `stage_structure`)
 STRUCTURED_QPSOLS = ("hpipm", "fatrop")
-#: hpipm's residual tolerances under `qpsol: hpipm` (stationarity, equality, inequality,
-#: complementarity)
-HPIPM_TOLERANCES = {f"res_{r}_max": 1e-6 for r in "gbdm"}
+#: hpipm options that trade accuracy for iterations: every residual (stationarity, equality,
+#: inequality, complementarity) at 1e-6 — 4 iterations per QP instead of 6 (not the default:
+#: benchmarks/qp_solvers.py, `hpipm_fast`)
+HPIPM_FAST = {"mode": "balance", **{f"res_{r}_max": 1e-6 for r in "gbdm"}}
 #: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`
 #: and `RATE_WEIGHT`).
 #: Under `equilibrium` both tracking terms are functions of the oil alone:
@@ -196,10 +197,11 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
                 "error_on_fail": False,
             },
             "highs": {"error_on_fail": False},
-            # interior point: hpipm's balance mode at residuals 1e-6 takes 4 iterations where
-            # its robust default takes 6, closed loops alike (benchmarks/qp_solvers.py); its
-            # own iteration cap (15) bounds a step
-            "hpipm": {"error_on_fail": False, "hpipm": {"mode": "balance", **HPIPM_TOLERANCES}},
+            # interior point, balance mode (not HPIPM's default, robust: 1.1-1.3x slower here,
+            # up to 100 iterations in one QP) at its own tolerances: residuals 1e-6 everywhere
+            # (`HPIPM_FAST`) take 4 iterations instead of 6 but move the closed loop (paper
+            # case's K RMS +40 %, stress +6 %; benchmarks/qp_solvers.py)
+            "hpipm": {"error_on_fail": False, "hpipm": {"mode": "balance"}},
             "fatrop": {"error_on_fail": False, "fatrop": {"print_level": 0}},
         }.get(s.qpsol, {"error_on_fail": False})
         opts = {
