@@ -129,9 +129,9 @@ def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
     return hashlib.sha256((meta + graph).encode()).hexdigest()[:32]
 
 
-#: QP plugins of sqpmethod that CasADi 3.8 can save but not load back ("does not support
-#: deserialize"): a solver using one is compiled at every build, never cached
-UNSERIALIZABLE_QPSOLS = ("hpipm", "fatrop")
+#: QP plugins of sqpmethod that CasADi 3.8.2 can save but not load back ("Plugin "hpipm" does
+#: not support deserialize"): a solver using one is compiled at every build, never cached
+UNSERIALIZABLE_QPSOLS = ("hpipm",)
 
 
 def _not_serializable(opts: dict) -> bool:
