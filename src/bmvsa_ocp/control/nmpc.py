@@ -11,7 +11,8 @@ disturbance or mismatch never makes a step infeasible; flows are hard bounds.
 Solvers: `ipopt` (the reference, interior point, full convergence each step), `fatrop`
 (structure-exploiting interior point on the stage-wise layout of `DirectCollocation`) and
 `sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
-qrqp, osqp, highs … — warm-started from the shifted solution; the default). A failed step
+qrqp, the default, or hpipm on the stage-wise layout, osqp, highs … — warm-started from the
+shifted solution; the default). A failed step
 (solver status, a non-finite solution, or a solver that raises) falls back to the shifted
 previous plan's next input, is logged and counted; after `fallback_steps` consecutive
 failures, or without any plan (a failed first solve), the controller goes to a declared safe
@@ -56,6 +57,13 @@ log = logging.getLogger(__name__)
 SOFT_STATE_ROWS = BASE_ROWS
 #: sqpmethod statuses after its single real-time iteration that mean "the QP step was taken".
 RTI_OK_STATUS = ("Maximum_Iterations_Exceeded", "Solve_Succeeded")
+#: QP solvers of `sqp_rti` that exploit the horizon's stage structure (Riccati recursions, on
+#: the stage-wise layout of `DirectCollocation`: `stagewise`, `stage_structure`)
+STRUCTURED_QPSOLS = ("hpipm", "fatrop")
+#: hpipm options that trade accuracy for iterations: every residual (stationarity, equality,
+#: inequality, complementarity) at 1e-6 — 4 iterations per QP instead of 6 (not the default:
+#: benchmarks/qp_solvers.py, `hpipm_fast`)
+HPIPM_FAST = {"mode": "balance", **{f"res_{r}_max": 1e-6 for r in "gbdm"}}
 #: Default cost weights (θ, stiffness, flow, rate) per objective (`ocp.problems.WEIGHT_NAMES`
 #: and `RATE_WEIGHT`).
 #: Under `equilibrium` both tracking terms are functions of the oil alone:
@@ -116,6 +124,8 @@ class NmpcSettings:
     weights: tuple[float, float, float, float, float] | None = None
     soft_weight: float = SOFT_WEIGHT
     solver: str = "sqp_rti"
+    #: QP solver of `sqp_rti`: qrqp (active set, sparse QR; the default) or a structure-exploiting
+    #: one on the stage-wise layout (`STRUCTURED_QPSOLS`: hpipm), or any CasADi conic plugin
     qpsol: str = "qrqp"
     disturbance: str = "estimate"  # or "preview"
     observer_gain: float = 50.0
@@ -198,6 +208,12 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
                 "error_on_fail": False,
             },
             "highs": {"error_on_fail": False},
+            # interior point, balance mode (not HPIPM's default, robust: 1.1-1.3x slower here,
+            # up to 100 iterations in one QP) at its own tolerances: residuals 1e-6 everywhere
+            # (`HPIPM_FAST`) take 4 iterations instead of 6 but move the closed loop (paper
+            # case's K RMS +40 %, stress +6 %; benchmarks/qp_solvers.py)
+            "hpipm": {"error_on_fail": False, "hpipm": {"mode": "balance"}},
+            "fatrop": {"error_on_fail": False, "fatrop": {"print_level": 0}},
         }.get(s.qpsol, {"error_on_fail": False})
         opts = {
             "qpsol": s.qpsol,
@@ -272,18 +288,20 @@ class NmpcController:
         )
         solver, opts = _solver_setup(self.s)
         scheme = CollocationScheme(self.s.points, self.s.degree)
-        self.dc = DirectCollocation(
-            structure, self.s.horizon, scheme, solver, opts, path_points=self.s.path_points
+        # a structure-exploiting solver reads the stage-wise layout (the NLP: fatrop; the QP of
+        # the real-time iteration: fatrop, hpipm); the first, converged solve shares it
+        stagewise = self.s.solver == "fatrop" or (
+            self.s.solver == "sqp_rti" and self.s.qpsol in STRUCTURED_QPSOLS
         )
+        layout = {"path_points": self.s.path_points, "stagewise": stagewise}
+        self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts, **layout)
         # the first step (and any step without a previous plan) is solved to convergence by
         # IPOPT on the same transcription (not timed, not JIT-compiled)
         init_setup = _solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200, jit=False))
         self._init = (
             self.dc
             if solver in ("ipopt", "fatrop")
-            else DirectCollocation(
-                structure, self.s.horizon, scheme, *init_setup, path_points=self.s.path_points
-            )
+            else DirectCollocation(structure, self.s.horizon, scheme, *init_setup, **layout)
         )
         # the references the NMPC tracks: the requested ones, governed into the set this design
         # holds under its load (control/governor.py)
