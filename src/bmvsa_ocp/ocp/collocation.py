@@ -1,6 +1,9 @@
 """Direct collocation, generic over an `OdeModel`: the one transcription of every OCP and the NMPC.
 
-The horizon [0, T] is cut into N intervals of length h = T/N. On interval k the state is a
+The horizon [0, T] is cut into N intervals of length h = T/N or, built with
+`mesh="variable"`, h_k = T f_k with the fractions f_k of T given at call time
+(`OcpData.interval_fractions`, uniform when None: a refined mesh, `ocp/refine.py`, is
+solved without rebuilding for each placement of the intervals). On interval k the state is a
 Lagrange polynomial through the boundary state X_k and d collocation states at
 t_k + h τ_j (Legendre or Radau points, degree d ∈ 1..5); the input u_k is constant on it.
 Collocation equations enforce ẋ = f(x, u_k, d, p) at the collocation points; continuity links
@@ -83,6 +86,18 @@ class CollocationScheme:
             B[r] = np.polyint(poly)(1.0)
         return C, D, B
 
+    def basis(self, s) -> np.ndarray:
+        """Lagrange basis through [0, τ_1, …, τ_d] at points `s` of the unit interval:
+        len(s) × (d + 1), so that basis @ [x_0, x_1, …, x_d] is the interval's polynomial
+        there (the warm start of a refined mesh evaluates the old polynomials with it)."""
+        tau, s = self.tau, np.atleast_1d(np.asarray(s, dtype=float))
+        out = np.ones((s.size, tau.size))
+        for r in range(tau.size):
+            for q in range(tau.size):
+                if q != r:
+                    out[:, r] *= (s - tau[q]) / (tau[r] - tau[q])
+        return out
+
     @property
     def interior(self) -> list[int]:
         """Collocation points that are not interval boundaries (Radau's τ_d = 1 is one)."""
@@ -163,6 +178,10 @@ class OcpData:
     design_ub: np.ndarray | None = None
     design_guess: np.ndarray | None = None
     design_weight: float = 1.0
+    #: interval lengths as fractions of T (N positive numbers, normalised to sum 1) for a
+    #: transcription built with mesh="variable"; None: uniform, h = T/N. A refined mesh
+    #: (`ocp/refine.py`); the receding-horizon shift assumes the uniform grid.
+    interval_fractions: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -335,9 +354,15 @@ class DirectCollocation:
         solver: str = "ipopt",
         solver_options: dict | None = None,
         path_points: Literal["all", "boundaries"] = "all",
+        mesh: Literal["uniform", "variable"] = "uniform",
     ) -> None:
         if intervals < 1:
             raise ValueError(f"intervals must be ≥ 1, got {intervals}")
+        if mesh not in ("uniform", "variable"):
+            raise ValueError(f"mesh must be 'uniform' or 'variable', got {mesh!r}")
+        # interval lengths: h = T/N, or T f_k with the fractions f_k given at call time
+        # (`OcpData.interval_fractions`; a refined mesh, `ocp/refine.py`)
+        self.variable_mesh = mesh == "variable"
         self.structure = structure
         self.model = structure.model
         self.N = intervals
@@ -401,6 +426,7 @@ class DirectCollocation:
             "w": self.nw,
             "soft": 1,
             "T": 1,
+            "F": N if self.variable_mesh else 0,  # 1 / f_k: T over each interval's length
             "Db": self.nd * (N + 1),
             "Dc": self.nd * d * N,
             "Rb": self.nr * (N + 1),
@@ -576,12 +602,15 @@ class DirectCollocation:
         if s.design is not None:  # the model's parameters follow the design variables
             z = self._slice(V, "Z") * ca.DM(np.asarray(s.design.scale, dtype=float))
             p_call, p = p, s.design.parameters(z, p)
+        # h_k = T f_k = T / (1 / f_k) on a variable mesh (1 / f_k are parameters), T / N on
+        # the uniform one (the NLP as it was before meshes could vary, to the last bit)
+        per = pp("F").T if self.variable_mesh else N
         if s.free_time:
             TT = self._slice(V, "T")
-            T, h = TT[0], TT.T / N  # h: 1 × N, equal by the chain constraints below
+            T, h = TT[0], TT.T / per  # h: 1 × N, equal by the chain constraints below
         else:
             T = pp("T")[0]
-            h = T / N
+            h = T / per  # 1 × N on a variable mesh, else one number
         Db = ca.reshape(pp("Db"), nd, N + 1)
         Dc = ca.reshape(pp("Dc"), nd * d, N)
         Rb = ca.reshape(pp("Rb"), nr, N + 1)
@@ -643,9 +672,10 @@ class DirectCollocation:
             Gs = G[rows, :]
             parts["soft_lower"] = ca.vec(Gs + SL)  # Gs + s ≥ lb
             parts["soft_upper"] = ca.vec(Gs - SL)  # Gs − s ≤ ub
-            hp = ca.repmat(h if s.free_time else ca.repmat(h, 1, N), self.n_soft, 1 + self.n_int)
+            hrow = h if h.numel() > 1 else ca.repmat(h, 1, N)
+            hp = ca.repmat(hrow, self.n_soft, 1 + self.n_int)
             if self.free_initial:  # X_0's slack weighs like one boundary point
-                hp = ca.horzcat(hp, ca.repmat(h[0] if s.free_time else h, self.n_soft, 1))
+                hp = ca.horzcat(hp, ca.repmat(hrow[0], self.n_soft, 1))
             obj += pp("soft")[0] / (1 + self.n_int) * ca.sum1(ca.sum2(SL * hp))
         if self.nT:
             tscale = ca.DM(np.asarray(s.terminal_scale, dtype=float))
@@ -702,25 +732,54 @@ class DirectCollocation:
         return jit.jit_options(opts) if opts.get("jit") else opts
 
     # ------------------------------------------------------------ numbers in
-    def times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary times (N+1) and collocation times (N × d) for a horizon `duration`
-        (read-only arrays, computed once per duration)."""
-        return self._grids(duration)[:2]
+    def interval_fractions(self, fractions=None) -> np.ndarray | None:
+        """`fractions` checked (N positive finite numbers) and normalised to sum 1; None, or
+        equal fractions, is the uniform grid: None."""
+        if fractions is None:
+            return None
+        if not self.variable_mesh:
+            raise ValueError(
+                "interval_fractions need a transcription built with mesh='variable' "
+                "(this one has the uniform grid h = T/N)"
+            )
+        f = np.asarray(fractions, dtype=float).ravel()
+        if f.size != self.N or not np.all(np.isfinite(f)) or np.any(f <= 0):
+            raise ValueError(
+                f"interval_fractions must be {self.N} positive numbers, got {f.size} "
+                f"(min {f.min() if f.size else float('nan'):g})"
+            )
+        f = f / f.sum()
+        # equal fractions are the uniform grid itself (exactly T/N, the boundaries linspace)
+        return None if np.ptp(f) <= 1e-14 / self.N else f
 
-    def sample_times(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    def times(self, duration: float, fractions=None) -> tuple[np.ndarray, np.ndarray]:
+        """Boundary times (N+1) and collocation times (N × d) for a horizon `duration` on the
+        grid of `fractions` (`OcpData.interval_fractions`; None: uniform) (read-only arrays,
+        computed once per duration and grid)."""
+        return self._grids(duration, fractions)[:2]
+
+    def sample_times(self, duration: float, fractions=None) -> tuple[np.ndarray, np.ndarray]:
         """Where signals are sampled: boundaries exactly (right limits, for path constraints
         there), collocation points of interval k strictly inside it — Radau's τ_d = 1 takes the
         left limit, so that a step at t_{k+1} acts from interval k+1 on, as it does physically."""
-        grids = self._grids(duration)
+        grids = self._grids(duration, fractions)
         return grids[0], grids[2]
 
-    def _grids(self, duration: float) -> tuple[np.ndarray, ...]:
+    def _grids(self, duration: float, fractions=None) -> tuple[np.ndarray, ...]:
         """(boundary times, collocation times, collocation sample times, every sample time
-        flat: boundaries then collocation samples interval-major), cached per duration."""
+        flat: boundaries then collocation samples interval-major), cached per duration and
+        grid."""
         cache = self._grid_cache
-        if duration not in cache:
-            h = duration / self.N
-            tb = np.linspace(0.0, duration, self.N + 1)
+        f = self.interval_fractions(fractions)
+        key = duration if f is None else (duration, f.tobytes())
+        if key not in cache:
+            if f is None:
+                h = duration / self.N
+                tb = np.linspace(0.0, duration, self.N + 1)
+            else:
+                h = (duration / (1.0 / f))[:, None]  # h_k as the NLP has it
+                tb = duration * np.concatenate([[0.0], np.cumsum(f)])
+                tb[-1] = duration
             tc = tb[:-1, None] + h * self.scheme.tau[None, 1:]
             tau = np.minimum(self.scheme.tau[1:], 1.0 - 1e-9)
             ts = tb[:-1, None] + h * tau[None, :]
@@ -729,15 +788,17 @@ class DirectCollocation:
                 arr.flags.writeable = False
             if len(cache) > 64:  # free-time solves: many durations, keep it bounded
                 cache.clear()
-            cache[duration] = (tb, tc, ts, flat)
-        return cache[duration]
+            cache[key] = (tb, tc, ts, flat)
+        return cache[key]
 
-    def _sampled(self, fun, n: int, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    def _sampled(
+        self, fun, n: int, duration: float, fractions=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """A signal (n rows) at the boundaries (column-major n × N+1) and at the collocation
         samples (the n·d × N block layout of `_build`, column-major), from one evaluation."""
         if n == 0:
             return np.zeros(0), np.zeros(0)
-        flat = self._grids(duration)[3]
+        flat = self._grids(duration, fractions)[3]
         vals = np.asarray(fun(flat), dtype=float).reshape(n, -1)
         nb = self.N + 1
         boundary = vals[:, :nb].T.ravel()
@@ -746,13 +807,17 @@ class DirectCollocation:
 
     def parameters(self, data: OcpData) -> np.ndarray:
         """The NLP parameter vector for `data`."""
-        Db, Dc = self._sampled(data.disturbance, self.nd, data.duration)
-        Rb, Rc = self._sampled(data.reference, self.nr, data.duration)
+        f = self.interval_fractions(data.interval_fractions)
+        Db, Dc = self._sampled(data.disturbance, self.nd, data.duration, f)
+        Rb, Rc = self._sampled(data.reference, self.nr, data.duration, f)
         parts = [
             np.asarray(data.x_init, dtype=float).ravel(),
             np.asarray(data.params, dtype=float).ravel(),
             np.asarray(data.weights, dtype=float).ravel(),
             np.array([data.soft_weight, data.duration], dtype=float),
+            (np.full(self.N, float(self.N)) if f is None else 1.0 / f)
+            if self.variable_mesh
+            else np.zeros(0),
             Db,
             Dc,
             Rb,
@@ -1039,7 +1104,8 @@ class DirectCollocation:
             T = float(self._slice(primal, "T")[0])
         else:
             T = float(self._slice(params, "T", self._poffsets)[0])
-        tb, tc = self.times(T)
+        per = self._slice(params, "F", self._poffsets) if self.variable_mesh else None
+        tb, tc = self.times(T, None if per is None or np.all(per == N) else 1.0 / per)
         sl = self._slice(primal, "SL")
         return {
             "times": tb,

@@ -41,8 +41,10 @@ def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
 def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
     N, d = dc.N, dc.scheme.degree
-    tb, _tc = dc.times(data.duration)
-    h = data.duration / N
+    fractions = dc.interval_fractions(data.interval_fractions)  # None: the uniform grid
+    tb, _tc = dc.times(data.duration, fractions)
+    # interval lengths: T/N on the uniform grid (as the NLP has it), else the mesh's
+    hs = np.full(N, data.duration / N) if fractions is None else np.diff(tb)
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau
     q_min, q_max = np.asarray(data.input_lb, dtype=float), np.asarray(data.input_ub, dtype=float)
@@ -64,6 +66,7 @@ def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     x = np.asarray(data.x_init, dtype=float).copy()
     xs_b[:, 0] = x
     for k in range(N):
+        h = hs[k]
         q = valve_input(ocp, x, (target(k + 1) - x[OIL]) / h, dist_b[:, k], data.params)
         q = np.clip(q, q_min, q_max)
         us[:, k] = q
