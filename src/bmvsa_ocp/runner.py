@@ -20,6 +20,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from bmvsa_ocp import __version__
 from bmvsa_ocp.export import atomic_directory, atomic_file, write_json, write_summary, write_table
 from bmvsa_ocp.ocp.codesign import design_report
+from bmvsa_ocp.ocp.refine import refine
 from bmvsa_ocp.ocp.result import OcpResult, column_units, evaluate
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import Batch, Case
@@ -82,18 +83,21 @@ class Solver:
         self._last: dict = {}
         self.build_time = 0.0
 
-    def transcription(self, case: Case):
-        """The built transcription for the case's structure (built on first use) and its key."""
-        key = case.ocp.structure_key()
+    def transcription(self, case: Case, intervals: int | None = None, ipopt: dict | None = None):
+        """The built transcription for the case's structure (built on first use) and its key;
+        with `intervals`, that of a variable mesh of so many intervals (mesh refinement), and
+        `ipopt`, further solver options (the refined meshes' warm starts)."""
+        key = case.ocp.structure_key(intervals) + tuple(sorted((ipopt or {}).items()))
         if key not in self._built:
             t0 = time.perf_counter()
-            self._built[key] = case.ocp.build()
+            self._built[key] = case.ocp.build(ipopt, intervals=intervals)
             self.build_time += time.perf_counter() - t0
         return key, self._built[key]
 
     def solve(self, case: Case, warm_start: bool = True) -> OcpResult:
         """Solve one case, warm-started from the last solution of the same structure (again from the
-        guess if that fails), and evaluate it."""
+        guess if that fails), evaluate it and, where the re-simulation disagrees, refine its mesh
+        (`ocp/refine.py`, `transcription.refine`)."""
         key, dc = self.transcription(case)
         warm = self._last.get(key) if warm_start else None
         sol, data = case.ocp.solve(dc, warm)
@@ -103,11 +107,15 @@ class Solver:
             used_warm = False
         if sol.success:
             self._last[key] = sol
-        model = case.ocp.model
+        return refine(self, case, self.evaluate(case, sol, data, used_warm))
+
+    def evaluate(self, case: Case, sol, data, warm_started: bool) -> OcpResult:
+        """A solution of the case evaluated (`ocp.result.evaluate`): under co-design at the
+        design it found, from the initial state it chose if that was free."""
         ocp = case.ocp.at_solution(sol)  # itself, or the fixed problem of the design found
         if case.ocp.free_initial:
             data = replace(data, x_init=sol.states[:, 0])  # the initial state it chose
-        result = evaluate(case.name, ocp, model, sol, data, warm_started=used_warm)
+        result = evaluate(case.name, ocp, case.ocp.model, sol, data, warm_started=warm_started)
         if case.ocp.codesign is not None:
             result.design = design_report(case.ocp.codesign, ocp.params)
         return result
@@ -124,9 +132,17 @@ def summary_row(result: OcpResult, case: Case) -> dict:
     row["active_limits"] = result.active
     row.update({f"violation_{k}": v for k, v in result.violations.items()})
     row.update(result.resim_errors)
+    row["intervals"] = len(result.table["t"]) - 1
+    row["refine_rounds"] = refine_rounds(result)
     row["warm_started"] = result.warm_started
     row["reason"] = result.reason
     return row
+
+
+def refine_rounds(result: OcpResult) -> int:
+    """Rounds of mesh refinement the case's table took (0: the file's grid)."""
+    record = result.refinement
+    return 0 if record is None else len(record.rounds) - 1
 
 
 def case_key(case: Case) -> str:
@@ -165,6 +181,8 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
         "transcription": {
             **ocp.transcription.model_dump(),
             "controls": "piecewise constant: row k holds q on [t_k, t_k+1); the last row repeats",
+            "intervals_solved": len(result.table["t"]) - 1,
+            "mesh": "refined" if refine_rounds(result) else "uniform",
         },
         "solver": {
             "name": ocp.transcription.solver,
@@ -183,6 +201,7 @@ def metadata(result: OcpResult, case: Case, batch: Batch) -> dict:
             "integrator": "RK4, substeps of at most 50 µs (bmvsa_ocp.verify)",
             **result.resim_errors,
         },
+        "refinement": None if result.refinement is None else result.refinement.as_dict(),
         "tolerances": result.tolerances.__dict__,
         "units": {k: units[k] for k in result.table},
     }

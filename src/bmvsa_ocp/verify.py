@@ -264,23 +264,41 @@ def resimulation_errors(
     return out
 
 
-def worst_interval(model, table, params, disturbance, tol: Tolerances) -> dict:
-    """Where an interval-by-interval re-simulation disagrees most with a log, relative to the
-    tolerances: {"row", "time", "state", "error"} (the row reached at the end of that interval).
-    A corrupted row shows up here, at its own time."""
+def _interval_ratios(model, table, params, disturbance, tol: Tolerances):
+    """|interval-by-interval re-simulation − table| / tolerance, nx × rows (row 0 is zero),
+    and the absolute errors."""
     X, _ = _states_and_inputs(model, table)
     R = resimulate(model, table, params, disturbance, per_interval=True)
     allowed = np.full(model.nx, tol.resim_oil * params.hpa_volume)
     allowed[0], allowed[1] = tol.resim_theta, tol.resim_omega
     if model.nx > 6:
         allowed[6:] = tol.resim_other * np.asarray(model.state_scale, dtype=float)[6:]
-    ratio = np.abs(R - X) / allowed[:, None]
+    err = np.abs(R - X)
+    return err / allowed[:, None], err
+
+
+def interval_errors(model, table, params, disturbance, tol: Tolerances) -> np.ndarray:
+    """The error each interval of a table makes, normalised by the re-simulation tolerances:
+    interval k integrated alone from row k under its flow (`resimulate(per_interval=True)`),
+    its end compared with row k+1, the largest |difference| / tolerance over the states
+    (θ by `resim_theta`, θ̇ by `resim_omega`, oil by `resim_oil` v0, others by `resim_other`
+    times their scale). One number per interval (N): the local error that a whole-trajectory
+    re-simulation accumulates, and where mesh refinement (`ocp/refine.py`) splits."""
+    ratio, _ = _interval_ratios(model, table, params, disturbance, tol)
+    return ratio[:, 1:].max(axis=0)
+
+
+def worst_interval(model, table, params, disturbance, tol: Tolerances) -> dict:
+    """Where an interval-by-interval re-simulation disagrees most with a log, relative to the
+    tolerances: {"row", "time", "state", "error"} (the row reached at the end of that interval).
+    A corrupted row shows up here, at its own time."""
+    ratio, err = _interval_ratios(model, table, params, disturbance, tol)
     i, k = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     return {
         "row": int(k),
         "time": float(np.asarray(table["t"])[k]),
         "state": model.state_names[i],
-        "error": float(np.abs(R - X)[i, k]),
+        "error": float(err[i, k]),
         "error_over_tolerance": float(ratio[i, k]),
     }
 
@@ -292,4 +310,14 @@ def resimulation_ok(errors: dict[str, float], params: JointParameters, tol: Tole
         and errors["resim_omega_error"] <= tol.resim_omega
         and errors["resim_oil_error"] <= tol.resim_oil * params.hpa_volume
         and errors.get("resim_other_error", 0.0) <= tol.resim_other
+    )
+
+
+def resimulation_ratio(errors: dict[str, float], params: JointParameters, tol: Tolerances) -> float:
+    """The largest re-simulation error over its tolerance (`resimulation_ok` is ratio ≤ 1)."""
+    return max(
+        errors["resim_theta_error"] / tol.resim_theta,
+        errors["resim_omega_error"] / tol.resim_omega,
+        errors["resim_oil_error"] / (tol.resim_oil * params.hpa_volume),
+        errors.get("resim_other_error", 0.0) / tol.resim_other,
     )

@@ -57,6 +57,7 @@ from bmvsa_ocp.ocp.collocation import (
 )
 from bmvsa_ocp.ocp.guess import forward_guess, min_jerk
 from bmvsa_ocp.ocp.kinds import OBJECTIVES, MinimumTime, PointToPoint, ProblemKind, Tracking
+from bmvsa_ocp.ocp.refine import RefineSettings
 from bmvsa_ocp.params import JointParameters, Limits
 
 BASE_ROWS = ("v11", "v12", "v21", "v22", "x1", "x2", "T1", "T2")
@@ -105,6 +106,11 @@ class TranscriptionSettings(BaseModel):
     max_iter: int = Field(1000, ge=1)
     tol: float = Field(1e-8, gt=0)
     print_level: int = Field(0, ge=0, le=12)
+    refine: RefineSettings = Field(
+        RefineSettings(),
+        description="mesh refinement when the re-simulation disagrees (`ocp/refine.py`): "
+        "{max_rounds, tolerance}; on by default, `{max_rounds: 0}` turns it off",
+    )
 
     @property
     def scheme(self) -> CollocationScheme:
@@ -280,8 +286,9 @@ class JointOcp:
         """Whether the problem ends at rest on a target (all kinds but tracking)."""
         return not isinstance(self.kind, Tracking)
 
-    def structure_key(self) -> tuple:
-        """Problems with equal keys share one built solver."""
+    def structure_key(self, intervals: int | None = None) -> tuple:
+        """Problems with equal keys share one built solver; `intervals`: that of a refined,
+        variable mesh of so many intervals (`build(intervals=...)`)."""
         t = self.transcription
         return (
             self.components,
@@ -291,7 +298,7 @@ class JointOcp:
             self.holds_stiffness,
             t.points,
             t.degree,
-            self.intervals,
+            self.intervals if intervals is None else ("variable", intervals),
             t.solver,
             t.max_iter,
             t.tol,
@@ -327,8 +334,10 @@ class JointOcp:
         """N, the number of collocation intervals."""
         return self.transcription.interval_count(self.duration, self.free_time)
 
-    def build(self, ipopt: dict | None = None) -> DirectCollocation:
-        """The transcription of this problem's structure; `ipopt` adds solver options."""
+    def build(self, ipopt: dict | None = None, intervals: int | None = None) -> DirectCollocation:
+        """The transcription of this problem's structure; `ipopt` adds solver options. With
+        `intervals`, one of so many intervals on a variable mesh (`OcpData.interval_fractions`:
+        mesh refinement), else the uniform grid of the settings."""
         t = self.transcription
         structure = joint_structure(
             self.model,
@@ -348,7 +357,9 @@ class JointOcp:
                 **(ipopt or {}),
             }
         }
-        return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
+        if intervals is None:
+            return DirectCollocation(structure, self.intervals, t.scheme, t.solver, opts)
+        return DirectCollocation(structure, intervals, t.scheme, t.solver, opts, mesh="variable")
 
     # ---------------------------------------------------------------- signals
     @property
@@ -521,7 +532,8 @@ class JointOcp:
         co-design, that of the design guess."""
         if self.codesign is not None:
             start = self.at_design(data.design_guess)
-            states_b, states_c, inputs = forward_guess(start, dc, start.data())
+            start_data = replace(start.data(), interval_fractions=data.interval_fractions)
+            states_b, states_c, inputs = forward_guess(start, dc, start_data)
             return dc.pack_guess(states_b, states_c, inputs, data.duration, data.design_guess)
         states_b, states_c, inputs = forward_guess(self, dc, data)
         return dc.pack_guess(states_b, states_c, inputs, data.duration)

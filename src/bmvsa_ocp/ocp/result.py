@@ -130,6 +130,7 @@ class OcpResult:
     tolerances: Tolerances = field(default_factory=Tolerances)
     warm_started: bool = False
     design: dict | None = None  # co-design only: the optimal design (`codesign.design_report`)
+    refinement: object | None = None  # `refine.RefinementRecord` (the runner's solves)
 
     @property
     def valid(self) -> bool:
