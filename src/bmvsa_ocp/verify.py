@@ -269,12 +269,18 @@ def _interval_ratios(model, table, params, disturbance, tol: Tolerances):
     and the absolute errors."""
     X, _ = _states_and_inputs(model, table)
     R = resimulate(model, table, params, disturbance, per_interval=True)
+    err = np.abs(R - X)
+    return err / state_tolerances(model, params, tol)[:, None], err
+
+
+def state_tolerances(model, params: JointParameters, tol: Tolerances) -> np.ndarray:
+    """The re-simulation tolerance of every state (nx): θ, θ̇, the oil volumes (a fraction of
+    v0), the others relative to their scale."""
     allowed = np.full(model.nx, tol.resim_oil * params.hpa_volume)
     allowed[0], allowed[1] = tol.resim_theta, tol.resim_omega
     if model.nx > 6:
         allowed[6:] = tol.resim_other * np.asarray(model.state_scale, dtype=float)[6:]
-    err = np.abs(R - X)
-    return err / allowed[:, None], err
+    return allowed
 
 
 def interval_errors(model, table, params, disturbance, tol: Tolerances) -> np.ndarray:

@@ -36,10 +36,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
+import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from bmvsa_ocp.verify import interval_errors, resimulation_ratio
+from bmvsa_ocp.verify import interval_errors, resimulate, resimulation_ratio, state_tolerances
 
 if TYPE_CHECKING:  # pragma: no cover
     from bmvsa_ocp.ocp.collocation import CollocationScheme, CollocationSolution
@@ -49,6 +50,8 @@ if TYPE_CHECKING:  # pragma: no cover
 SAFETY = 0.5
 #: Most parts one interval is split into in one round.
 MAX_SPLIT = 16
+#: Longest ratio of neighbouring intervals' lengths a refined mesh keeps (`graded`).
+GRADING = 2.0
 #: IPOPT options of a refined mesh's solver, started from the previous solution interpolated:
 #: a small barrier parameter and no push away from the bounds, so that the start (near the
 #: optimum, with active limits) is kept (with the defaults, μ = 0.1 pushed a loaded move's
@@ -133,6 +136,23 @@ def split_counts(
             lo, hi = (mid, hi) if counts(np.exp(mid)).sum() > max_total else (lo, mid)
         return counts(np.exp(hi)), True
     return n, False
+
+
+def graded(fractions: np.ndarray, counts: np.ndarray, ratio: float = GRADING) -> np.ndarray:
+    """`counts` raised until no part is more than `ratio` times as long as a part of a
+    neighbouring interval: the mesh coarsens gradually away from where it was refined."""
+    f, n = np.asarray(fractions, dtype=float), np.array(counts, dtype=int)
+    for _ in range(4 * n.size):  # sweeps; each raises counts only, so it ends
+        length = f / n
+        need = n.copy()
+        for a, b in ((slice(None, -1), slice(1, None)), (slice(1, None), slice(None, -1))):
+            limit = ratio * length[b]  # interval a against its neighbour b
+            need[a] = np.maximum(need[a], np.ceil(f[a] / limit - 1e-9).astype(int))
+        too_long = need > n
+        if not np.any(too_long):
+            return n
+        n = need
+    return n
 
 
 @dataclass(frozen=True)
@@ -273,9 +293,69 @@ def _ratio(result: OcpResult) -> float:
     return resimulation_ratio(result.resim_errors, result.ocp.params, result.tolerances)
 
 
-def _local_errors(result: OcpResult) -> np.ndarray:
+def _collocation_step(dc) -> ca.Function:
+    """(x_k, XC guess, u_k, h_k, D at the collocation samples, p) -> the end of interval k as
+    the collocation equations give it from x_k (Newton on the defects), mapped over N."""
+    if getattr(dc, "_refine_step", None) is None:
+        nx, nu, nd, npar, d = dc.nx, dc.nu, dc.nd, dc.np, dc.scheme.degree
+        stage = dc._stage_function()
+        x0, xc = ca.SX.sym("x0", nx), ca.SX.sym("xc", nx * d)
+        u, h = ca.SX.sym("u", nu), ca.SX.sym("h")
+        D, p = ca.SX.sym("D", nd * d), ca.SX.sym("p", npar)
+        Xc, Dm = ca.reshape(xc, nx, d), ca.reshape(D, nd, d)
+        zr, zw = ca.DM.zeros(dc.nr, d), ca.DM.zeros(dc.nw)
+        defect = stage(x0, Xc, u, h, Dm, zr, p, zw)[0]
+        G = ca.Function("defects", [xc, ca.vertcat(x0, u, h, D, p)], [defect])
+        newton = ca.rootfinder(
+            "collocate", "newton", G, {"error_on_fail": False, "abstol": 1e-12, "max_iter": 50}
+        )
+        xs = ca.MX.sym("xs", nx * d)
+        x0m, um, hm = ca.MX.sym("x0", nx), ca.MX.sym("u", nu), ca.MX.sym("h")
+        Dmx, pm = ca.MX.sym("D", nd * d), ca.MX.sym("p", npar)
+        sol = newton(xs, ca.vertcat(x0m, um, hm, Dmx, pm))
+        end = stage(x0m, ca.reshape(sol, nx, d), um, hm, ca.reshape(Dmx, nd, d), zr, pm, zw)[1]
+        step = ca.Function("collocation_step", [x0m, xs, um, hm, Dmx, pm], [end])
+        dc._refine_step = step.map(dc.N)
+    return dc._refine_step
+
+
+def truth_errors(result: OcpResult, dc, data) -> np.ndarray:
+    """The error each interval's collocation makes along the true trajectory: from the whole-
+    trajectory re-simulation's state at t_k (not the table's), the collocation equations
+    solved over the interval under its flow (`_collocation_step`) against RK4 from the same
+    state, over the tolerances (the largest over the states). Where a coarse interval follows
+    a fine one, the table has already lost what the mesh cannot carry (Radau damps a fast
+    mode it does not resolve, the joint does not), so the table's own interval errors
+    (`verify.interval_errors`) stay small there; these do not."""
+    ocp, sol = result.ocp, result.solution
+    model, table, params = ocp.model, result.table, ocp.params
+    R = resimulate(model, table, params, ocp.kind.tau_ext)
+    X = np.vstack([table[c] for c in model.state_names])
+    truth = dict(table)
+    truth.update({c: R[i] for i, c in enumerate(model.state_names)})
+    rk4 = resimulate(model, truth, params, ocp.kind.tau_ext, per_interval=True)[:, 1:]
+    N, d = dc.N, dc.scheme.degree
+    _tb, ts = dc.sample_times(sol.duration, data.interval_fractions)
+    D = np.atleast_2d(np.asarray(ocp.kind.tau_ext(ts.ravel()), dtype=float)).reshape(dc.nd, N, d)
+    D = D.transpose(0, 2, 1).reshape(dc.nd * d, N, order="F")  # rows: point-major per interval
+    xc = sol.colloc_states + (R - X)[:, :-1, None]  # the table's shape, moved to the truth
+    guess = xc.transpose(0, 2, 1).reshape(dc.nx * d, N, order="F")
+    P = np.repeat(params.vector()[:, None], N, axis=1)
+    h = np.diff(table["t"])[None, :]
+    end = np.array(_collocation_step(dc)(R[:, :-1], guess, sol.inputs, h, D, P))
+    err = np.abs(end - rk4) / state_tolerances(model, params, result.tolerances)[:, None]
+    err[~np.isfinite(err)] = 1e6
+    return err.max(axis=0)
+
+
+def _local_errors(result: OcpResult, dc=None, data=None) -> np.ndarray:
+    """e_k: the table's interval errors and, given the transcription and data that solved
+    it, those along the true trajectory (`truth_errors`), the larger of the two."""
     ocp = result.ocp
-    return interval_errors(ocp.model, result.table, ocp.params, ocp.kind.tau_ext, result.tolerances)
+    own = interval_errors(ocp.model, result.table, ocp.params, ocp.kind.tau_ext, result.tolerances)
+    if dc is None:
+        return own
+    return np.maximum(own, np.minimum(truth_errors(result, dc, data), 1e6))
 
 
 def refine(solver, case, first: OcpResult) -> OcpResult:
@@ -289,7 +369,8 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
     record = RefinementRecord(settings.max_rounds, settings.tolerance)
     result = first
     ratio = _ratio(result)
-    local = _local_errors(result) if result.status in REFINABLE else np.zeros(0)
+    _key, dc = solver.transcription(case)
+    local = _local_errors(result, dc, result.data) if result.status in REFINABLE else np.zeros(0)
     record.rounds.append(_round_entry(0, result, ratio, local))
     result.refinement = record
     if result.status not in REFINABLE or ratio <= settings.tolerance:
@@ -312,6 +393,11 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
         counts, limited = split_counts(
             local, q, SAFETY * settings.tolerance / kappa, MAX_SPLIT, max_total
         )
+        smooth = graded(fractions, counts)
+        if smooth.sum() <= max_total:  # else the ungraded mesh, within the size guard
+            counts = smooth
+        else:
+            limited = True
         if counts.sum() <= counts.size:
             record.outcome = "size_limit" if limited else "no_split"
             record.note = (
@@ -333,7 +419,7 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
             sol, warm = cold, False
         new = solver.evaluate(case, sol, data, warm)
         new_ratio = _ratio(new)
-        new_local = _local_errors(new) if new.status in REFINABLE else np.zeros(0)
+        new_local = _local_errors(new, dc, data) if new.status in REFINABLE else np.zeros(0)
         entry = _round_entry(index, new, new_ratio, new_local)
         entry["order_assumed"] = q
         entry["predicted_ratio"] = float(kappa * np.sum(local * counts ** (1.0 - q)))
