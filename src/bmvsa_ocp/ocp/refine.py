@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from bmvsa_ocp.verify import interval_errors, resimulate, resimulation_ratio, state_tolerances
 
@@ -77,10 +77,19 @@ class RefineSettings(BaseModel):
     tolerance: float = Field(
         1.0,
         gt=0,
-        le=1,
         description="refine until every re-simulation error is within this factor of its "
-        "tolerance (1: until it verifies; 0.5: with a margin of two)",
+        "tolerance (1: until it verifies; 0.5: with a margin of two); at most 1",
     )
+
+    @field_validator("tolerance")
+    @classmethod
+    def _verifies(cls, v: float) -> float:
+        if v > 1:
+            raise ValueError(
+                "expected a factor in (0, 1] on the re-simulation tolerances: above 1 a "
+                "refined solution could still fail the re-simulation check"
+            )
+        return v
 
 
 # --------------------------------------------------------------------------- the mesh
