@@ -104,6 +104,8 @@ SUMMARY_TOLERANCES: dict[str, tuple[float, float] | None] = {
     "resim_theta_error": (0.0, _THETA),
     "resim_omega_error": (0.0, _OMEGA),
     "resim_oil_error": (0.0, 1e-4 * V0),
+    "intervals": _EXACT,  # the grid solved on (the file's, or a refined mesh)
+    "refine_rounds": _EXACT,
 }
 CATEGORICAL = ("case", "status", "valid", "active_limits", "warm_started")
 _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")

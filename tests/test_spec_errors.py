@@ -381,6 +381,36 @@ VALUE_ERRORS = {
         "transcription.step",
         ("intervals", "variables", "max_variables"),
     ),
+    "refine_negative_rounds": (  # issue 13, item 4: mesh refinement
+        mutated(transcription__refine={"max_rounds": -1}),
+        "transcription.refine.max_rounds",
+        ("greater than or equal to 0", "got -1"),
+    ),
+    "refine_fractional_rounds": (
+        mutated(transcription__refine={"max_rounds": 1.5}),
+        "transcription.refine.max_rounds",
+        ("valid integer", "got 1.5"),
+    ),
+    "refine_tolerance_above_one": (
+        mutated(transcription__refine={"tolerance": 2.0}),
+        "transcription.refine.tolerance",
+        ("(0, 1]", "re-simulation", "got 2.0"),
+    ),
+    "refine_tolerance_zero": (
+        mutated(transcription__refine={"tolerance": 0.0}),
+        "transcription.refine.tolerance",
+        ("greater than 0",),
+    ),
+    "refine_unknown_key": (
+        mutated(transcription__refine={"max_round": 2}),
+        "transcription.refine.max_round",
+        ("unknown key",),
+    ),
+    "refine_not_a_mapping": (
+        mutated(transcription__refine=3),
+        "transcription.refine",
+        ("valid dictionary", "got 3"),
+    ),
     "polytropic_law_is_retired": (
         mutated(model={"gas_law": "polytropic"}),
         "model.gas_law",
