@@ -265,8 +265,8 @@ def _round_entry(index: int, result: OcpResult, ratio: float, local: np.ndarray)
         "status": result.status,
         "resim_error_ratio": float(ratio),
         "resim_errors": dict(result.resim_errors),
-        "interval_error_max": float(local.max()) if local.size else 0.0,
-        "interval_error_sum": float(local.sum()) if local.size else 0.0,
+        "interval_error_max": float(local.max()) if local.size else None,
+        "interval_error_sum": float(local.sum()) if local.size else None,
         "worst_interval_time": float(result.table["t"][int(np.argmax(local))])
         if local.size
         else None,
@@ -378,20 +378,19 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
     record = RefinementRecord(settings.max_rounds, settings.tolerance)
     result = first
     ratio = _ratio(result)
-    _key, dc = solver.transcription(case)
-    local = _local_errors(result, dc, result.data) if result.status in REFINABLE else np.zeros(0)
-    record.rounds.append(_round_entry(0, result, ratio, local))
     result.refinement = record
-    if result.status not in REFINABLE or ratio <= settings.tolerance:
-        record.note = (
-            "the first solution re-simulates within the tolerance"
-            if result.status in REFINABLE
-            else f"not applicable to status {result.status}"
-        )
+    if result.status not in REFINABLE or ratio <= settings.tolerance or not settings.max_rounds:
+        record.rounds.append(_round_entry(0, result, ratio, np.zeros(0)))
+        if result.status not in REFINABLE:
+            record.note = f"not applicable to status {result.status}"
+        elif ratio <= settings.tolerance:
+            record.note = "the first solution re-simulates within the tolerance"
+        else:
+            record.outcome, record.note = "off", "transcription.refine.max_rounds is 0"
         return result
-    if settings.max_rounds == 0:
-        record.outcome, record.note = "off", "transcription.refine.max_rounds is 0"
-        return result
+    _key, dc = solver.transcription(case)
+    local = _local_errors(result, dc, result.data)
+    record.rounds.append(_round_entry(0, result, ratio, local))
     model = ocp.model
     per_interval = t.variable_count(1, model.nx, model.nu) - t.variable_count(0, model.nx, model.nu)
     max_total = (t.max_variables - t.variable_count(0, model.nx, model.nu)) // per_interval
@@ -463,6 +462,7 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
             break
     else:
         record.outcome = "max_rounds"
+        record.note = f"transcription.refine.max_rounds = {settings.max_rounds} reached"
     if result.status == "unverified":
         n = record.rounds[-1]["intervals"]
         result.reason = (
