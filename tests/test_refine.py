@@ -215,6 +215,18 @@ def test_split_counts_follow_the_error_and_the_bounds():
     assert np.all(lengths[1:] / lengths[:-1] <= 2.0 + 1e-12)
 
 
+def test_refined_counts_are_rounded_to_share_builds():
+    f = np.full(40, 1 / 40)
+    e = np.linspace(0.1, 5.0, 40)
+    counts, _ = refine_mod.split_counts(e, order=3.0, target=0.5)
+    n = refine_mod.rounded(f, counts, e, 3.0)
+    assert np.all(n >= counts) and n.sum() % refine_mod.build_quantum(int(n.sum())) == 0
+    assert n.sum() <= 1.125 * refine_mod.graded(f, counts).sum() + 1
+    assert refine_mod.rounded(f, counts, e, 3.0, max_total=int(counts.sum()) + 1).sum() <= max(
+        int(counts.sum()) + 1, refine_mod.graded(f, counts).sum()
+    )
+
+
 def test_interpolation_keeps_the_old_boundaries(refined, unrefined):
     """The warm start of a refined mesh passes through the old solution's boundary states."""
     coarse, solver, case = unrefined

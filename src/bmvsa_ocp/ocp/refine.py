@@ -13,8 +13,9 @@ error over its tolerance, `verify.resimulation_ratio`; verified: ρ ≤ 1) excee
    error of one part falls as h^q, and n_k parts add up): the counts that minimise Σ n_k with
    κ Σ e_k n_k^(1−q) ≤ `SAFETY` · tolerance are n_k ∝ e_k^(1/q) (`split_counts`), at most
    `MAX_SPLIT` per interval and round, and only as many intervals as
-   `transcription.max_variables` allows. Intervals whose error is small keep their length;
-   none is merged.
+   `transcription.max_variables` allows; then graded (neighbours within a factor
+   `GRADING`) and rounded up to a multiple of `build_quantum` (meshes of about the same size
+   share a build). Intervals whose error is small keep their length; none is merged.
 3. The order q: d + 1 in the first round (Radau degree d is of order 2d − 1, but while the
    mesh does not resolve the joint's fast mode — ω ≈ 250 rad/s against intervals of 10 ms —
    the error falls more slowly: measured 2 to 3.5 on the move), then the one measured on the
@@ -161,6 +162,39 @@ def graded(fractions: np.ndarray, counts: np.ndarray, ratio: float = GRADING) ->
         if not np.any(too_long):
             return n
         n = need
+    return n
+
+
+def build_quantum(intervals: int) -> int:
+    """The step of the interval counts a refined mesh is rounded up to: a power of two near
+    N/16 (N = 1037 becomes 1152), so that cases of a batch whose meshes come out about the
+    same size share one built transcription (a build of ~1000 intervals takes seconds, more
+    than its solve) for at most 1/8 more intervals."""
+    return int(2 ** max(0, int(np.floor(np.log2(max(intervals, 1) / 8)))))
+
+
+def rounded(
+    fractions: np.ndarray,
+    counts: np.ndarray,
+    errors: np.ndarray,
+    order: float,
+    max_total: int | None = None,
+) -> np.ndarray:
+    """`counts`, graded (`graded`), with parts added where the predicted error per part
+    e_k n_k^(−q) is largest until the total is a multiple of `build_quantum` (or
+    `max_total`)."""
+    n = graded(fractions, counts)
+    e = np.maximum(np.asarray(errors, dtype=float), 0.0)
+    for _ in range(8):
+        quantum = build_quantum(int(n.sum()))
+        target = int(np.ceil(n.sum() / quantum) * quantum)
+        if max_total is not None:
+            target = min(target, max_total)
+        if n.sum() >= target:
+            return n
+        for _ in range(target - int(n.sum())):
+            n[int(np.argmax(e * n ** (-float(order))))] += 1
+        n = graded(fractions, n)
     return n
 
 
@@ -401,7 +435,7 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
         counts, limited = split_counts(
             local, q, SAFETY * settings.tolerance / kappa, MAX_SPLIT, max_total
         )
-        smooth = graded(fractions, counts)
+        smooth = rounded(fractions, counts, local, q, max_total)
         if smooth.sum() <= max_total:  # else the ungraded mesh, within the size guard
             counts = smooth
         else:
