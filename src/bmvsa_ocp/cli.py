@@ -102,10 +102,17 @@ def _summary_table(report) -> Table:
         "peak |q|/q_max",
         "T_min [N]",
         "active limits",
+        "intervals",
         "solve [s]",
     ):
         table.add_column(col)
-    for row in report.rows:
+    for row, result in zip(report.rows, report.results, strict=True):
+        record = result.refinement.as_dict() if result.refinement is not None else None
+        grid = (
+            "→".join(str(n) for n in record["intervals"])  # the rounds of mesh refinement
+            if record is not None and record["rounds"]
+            else str(row["intervals"])
+        )
         style = None if row["valid"] else "red"
         design = (
             (
@@ -126,6 +133,7 @@ def _summary_table(report) -> Table:
             f"{row['flow_peak_ratio']:.2f}",
             f"{row['tension_min']:.2f}",
             ",".join(row["active_limits"]) or "-",
+            grid,
             f"{row['solve_time']:.2f}",
             style=style,
         )

@@ -284,7 +284,8 @@ class RefinementRecord:
                 "status": last.get("status"),
                 "resim_error_ratio": last.get("resim_error_ratio"),
                 "resim_errors": last.get("resim_errors"),
-                "verified": last.get("resim_error_ratio", np.inf) <= 1.0,
+                "verified": last.get("status") in REFINABLE  # solved, limits held
+                and last.get("resim_error_ratio", np.inf) <= 1.0,
             },
             "solve_time_total": float(sum(r["solve_time"] for r in self.rounds)),
             "history": self.rounds,
