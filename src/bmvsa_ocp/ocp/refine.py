@@ -15,7 +15,8 @@ error over its tolerance, `verify.resimulation_ratio`; verified: ρ ≤ 1) excee
    `MAX_SPLIT` per interval and round, and only as many intervals as
    `transcription.max_variables` allows; then graded (neighbours within a factor
    `GRADING`) and rounded up to a multiple of `build_quantum` (meshes of about the same size
-   share a build). Intervals whose error is small keep their length; none is merged.
+   share a build). Intervals whose error is small keep their length; none is merged. One
+   round multiplies the intervals by at most `MAX_GROWTH`.
 3. The order q: d + 1 in the first round (Radau degree d is of order 2d − 1, but while the
    mesh does not resolve the joint's fast mode — ω ≈ 250 rad/s against intervals of 10 ms —
    the error falls more slowly: measured 2 to 3.5 on the move), then the one measured on the
@@ -53,6 +54,10 @@ SAFETY = 0.5
 MAX_SPLIT = 16
 #: Longest ratio of neighbouring intervals' lengths a refined mesh keeps (`graded`).
 GRADING = 2.0
+#: Most intervals one round may multiply the mesh by: each round's build and solve stay a
+#: bounded step (implicit Euler, degree 1, on a loaded move asked for 40 → 512 → 6144 →
+#: 73728 intervals, ten minutes; further rounds are cheaper than one overshoot).
+MAX_GROWTH = 8
 #: IPOPT options of a refined mesh's solver, started from the previous solution interpolated:
 #: a small barrier parameter and no push away from the bounds, so that the start (near the
 #: optimum, with active limits) is kept (with the defaults, μ = 0.1 pushed a loaded move's
@@ -433,14 +438,16 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
     q, bounds = first_order(t.scheme), (1.5, local_order(t.scheme))
     for index in range(1, settings.max_rounds + 1):
         kappa = ratio / local.sum() if local.sum() > 0 else 1.0
+        cap = min(max_total, MAX_GROWTH * local.size)  # this round's most intervals
         counts, limited = split_counts(
-            local, q, SAFETY * settings.tolerance / kappa, MAX_SPLIT, max_total
+            local, q, SAFETY * settings.tolerance / kappa, MAX_SPLIT, cap
         )
-        smooth = rounded(fractions, counts, local, q, max_total)
-        if smooth.sum() <= max_total:  # else the ungraded mesh, within the size guard
+        smooth = rounded(fractions, counts, local, q, cap)
+        if smooth.sum() <= cap:  # else the ungraded mesh, within the bound
             counts = smooth
         else:
             limited = True
+        limited = limited and cap == max_total  # the size guard, not the growth bound
         if counts.sum() <= counts.size:
             record.outcome = "size_limit" if limited else "no_split"
             record.note = (
@@ -497,7 +504,10 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
             break
     else:
         record.outcome = "max_rounds"
-        record.note = f"transcription.refine.max_rounds = {settings.max_rounds} reached"
+        record.note = (
+            f"transcription.refine.max_rounds = {settings.max_rounds} reached, the error falling "
+            f"as h^{q:.2g} per interval: more rounds, or a higher transcription.degree"
+        )
     if result.status == "unverified":
         n = record.rounds[-1]["intervals"]
         result.reason = (
