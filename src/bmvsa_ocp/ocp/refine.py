@@ -5,10 +5,15 @@ One round, from a solution whose whole-trajectory re-simulation error ratio ρ (
 error over its tolerance, `verify.resimulation_ratio`; verified: ρ ≤ 1) exceeds the target
 `tolerance` (a factor on the re-simulation tolerances, ≤ 1):
 
-1. The error of every interval alone (`verify.interval_errors`): interval k integrated from
-   row k under its flow, its end compared with row k+1, over the tolerances: e_k. A whole-
-   trajectory re-simulation accumulates these (measured on a loaded minimum-time move:
-   ρ ≈ 0.7 Σ e_k); the ratio κ = ρ / Σ e_k of this round calibrates the estimate.
+1. The error of every interval alone, over the tolerances: e_k, the larger of two. The
+   table's (`verify.interval_errors`): interval k integrated from row k under its flow, its
+   end compared with row k+1. And the one along the true trajectory (`truth_errors`): the
+   collocation equations of interval k solved from the re-simulated state at t_k, against
+   RK4 from there — where a coarse interval follows a fine one, the table has already lost
+   the oscillation the coarse mesh damps (the joint rings on), and only this one sees it
+   (without it, a loaded move on 30 Radau-2 intervals moved its error one step further in
+   every round and stayed ~20 times its tolerance). A whole-trajectory re-simulation
+   accumulates these (ρ ≈ 0.7 Σ e_k measured); κ = ρ / Σ e_k of this round calibrates it.
 2. Splitting interval k into n_k equal parts divides its error by about n_k^(q−1) (the local
    error of one part falls as h^q, and n_k parts add up): the counts that minimise Σ n_k with
    κ Σ e_k n_k^(1−q) ≤ `SAFETY` · tolerance are n_k ∝ e_k^(1/q) (`split_counts`), at most
