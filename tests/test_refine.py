@@ -13,10 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from pydantic import TypeAdapter
 
 from bmvsa_ocp.export import read_table
+from bmvsa_ocp.models import equilibrium_state
 from bmvsa_ocp.ocp import refine as refine_mod
 from bmvsa_ocp.ocp.collocation import DirectCollocation
+from bmvsa_ocp.ocp.kinds import ProblemKind
+from bmvsa_ocp.ocp.problems import JointOcp
+from bmvsa_ocp.params import JointParameters, Limits
 from bmvsa_ocp.runner import Solver, run_batch
 from bmvsa_ocp.spec import load
 from bmvsa_ocp.verify import Tolerances, interval_errors, resimulation_ratio
@@ -240,3 +245,29 @@ def test_interpolation_keeps_the_old_boundaries(refined, unrefined):
     old = coarse.solution.states
     starts = np.concatenate([[0], np.cumsum(counts)])
     np.testing.assert_allclose(states["states"][:, starts], old, rtol=1e-12, atol=1e-14)
+
+
+def test_free_time_on_a_variable_mesh_keeps_the_closed_form():
+    """Minimum time on a graded, non-uniform mesh (the chained T copies, h_k = T f_k): the
+    stiffness change at rest still takes T* = |Δva| / q_max, and the boundaries are where the
+    fractions put them."""
+    params, limits = JointParameters(), Limits().resolved(JointParameters())
+    kind = {
+        "kind": "minimum_time",
+        "theta_start": math.pi / 2,
+        "theta_end": math.pi / 2,
+        "stiffness_start": 30.0,
+        "stiffness_end": 200.0,
+        "duration_guess": 2.0,
+    }
+    ocp = JointOcp(TypeAdapter(ProblemKind).validate_python(kind))
+    dc = ocp.build(intervals=24)
+    f = np.repeat([4.0, 2.0, 1.0, 1.0, 2.0, 4.0], 4)
+    data = replace(ocp.data(), interval_fractions=f)
+    sol = dc.solve(data, ocp.guess(dc, data))
+    a = equilibrium_state(params, math.pi / 2, 30.0)
+    b = equilibrium_state(params, math.pi / 2, 200.0)
+    t_star = np.max(np.abs(b[2:] - a[2:])) / limits.flow_max
+    assert sol.success, sol.status
+    assert sol.duration == pytest.approx(t_star, rel=2e-3)
+    np.testing.assert_allclose(np.diff(sol.times), sol.duration * f / f.sum(), rtol=1e-9)
