@@ -538,9 +538,15 @@ class JointOcp:
         states_b, states_c, inputs = forward_guess(self, dc, data)
         return dc.pack_guess(states_b, states_c, inputs, data.duration)
 
-    def solve(self, dc: DirectCollocation, warm: CollocationSolution | None = None):
-        """Solve on the built transcription `dc`, warm-started from `warm` if given."""
-        data = self.data()
+    def solve(
+        self,
+        dc: DirectCollocation,
+        warm: CollocationSolution | None = None,
+        data: OcpData | None = None,
+    ):
+        """Solve on the built transcription `dc`, warm-started from `warm` if given; `data`
+        (default `self.data()`) may carry a refined mesh's `interval_fractions`."""
+        data = data if data is not None else self.data()
         if warm is not None and warm.primal.size == dc.n_var:
             sol = dc.solve(data, warm.primal)
         elif self.codesign is not None:

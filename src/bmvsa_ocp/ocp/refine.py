@@ -469,7 +469,7 @@ def refine(solver, case, first: OcpResult) -> OcpResult:
         warm, first_try = True, sol
         if not sol.success:  # the interpolated start failed: the forward guess on this mesh
             _key, dc = solver.transcription(case, n_new)
-            cold = dc.solve(data, ocp.guess(dc, data))
+            cold, _data = ocp.solve(dc, None, data)  # (co-design: in its two stages)
             cold.wall_time += sol.wall_time
             sol, warm = cold, False
         new = solver.evaluate(case, sol, data, warm)
