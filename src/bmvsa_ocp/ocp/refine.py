@@ -67,8 +67,9 @@ MAX_GROWTH = 8
 #: a small barrier parameter and no push away from the bounds, so that the start (near the
 #: optimum, with active limits) is kept (with the defaults, μ = 0.1 pushed a loaded move's
 #: start from T = 1.52 s to 13.8 s and IPOPT did not come back in 1000 iterations; with these
-#: it converged in 4). The forward-guess fallback uses a solver with the file's options.
-WARM_START_IPOPT = {"mu_init": 1e-5, "bound_push": 1e-8, "bound_frac": 1e-8}
+#: it converged in 4; measured warm starts took 4 to 70 iterations, so at most 300 before the
+#: fallback). The forward-guess fallback uses a solver with the file's options.
+WARM_START_IPOPT = {"mu_init": 1e-5, "bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
 #: Statuses whose table may be refined: the re-simulation is what is wrong (`unverified`), or
 #: it is within the verdict's tolerance but not within `refine.tolerance` (valid statuses).
 REFINABLE = ("unverified", "optimal", "target_missed")
