@@ -41,8 +41,11 @@ def _rk4_step(model_name: str, ode: ca.Function) -> ca.Function:
 def forward_guess(ocp, dc, data, max_substep: float = 5e-4):
     """Boundary states (nx × N+1), collocation states (nx × N × d) and inputs (nu × N)."""
     N, d = dc.N, dc.scheme.degree
-    tb, _tc = dc.times(dc.horizon(data))
-    hs = dc.interval_lengths(dc.horizon(data))  # T / N (phases: each phase its own)
+    fractions = dc.interval_fractions(data.interval_fractions)  # None: the uniform grid
+    tb, _tc = dc.times(dc.horizon(data), fractions)
+    # interval lengths: T/N on the uniform grid (as the NLP has it; phases: each its own),
+    # else the mesh's
+    hs = dc.interval_lengths(dc.horizon(data)) if fractions is None else np.diff(tb)
     step = _rk4_step(dc.model.name, dc.model.ode)
     tau = dc.scheme.tau
     q_min, q_max = (

@@ -71,15 +71,20 @@ class PhasedOcp(JointOcp):
         """N, all phases together."""
         return sum(self.phase_intervals())
 
-    def structure_key(self) -> tuple:
-        """Problems with equal keys share one built solver."""
+    def structure_key(self, intervals: int | None = None) -> tuple:
+        """Problems with equal keys share one built solver (phases are not refined:
+        `intervals` must be None)."""
+        if intervals is not None:
+            raise ValueError("phases are not refined: their intervals are given per phase")
         return (*super().structure_key(), self.phase_intervals(), self._holds_any())
 
     def _holds_any(self) -> bool:
         return any(ph.stiffness_mode == "constant" for ph in self.kind.phases)
 
-    def build(self, ipopt: dict | None = None) -> DirectCollocation:
-        """The phased transcription (one solver for the whole sequence)."""
+    def build(self, ipopt: dict | None = None, intervals: int | None = None) -> DirectCollocation:
+        """The phased transcription (one solver for the whole sequence; not refined)."""
+        if intervals is not None:
+            raise ValueError("phases are not refined: their intervals are given per phase")
         t = self.transcription
         structure = joint_structure(
             self.model,
