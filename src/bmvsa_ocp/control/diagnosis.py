@@ -9,7 +9,10 @@ mark on the residuals between them:
   measured angle) until the gauge reads again.
 - **encoder glitch**: θ measured − θ predicted over one sample larger than any moment within
   the load could make it, ½ (2 τ_b + τ_m)/J_eff dt² with a floor (`GLITCH_FLOOR`). The jump is
-  taken as an offset and removed from every later reading.
+  taken as an offset and removed from every later reading. A glitch leaves the next samples
+  consistent: another large error within `GLITCH_CONFIRM` samples revokes it (the prediction
+  was off — a plan against a limit, a saturated valve — not the encoder), and none is looked
+  for during `GLITCH_QUIET`.
 - **gauge bias**: the oil a gauge implies jumps in one sample by more than valves or leaks can
   move (`BIAS_JUMP` of v0; two valves at q_max move 2 q_max dt, far less). The jump is mapped
   back to a pressure offset, which is removed from that gauge's later readings (isolated).
@@ -46,6 +49,10 @@ ACCUMULATORS = ("11", "12", "21", "22")
 #: smallest one-sample θ prediction error taken for a glitch [rad] (≈ 16 counts of a 16-bit
 #: encoder over 2π: quantisation and model error stay far below it)
 GLITCH_FLOOR = 1.5e-3
+#: a glitch is revoked if another large θ error follows within this many samples (the
+#: prediction was off, not the encoder), and no glitch is looked for during `GLITCH_QUIET` [s]
+GLITCH_CONFIRM = 3
+GLITCH_QUIET = 0.5
 #: a jump of the gauge-implied oil within one sample beyond this fraction of v0 is a bias (a
 #: valve moves at most q_max dt ≈ 1e-3 v0 per sample at Table I's 5 ms; 5 kPa of gauge noise
 #: ≈ 2.5e-3 v0)
@@ -103,6 +110,8 @@ class FaultDiagnosis:
         reach = 0.5 * load / p.effective_inertia * self.sample_time**2
         self.glitch_threshold = max(GLITCH_FLOOR, 3 * reach)
         self._residuals: deque = deque(maxlen=max(2, round(WINDOW / self.sample_time)))
+        self._last_glitch: FaultEvent | None = None
+        self._glitch_quiet_until = -np.inf
         self._drift: np.ndarray | None = None
         self._cusum = np.zeros(4)  # [m³]
         self._stuck_at: dict[int, float] = {}
@@ -113,14 +122,28 @@ class FaultDiagnosis:
         biases removed, dropped-out gauges replaced by their model estimate (from the state
         `predicted` for this sample by the last plan, if any)."""
         theta, omega = m.theta - self.encoder_offset, m.omega
-        if predicted is not None and abs(theta - predicted[0]) > self.glitch_threshold:
-            jump = theta - predicted[0]
-            self.encoder_offset += jump
-            theta -= jump
-            # a rate differenced from the encoder sees the jump as one spike: this sample's
-            # rate is the prediction's
-            omega = float(predicted[1])
-            self._event("encoder_glitch", "encoder", m.t, "offset removed from the encoder", jump)
+        error = None if predicted is None else theta - predicted[0]
+        quiet = m.t < self._glitch_quiet_until
+        if error is not None and abs(error) > self.glitch_threshold and not quiet:
+            last = self._last_glitch
+            if last is not None and m.t - last.detected_at <= GLITCH_CONFIRM * self.sample_time:
+                # a glitch leaves the next samples consistent once its offset is removed: a
+                # second large error this soon says the prediction, not the encoder, is off
+                self.encoder_offset -= last.estimate
+                theta += last.estimate
+                self.events.remove(last)
+                self._last_glitch = None
+                self._glitch_quiet_until = m.t + GLITCH_QUIET
+            else:
+                self.encoder_offset += error
+                theta -= error
+                # a rate differenced from the encoder sees the jump as one spike: this
+                # sample's rate is the prediction's
+                omega = float(predicted[1])
+                self._event(
+                    "encoder_glitch", "encoder", m.t, "offset removed from the encoder", error
+                )
+                self._last_glitch = self.events[-1]
         pressures = np.asarray(m.pressures, dtype=float) - self.bias
         for i, name in enumerate(GAUGES):
             if np.isfinite(pressures[i]):
