@@ -76,7 +76,16 @@ def run(name: str, noisy: bool = False, duration: float = 0.6):
             },
             "faults": [] if fault is None else [{**fault, "time": FAULT_TIME}],
         },
-        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+        # on by default where faults are injected; asked for here so that the fault-free
+        # runs check for false alarms
+        "controllers": [
+            {
+                "name": "nmpc",
+                "type": "nmpc",
+                "sample_time": 0.005,
+                "nmpc": {"fault_diagnosis": True},
+            }
+        ],
         **({"sensors": NOISY} if noisy else {}),
     }
     path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_")) / f"{name}.yaml"
@@ -90,6 +99,22 @@ def test_without_a_fault_nothing_is_flagged():
     _, case = run("none")
     assert case.result.detections == []
     assert case.verified
+
+
+def test_diagnosis_is_on_where_faults_are_injected_and_off_elsewhere():
+    """A simulation file's NMPC diagnoses when its scenario injects faults (unless the file
+    says otherwise); the library default is off."""
+    from bmvsa_ocp.control.nmpc import NmpcSettings
+
+    assert NmpcSettings().fault_diagnosis is None
+    sim, _ = run("gauge_dropout")
+    (spec,) = sim.spec.controllers
+    doc = spec.model_dump()
+    doc["nmpc"]["fault_diagnosis"] = None
+    from bmvsa_ocp.sim.scenario import ControllerSpec
+
+    ctrl = sim.controller(ControllerSpec.model_validate(doc))
+    assert ctrl.s.fault_diagnosis is True
 
 
 def test_noisy_sensors_raise_no_false_alarm():

@@ -46,9 +46,11 @@ from bmvsa_ocp.params import JointParameters
 GAUGES = ("P11", "P12", "P21", "P22")
 VALVES = ("q11", "q12", "q21", "q22")
 ACCUMULATORS = ("11", "12", "21", "22")
-#: smallest one-sample θ prediction error taken for a glitch [rad] (≈ 16 counts of a 16-bit
-#: encoder over 2π: quantisation and model error stay far below it)
-GLITCH_FLOOR = 1.5e-3
+#: smallest one-sample θ prediction error taken for a glitch [rad]: a plan's one-sample
+#: prediction is off by up to ~0.01 rad when the model is wrong (the robust scenario of
+#: problems/nmpc_vs_paper.yaml: a gas with heat transfer, C +10 %; the position servo there
+#: raised four false glitches at 1.5e-3)
+GLITCH_FLOOR = 1.5e-2
 #: a glitch is revoked if another large θ error follows within this many samples (the
 #: prediction was off, not the encoder), and no glitch is looked for during `GLITCH_QUIET` [s]
 GLITCH_CONFIRM = 3

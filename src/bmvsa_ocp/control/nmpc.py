@@ -162,8 +162,11 @@ class NmpcSettings:
     #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the
     #: joint's fastest mode: an open-loop plan is not trusted longer
     fallback_steps: int = 10
-    #: detect, isolate and accommodate faults from the residuals (`control.diagnosis`)
-    fault_diagnosis: bool = True
+    #: detect, isolate and accommodate faults from the residuals (`control.diagnosis`). None:
+    #: off (a simulation file's NMPC turns it on when its scenario injects faults). Not on by
+    #: default: a wrong model's one-sample prediction errors can pass for a glitch (measured
+    #: on the robust scenario's position servo, docs/physics.md#fault-detection-and-accommodation)
+    fault_diagnosis: bool | None = None
     #: the state and moment estimate: `observer` (the gauges through the gas law, the
     #: measured rate, the momentum and oil observers) or `ekf` (`control.ekf`: θ̇ and τ_ext
     #: from the encoder and the gauges alone, no rate needed)

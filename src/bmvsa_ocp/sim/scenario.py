@@ -214,10 +214,11 @@ class NmpcSpec(BaseModel):
     ekf_gauge_noise: float = Field(
         _NMPC.ekf_gauge_noise, gt=0, description="the EKF's gauge σ [Pa]"
     )
-    fault_diagnosis: bool = Field(
+    fault_diagnosis: bool | None = Field(
         _NMPC.fault_diagnosis,
         description="detect, isolate and accommodate faults from the residuals "
-        "(control/diagnosis.py; ideal-component models)",
+        "(control/diagnosis.py; ideal-component models); null: on when scenario.faults "
+        "injects any",
     )
     observer_gain: float = Field(
         _NMPC.observer_gain, gt=0, description="moment observer bandwidth [1/s]"
@@ -415,6 +416,8 @@ class Simulation:
             settings = c.nmpc.settings(c.dt, c.resolved_objective)
             if settings.moment_bound is None:  # the task's load: the scenario's largest moment
                 settings = replace(settings, moment_bound=self.moment_bound())
+            if settings.fault_diagnosis is None:  # on where the scenario injects faults
+                settings = replace(settings, fault_diagnosis=bool(self.faults))
             return NmpcController(
                 ref,
                 self.model_params,
