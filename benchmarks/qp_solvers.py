@@ -47,8 +47,8 @@ from rich.console import Console
 from rich.table import Table
 
 from bmvsa_ocp.control.nmpc import HPIPM_FAST, NmpcController
-from bmvsa_ocp.sim.closed_loop import simulate
 from bmvsa_ocp.sim.monitor import limit_report
+from bmvsa_ocp.sim.runner import run_loop
 from bmvsa_ocp.sim.scenario import load_simulations
 from common import environment, finish
 
@@ -150,17 +150,7 @@ def run(sim, variant: str) -> dict[str, Any]:
     controller = CpuTimed(build(sim, variant))
     build_time = time.perf_counter() - t0
     duration = sim.spec.scenario.duration
-    result = simulate(
-        controller,
-        sim.plant,
-        sim.x_init,
-        duration,
-        sim.tau_ext,
-        sim.reference,
-        sim.limits,
-        sim.sensors,
-        faults=sim.faults,
-    )
+    result = run_loop(sim, controller, duration)
     table = result.table
     limits = limit_report(table, sim.limits, sim.plant.params)
     counted = {k: v["time_outside"] for k, v in limits.items() if k not in UNCOUNTED_LIMITS}

@@ -19,7 +19,7 @@ import numpy as np
 from bmvsa_ocp.codegen.step import memory_of
 from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.nmpc import NmpcController
-from bmvsa_ocp.sim.closed_loop import simulate
+from bmvsa_ocp.sim.runner import run_loop
 from bmvsa_ocp.sim.scenario import Simulation
 
 
@@ -82,17 +82,7 @@ class _Recorder:
 def record_log(sim: Simulation, controller: NmpcController, duration: float) -> MeasurementLog:
     """Run `controller` on `sim`'s plant and scenario for `duration` [s] and record the log."""
     rec = _Recorder(controller)
-    simulate(
-        rec,
-        sim.plant,
-        sim.x_init,
-        duration,
-        sim.tau_ext,
-        sim.reference,
-        sim.limits,
-        sim.sensors,
-        faults=sim.faults,
-    )
+    run_loop(sim, rec, duration)
     if rec.memory0 is None or not rec.rows:
         raise ValueError(f"{controller.name}: the run gave no samples to log")
     t, meas, ref, q, wall, failed, governed = (np.array(col) for col in zip(*rec.rows, strict=True))

@@ -40,12 +40,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.models.description import CHAMBERS, GAUGES, VALVES
 from bmvsa_ocp.models.kinematics import gas_volumes, piston_positions
 from bmvsa_ocp.params import JointParameters
 
-GAUGES = ("P11", "P12", "P21", "P22")
-VALVES = ("q11", "q12", "q21", "q22")
-ACCUMULATORS = ("11", "12", "21", "22")
+ACCUMULATORS = CHAMBERS
 #: smallest one-sample θ prediction error taken for a glitch [rad]: a plan's one-sample
 #: prediction is off by up to ~0.01 rad when the model is wrong (the robust scenario of
 #: problems/nmpc_vs_paper.yaml: a gas with heat transfer, C +10 %; the position servo there

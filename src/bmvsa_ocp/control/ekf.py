@@ -24,12 +24,11 @@ import casadi as ca
 import numpy as np
 
 from bmvsa_ocp.control.base import Measurement
+from bmvsa_ocp.models.description import GAUGES
 from bmvsa_ocp.params import JointParameters
 
 #: RK4 steps per sample in the filter's prediction
 SUBSTEPS = 2
-#: the chambers' pressures, the gauges' readings
-GAUGE_OUTPUTS = ("P11", "P12", "P21", "P22")
 
 
 @dataclass(frozen=True)
@@ -85,7 +84,7 @@ class ExtendedKalmanFilter:
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         z_next = ca.vertcat(x, tau)
         predict = ca.Function("ekf_predict", [z, u], [z_next, ca.jacobian(z_next, z)])
-        out = m.output_function(GAUGE_OUTPUTS)
+        out = m.output_function(GAUGES)
         y = ca.vertcat(z[0], out(z[:nx], ca.DM.zeros(m.nu), z[nx], self._p))
         measure = ca.Function("ekf_measure", [z], [y, ca.jacobian(y, z)])
         return predict, measure

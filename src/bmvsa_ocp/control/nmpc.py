@@ -581,25 +581,23 @@ class NmpcController:
 
     def _fix_stuck_valves(self, stuck: dict) -> None:
         """Valve i delivers `stuck[i]` whatever is commanded: the plan takes it as given."""
-        lb, ub = self._input_lb.copy(), self._input_ub.copy()
+        lb, ub = (a.copy() for a in self._nominal_inputs)
         for i, flow in stuck.items():
-            lb[i] = ub[i] = float(
-                np.clip(flow, self._nominal_inputs[0][i], self._nominal_inputs[1][i])
-            )
+            lb[i] = ub[i] = float(np.clip(flow, lb[i], ub[i]))
+        self._set_input_bounds(lb, ub)
+
+    def _restore_inputs(self) -> None:
+        """Every valve available again (a new run)."""
+        lb, ub = self._nominal_inputs
+        if not (np.array_equal(self._input_lb, lb) and np.array_equal(self._input_ub, ub)):
+            self._set_input_bounds(lb.copy(), ub.copy())
+
+    def _set_input_bounds(self, lb: np.ndarray, ub: np.ndarray) -> None:
+        """The flows' bounds of the plan, and the solver bounds built from them."""
         self._input_lb, self._input_ub = lb, ub
         self._data.input_lb, self._data.input_ub = lb, ub
         self._rebound = self.dc.path_bounds_updater(self._data)
         self._bounds = self.dc.solver_bounds(self._data)
-
-    def _restore_inputs(self) -> None:
-        """Every valve available again (a new run)."""
-        if not np.array_equal(self._input_lb, self._nominal_inputs[0]) or not np.array_equal(
-            self._input_ub, self._nominal_inputs[1]
-        ):
-            self._input_lb, self._input_ub = (a.copy() for a in self._nominal_inputs)
-            self._data.input_lb, self._data.input_ub = self._input_lb, self._input_ub
-            self._rebound = self.dc.path_bounds_updater(self._data)
-            self._bounds = self.dc.solver_bounds(self._data)
 
     def _predicted_state(self) -> np.ndarray | None:
         """The last plan's state at this sample (for what no sensor measures), if any."""

@@ -33,6 +33,10 @@ def names(variables: tuple[Variable, ...]) -> tuple[str, ...]:
 #: The two actuators j = 1, 2 and their two chambers c = 1, 2, in the order of every
 #: per-chamber column (v11, v12, v21, v22, …).
 CHAMBERS: tuple[str, ...] = ("11", "12", "21", "22")
+#: The gauges (one per chamber's gas, named by its pressure) and the valves (one per line, named
+#: by its flow), in that order: what fault specs and the fault diagnosis name.
+GAUGES: tuple[str, ...] = tuple(f"P{c}" for c in CHAMBERS)
+VALVES: tuple[str, ...] = tuple(f"q{c}" for c in CHAMBERS)
 
 
 def per_chamber(prefix: str, unit: str, scale: float, description: str, bounds=None):

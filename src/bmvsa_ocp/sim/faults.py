@@ -44,14 +44,13 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from bmvsa_ocp.models.components.valve import spool_for_flow
+from bmvsa_ocp.models.description import CHAMBERS, GAUGES, VALVES
 from bmvsa_ocp.models.leak import GasLeak
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
-#: The valves (one per line, named by their flow), the gauges and the accumulators.
-VALVES = ("q11", "q12", "q21", "q22")
-GAUGES = ("P11", "P12", "P21", "P22")
-ACCUMULATORS = ("11", "12", "21", "22")
+#: The accumulators, named by their chamber (the valves and gauges: `models.description`).
+ACCUMULATORS = CHAMBERS
 #: A sample at t_k counts as at or after a fault's `time` when t_k ≥ time − this [s].
 TIME_TOLERANCE = 1e-9
 

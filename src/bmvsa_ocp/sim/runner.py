@@ -47,16 +47,15 @@ class ClosedLoopCase:
     metrics: dict[str, float]
 
 
-def run_controller(sim: Simulation, controller, progress=None) -> ClosedLoopCase:
-    """Simulate one controller in closed loop and check it: limit monitor, independent re-
-    simulation, figures of merit. `progress(seconds)` is told the simulated time as it passes,
-    the whole `scenario.duration` by the end (also when the run stops early)."""
-    sc = sim.spec.scenario
-    res = simulate(
+def run_loop(sim: Simulation, controller, duration: float | None = None, progress=None):
+    """The closed loop of `controller` on the file's plant, initial state, moment,
+    references, limits, sensors and faults, for `duration` [s] (default the scenario's): the
+    `SimulationResult` of `closed_loop.simulate`, unchecked."""
+    return simulate(
         controller,
         sim.plant,
         sim.x_init,
-        sc.duration,
+        sim.spec.scenario.duration if duration is None else duration,
         sim.tau_ext,
         sim.reference,
         sim.limits,
@@ -64,6 +63,14 @@ def run_controller(sim: Simulation, controller, progress=None) -> ClosedLoopCase
         progress=progress,
         faults=sim.faults,
     )
+
+
+def run_controller(sim: Simulation, controller, progress=None) -> ClosedLoopCase:
+    """Simulate one controller in closed loop and check it: limit monitor, independent re-
+    simulation, figures of merit. `progress(seconds)` is told the simulated time as it passes,
+    the whole `scenario.duration` by the end (also when the run stops early)."""
+    sc = sim.spec.scenario
+    res = run_loop(sim, controller, progress=progress)
     if progress is not None:  # what a run that stopped early (a slack cable) did not simulate
         progress(max(sc.duration - float(res.table["t"][-1]), 0.0))
     model = sim.plant.model  # what the plant integrated: its components and its gas leaks
