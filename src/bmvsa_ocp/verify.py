@@ -186,6 +186,8 @@ def _rk4_interval(ode: ca.Function, substeps: int) -> ca.Function:
 def _resimulate_rk4(model, table, params, disturbance, per_interval: bool = False):
     t = np.asarray(table["t"], dtype=float)
     X, U = _states_and_inputs(model, table)
+    if len(t) < 2:  # a run stopped at its first row: no interval to integrate
+        return X.copy()
     h = np.diff(t)
     m = max(1, int(np.ceil(h.max() / stable_substep(model, X, U, disturbance(t), params))))
     c = np.linspace(0.0, 1.0, 2 * m + 1)  # stage fractions of the interval

@@ -545,6 +545,25 @@ def rest_state(
     return np.array([values[n] for n in names(state_variables(c))], dtype=float)
 
 
+#: the tension [N] above T_min that a co-contraction chosen for a load keeps on the lighter cable
+PRELOAD_MARGIN = 1.0
+
+
+def least_preload(
+    params: JointParameters, moment: float, tension_min: float = 0.0, margin: float = PRELOAD_MARGIN
+) -> float:
+    """The co-contraction (F1 + F2)/2 [N] a static `moment` [N m] on the link (external plus
+    gravity) needs at rest: none while the cables' pre-tension alone keeps both at or above
+    `tension_min`, else enough for `tension_min` + `margin` on the lighter one (not exactly on
+    the floor, where round-off would put it below).
+
+    At rest the pistons' forces split as F_j = F_m ∓ moment/(2r) (`equilibrium_state`), and
+    each cable carries T_j = T_pre + F_j (eq. 16 at rest), so the lighter one sits at
+    T_pre + F_m − |moment|/(2r)."""
+    need = abs(moment) / (2 * params.pulley_radius) - params.cable_pretension + tension_min
+    return 0.0 if need < 0 else float(need + margin)
+
+
 def equilibrium_state(
     params: JointParameters,
     theta: float,

@@ -54,7 +54,8 @@ class InitialState(BaseModel):
     preload_force: float | None = Field(
         None,
         ge=0,
-        description="co-contraction (F1 + F2)/2 [N]; default: enough for the largest τ_ext",
+        description="co-contraction (F1 + F2)/2 [N]; default: enough for the largest τ_ext "
+        "(of an OCP's horizon; in a simulation, τ_ext and gravity at t = 0)",
     )
 
     @model_validator(mode="after")

@@ -28,7 +28,7 @@ from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.components import ModelComponents
-from bmvsa_ocp.models.joint import equilibrium_state, joint_model
+from bmvsa_ocp.models.joint import equilibrium_state, joint_model, least_preload
 from bmvsa_ocp.models.leak import with_clock
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
@@ -545,17 +545,37 @@ def _resolve(path: Path, spec: SimulationFile, name: str, prefix: str = "") -> S
     )
 
 
+def _initial_preload(path: Path, sc, params: JointParameters, moment: float, lim) -> float:
+    """The initial co-contraction [N]: as given, or what the moment at t = 0 needs
+    (`least_preload`: both cables above T_min); a given one that leaves a cable below T_min
+    is refused (the plant would start with a cable slack or pushing)."""
+    given = sc.initial.preload_force
+    if given is None:
+        return least_preload(params, moment, lim.tension_min)
+    need = least_preload(params, moment, lim.tension_min, margin=0.0)
+    if given < need:
+        raise SpecError(
+            path,
+            "scenario.initial.preload_force",
+            f"{given:g} N leaves a cable below T_min = {lim.tension_min:g} N under the "
+            f"moment at t = 0 ({moment:.4g} N m with gravity): at least {need:.4g} N",
+        )
+    return given
+
+
 def _initial_state(path: Path, spec: SimulationFile, params: JointParameters, law):
-    """The plant starts at rest in the static equilibrium of the references at t = 0."""
+    """The plant starts at rest in the static equilibrium of the references at t = 0, both
+    cables taut (at T_min or more) under the moment there."""
     sc = spec.scenario
     theta = sc.initial.theta if sc.initial.theta is not None else float(sc.theta_ref(0.0))
     stiffness = sc.initial.stiffness or float(sc.stiffness_ref(0.0))
-    preload = sc.initial.preload_force or 0.0
+    lim = spec.limits.limits().resolved(params)
+    tau0 = float(sc.tau_ext(0.0))
+    preload = _initial_preload(path, sc, params, tau0 + params.gravity_moment(theta), lim)
     try:
-        x0 = equilibrium_state(params, theta, stiffness, preload, float(sc.tau_ext(0.0)), law)
+        x0 = equilibrium_state(params, theta, stiffness, preload, tau0, law)
     except (ValueError, RuntimeError) as exc:
         raise SpecError(path, "scenario.initial", f"no equilibrium state: {exc}") from None
-    lim = spec.limits.limits().resolved(params)
     model = joint_model(law)
     y = model.output_function(("v11", "v12", "v21", "v22", "x1", "x2"))
     out = np.array(y(x0, np.zeros(model.nu), [float(sc.tau_ext(0.0))], params.vector())).ravel()
