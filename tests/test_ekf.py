@@ -87,3 +87,48 @@ def test_a_dropped_gauge_is_left_out_of_the_correction():
         x, _ = ekf.update(Measurement(m.t, m.theta, m.omega, pressures), np.zeros(4))
         assert np.all(np.isfinite(x))
     assert abs(x[3] - truth[-1][3]) < 1e-3 * params.hpa_volume
+
+
+#: the filter's estimates [θ, θ̇, va11, va12, va21, va22, τ_ext] after samples 10, 25 and 60
+#: of `test_the_filter_is_the_one_before_its_casadi_function`, and diag P after the last, as
+#: the filter computed them before its sample became one CasADi Function (commit d814eb0:
+#: the prediction by CasADi, the correction in NumPy on the rows that read)
+BEFORE_FUNCTION = np.array(
+    [
+        [1.5707964138272077, 2.2145096706310451e-02, 6.9109635708944123e-05,
+         6.9821048906928659e-05, 6.9128443964717250e-05, 6.9652260363517682e-05,
+         -1.2707373658476939e-01],
+        [1.5870949855564616, 2.3208294536371316e-01, 6.9204391010795489e-05,
+         6.9764326912819194e-05, 6.9142827984718721e-05, 6.9733463214945803e-05,
+         4.6699164827979395e-01],
+        [1.5836432877325641, -7.1866977526932829e-01, 6.9155109125940459e-05,
+         6.9726321583590624e-05, 6.9191594387575111e-05, 6.9653232490178522e-05,
+         4.6618230834409169e-01],
+    ]
+)  # fmt: skip
+BEFORE_FUNCTION_P = np.array(
+    [7.6594935004231042e-10, 1.3912235527878213e01, 4.1182086413822482e-15,
+     4.1015797782415256e-15, 4.1790779105704194e-15, 6.2663854013544620e-15,
+     6.4290565273965834],
+)  # fmt: skip
+
+
+def test_the_filter_is_the_one_before_its_casadi_function():
+    """The Python filter, now one call of `ExtendedKalmanFilter.function` (the graph the
+    generated C step also has), gives the estimates and covariance of the filter it replaced
+    to 1e-9 (measured: 4e-12), with flows commanded and a gauge dropped every seventh sample."""
+    params, model, truth, _, meas = _swing(0.3)
+    flow_max = Limits().resolved(params).flow_max
+    ekf = ExtendedKalmanFilter(model, params, DT, flow_max, EkfNoise(RESOLUTION, GAUGE_SIGMA))
+    ekf.reset(truth[0])
+    rng = np.random.default_rng(1)
+    out = []
+    for k, m in enumerate(meas[1:]):
+        pressures = m.pressures.copy()
+        if k % 7 == 3:
+            pressures[k % 4] = np.nan
+        flows = rng.uniform(-1, 1, 4) * 1e-6
+        x, tau = ekf.update(Measurement(m.t, m.theta, m.omega, pressures), flows)
+        out.append(np.append(x, tau))
+    np.testing.assert_allclose(np.array(out)[[9, 24, 59]], BEFORE_FUNCTION, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(np.diag(ekf.P), BEFORE_FUNCTION_P, rtol=1e-9, atol=0)

@@ -14,6 +14,11 @@ Noise model (the covariances are those of the sensors, not tuning knobs):
   is followed in a few samples), the model's acceleration error (`acceleration_noise`
   [rad/s²/√s]) on θ̇, and the valves' flow error (`flow_noise`, a fraction of q_max) on the oil.
 A dropped-out gauge (NaN) is left out of that sample's correction.
+
+One sample of the filter — prediction and correction, z and P in, z⁺ and P⁺ out — is one
+CasADi Function (`ExtendedKalmanFilter.function`): the Python filter calls it, and the
+generated C step of the NMPC (`codegen.step`) has the same Function in its graph, so that
+the filter exists once.
 """
 
 from __future__ import annotations
@@ -59,21 +64,33 @@ class ExtendedKalmanFilter:
         n = self.noise
         nx = model.nx
         self.nz = nx + 1
-        self._predict, self._measure = self._functions()
         q = np.zeros(self.nz)
         q[1] = n.acceleration_noise**2 * dt
         q[2:6] = (n.flow_noise * flow_max) ** 2 * dt
         q[nx] = n.moment_rate**2 * dt
         self._Q = np.diag(q)
         self._R = np.diag([n.encoder_resolution**2 / 12] + [max(n.gauge_noise, 1.0) ** 2] * 4)
+        #: one sample of the filter, `update_function`: the Python filter calls it, and the
+        #: generated C step (`codegen.step`) has it in its graph
+        self.function = self.update_function()
         self.z: np.ndarray | None = None
         self.P: np.ndarray | None = None
 
-    def _functions(self) -> tuple[ca.Function, ca.Function]:
-        """(z, u) -> (z⁺, ∂z⁺/∂z) over one sample, and z -> (y, ∂y/∂z)."""
-        m, nx = self.model, self.model.nx
-        z = ca.SX.sym("z", nx + 1)
+    def update_function(self) -> ca.Function:
+        """One sample of the filter as an SX Function,
+
+            ekf_update(z[nz], P[nz×nz], u[nu], y[5]) -> (z⁺[nz], P⁺[nz×nz])
+
+        with y = [θ, P11, P12, P21, P22] as measured: the prediction over the sample (RK4,
+        `SUBSTEPS` steps, under the flows u commanded over it) and the correction. A reading
+        that is not finite (a dropped-out gauge: NaN) is left out: its row of H and its
+        innovation are zero, which decouples it in S = H P Hᵀ + R and zeroes its gain column —
+        the same as correcting with the other rows alone."""
+        m, nx, nz = self.model, self.model.nx, self.nz
+        z = ca.SX.sym("z", nz)
+        P = ca.SX.sym("P", nz, nz)
         u = ca.SX.sym("u", m.nu)
+        y = ca.SX.sym("y", 5)
         x, tau = z[:nx], z[nx]
         h = self.dt / SUBSTEPS
         for _ in range(SUBSTEPS):
@@ -82,12 +99,31 @@ class ExtendedKalmanFilter:
             k3 = m.ode(x + h / 2 * k2, u, tau, self._p)
             k4 = m.ode(x + h * k3, u, tau, self._p)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        z_next = ca.vertcat(x, tau)
-        predict = ca.Function("ekf_predict", [z, u], [z_next, ca.jacobian(z_next, z)])
+        z_pred = ca.vertcat(x, tau)
+        F = ca.jacobian(z_pred, z)
+        P_pred = F @ P @ F.T + ca.DM(self._Q)
+        # the measurement at the predicted state (eq. 2 of the gas volumes, eq. 3)
+        zs = ca.SX.sym("zs", nz)
         out = m.output_function(GAUGES)
-        y = ca.vertcat(z[0], out(z[:nx], ca.DM.zeros(m.nu), z[nx], self._p))
-        measure = ca.Function("ekf_measure", [z], [y, ca.jacobian(y, z)])
-        return predict, measure
+        y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], self._p))
+        measure = ca.Function("ekf_measure", [zs], [y_of, ca.jacobian(y_of, zs)])
+        y_hat, H = measure(z_pred)
+        # whitened by the sensors' σ (R = I): S's rows span 1e-9 rad² to 1e7 Pa² otherwise,
+        # beyond what an unpivoted symbolic QR solves to working accuracy
+        sigma = ca.DM(np.sqrt(np.diag(self._R)))
+        read = ca.fabs(y) < np.inf  # false for NaN (and ±inf)
+        innovation = ca.if_else(read, (y - y_hat) / sigma, 0.0)
+        H = ca.repmat(ca.if_else(read, 1 / sigma, 0.0), 1, nz) * H
+        S = H @ P_pred @ H.T + ca.DM.eye(5)
+        # S is symmetric positive definite: by its Cholesky factor, S = Cᵀ C (a symbolic QR
+        # of S loses ~1e-8 of θ̇ per sample, cond(S) ≈ 1e5 even whitened)
+        C = ca.chol(S)
+        K = ca.solve(C, ca.solve(C.T, H @ P_pred)).T
+        z_next = z_pred + K @ innovation
+        P_next = (ca.DM.eye(nz) - K @ H) @ P_pred
+        return ca.Function(
+            "ekf_update", [z, P, u, y], [z_next, P_next], ["z", "P", "u", "y"], ["z_next", "P_next"]
+        )
 
     def reset(self, x0: np.ndarray, tau0: float = 0.0) -> None:
         """Start from the state `x0` (e.g. the gauges' estimate at rest) and the moment τ0."""
@@ -98,17 +134,7 @@ class ExtendedKalmanFilter:
     def update(self, m: Measurement, flows: np.ndarray) -> tuple[np.ndarray, float]:
         """One sample: predict with the `flows` commanded over the sample that ended, correct
         with the encoder and the gauges that read. Returns (state, τ_ext estimate)."""
-        z_pred, F = self._predict(self.z, flows)
-        z = np.array(z_pred).ravel()
-        F = np.array(F)
-        P = F @ self.P @ F.T + self._Q
-        y_hat, H = self._measure(z)
         y = np.concatenate([[m.theta], np.asarray(m.pressures, dtype=float)])
-        rows = np.isfinite(y)
-        H = np.array(H)[rows]
-        innovation = y[rows] - np.array(y_hat).ravel()[rows]
-        S = H @ P @ H.T + self._R[np.ix_(rows, rows)]
-        K = np.linalg.solve(S, H @ P).T
-        self.z = z + K @ innovation
-        self.P = (np.eye(self.nz) - K @ H) @ P
+        z, P = self.function(self.z, self.P, np.asarray(flows, dtype=float), y)
+        self.z, self.P = np.array(z).ravel(), np.array(P)
         return self.z[:-1].copy(), float(self.z[-1])
