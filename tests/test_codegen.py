@@ -1,5 +1,6 @@
 """`bmvsa-ocp codegen`: the C step of the default NMPC, built with make and replayed over its
-example log, gives the Python controller's commands (issue 12, item 3)."""
+example log, gives the Python controller's commands (issue 12, item 3); so does that of an
+NMPC whose estimate is the EKF (`estimator: ekf`, issue 12, item 4)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from bmvsa_ocp.cli import EXIT_BAD_INPUT, EXIT_OK, main
 
@@ -19,12 +21,15 @@ FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
 LAST_LINE = re.compile(r"median_us=(\S+) p99_us=(\S+) max_rel_error=(\S+)$")
 
 
-@pytest.mark.skipif(
+NEEDS_CC = pytest.mark.skipif(
     shutil.which("make") is None or shutil.which("gcc") is None, reason="needs make and gcc"
 )
-def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
-    out = tmp_path / "c"
-    argv = ["codegen", str(FILE), "--controller", "nmpc", "--out", str(out), "--duration", "0.3"]
+
+
+def _generate_build_replay(file: Path, out: Path) -> tuple[dict, str]:
+    """`bmvsa-ocp codegen` of controller nmpc of `file` on 0.3 s of its first case, checked
+    and built; replay's output on the log."""
+    argv = ["codegen", str(file), "--controller", "nmpc", "--out", str(out), "--duration", "0.3"]
     assert main(argv) == EXIT_OK
     names = {p.name for p in out.iterdir()}
     for name in ("bmvsa_nmpc.h", "bmvsa_nmpc.c", "replay.c", "Makefile", "log.csv"):
@@ -37,14 +42,45 @@ def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
     run = subprocess.run(
         ["./replay", "log.csv"], cwd=out, check=True, capture_output=True, text=True, timeout=60
     )
-    last = run.stdout.strip().splitlines()[-1]
+    return summary, run.stdout
+
+
+def _check_replay(summary: dict, stdout: str) -> None:
+    """replay's last line: every command within 1e-8 of q_max of the live controller's."""
+    last = stdout.strip().splitlines()[-1]
     match = LAST_LINE.match(last)
     assert match, last
     median_us, p99_us, error = (float(x) for x in match.groups())
     print(f"C step on {summary['rows']} rows: {last}")  # timing is reported, not asserted
     assert error <= 1e-8
     assert 0 < median_us <= p99_us
-    assert "failed_steps=0" in run.stdout
+    assert "failed_steps=0" in stdout
+
+
+@NEEDS_CC
+def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
+    _check_replay(*_generate_build_replay(FILE, tmp_path / "c"))
+
+
+def ekf_file(folder: Path) -> Path:
+    """problems/nmpc_vs_paper.yaml with its NMPC `nmpc` estimating by the EKF."""
+    raw = yaml.safe_load(FILE.read_text())
+    (spec,) = (c for c in raw["controllers"] if c["name"] == "nmpc")
+    spec["nmpc"]["estimator"] = "ekf"
+    path = folder / "nmpc_vs_paper_ekf.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@NEEDS_CC
+def test_codegen_of_an_ekf_controller_replays_the_python_commands(tmp_path, capsys):
+    """The EKF's prediction and correction, its covariance in the memory, are in the C step:
+    the replay gives the live EKF controller's commands (paper scenario, 0.3 s)."""
+    out = tmp_path / "c"
+    summary, stdout = _generate_build_replay(ekf_file(tmp_path), out)
+    header = (out / "bmvsa_nmpc.h").read_text()
+    assert "extended Kalman filter" in header
+    _check_replay(summary, stdout)
 
 
 def test_codegen_refuses_a_controller_it_does_not_cover(tmp_path, capsys):

@@ -103,6 +103,21 @@ def generate(
     return summary
 
 
+def _estimator_fields(c) -> dict:
+    """What the header says of the step's estimator (`NmpcSettings.estimator`)."""
+    if c.ekf is not None:
+        return {
+            "estimator": (
+                "extended Kalman filter (encoder and gauges,\n * its covariance in the memory)"
+            ),
+            "omega_note": " (omega not read)",
+        }
+    return {
+        "estimator": "momentum observer, state estimate, oil-volume\n * observer",
+        "omega_note": "",
+    }
+
+
 def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, duration) -> dict:
     cg = ca.CodeGenerator(f"{CASADI_FILE}.c", {"with_header": True})
     cg.add(step)
@@ -135,6 +150,7 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
         sz_w=sizes["w"],
         work_kib=(8 * (sizes["w"] + sizes["iw"] + 2 * layout.size)) // 1024,
         fn=CASADI_NAME,
+        **_estimator_fields(c),
     )
     (tmp / "bmvsa_nmpc.h").write_text(c_sources.HEADER.format(**fields))
     memory0 = log.memory0

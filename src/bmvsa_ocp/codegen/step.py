@@ -69,6 +69,21 @@ class MemoryLayout:
         return {name: mem[s] for name, s in self.slices().items()}
 
 
+def _estimator_memory(c: NmpcController) -> tuple[tuple[str, int], ...]:
+    """The estimator's part of the memory: the observers' states, or the EKF's."""
+    if c.ekf is not None:
+        nz = c.ekf.nz
+        return (
+            ("ekf_z", nz),  # the EKF's estimate [θ, θ̇, oil, τ_ext] ...
+            ("ekf_P", nz * nz),  # ... and its covariance, column after column
+        )
+    return (
+        ("momentum0", 1),  # the momentum observer: J θ̇ at its first sample ...
+        ("integral", 1),  # ... and its integral
+        ("oil", 4),  # the oil-volume observer's estimate [m³]
+    )
+
+
 def memory_layout(c: NmpcController) -> MemoryLayout:
     """The memory vector of controller `c`'s step."""
     dc = c.dc
@@ -77,9 +92,7 @@ def memory_layout(c: NmpcController) -> MemoryLayout:
             ("x", dc.n_var),  # the last solution, primal (solver order, scaled)
             ("lam_x", dc.n_var),  # ... its bound multipliers
             ("lam_g", dc._n_g),  # ... its constraint multipliers
-            ("momentum0", 1),  # the momentum observer: J θ̇ at its first sample ...
-            ("integral", 1),  # ... and its integral
-            ("oil", 4),  # the oil-volume observer's estimate [m³]
+            *_estimator_memory(c),
             ("last_q", dc.nu),  # the command applied over the sample that ended
             ("backoff", dc.ng),  # the tightening's decaying peak error (path units)
             ("pred_x", dc.nx),  # the state the last plan predicted for this sample ...
@@ -100,7 +113,7 @@ def check_supported(c: NmpcController) -> None:
         problems.append(f"solver {s.solver}/{s.qpsol} (only sqp_rti with qrqp)")
     if s.disturbance != "estimate":
         problems.append("a previewed disturbance (only the momentum observer's estimate)")
-    if c.oil_observer is None:
+    if c.ekf is None and c.oil_observer is None:
         problems.append("no oil-volume observer (oil_observer_gain: null)")
     if s.tightening_memory is None:
         problems.append("no tightening (tightening_memory: null)")
@@ -206,6 +219,51 @@ def codegen_collocation(c: NmpcController) -> DirectCollocation:
     )
 
 
+def _observer_estimate(c: NmpcController, meas, m: dict) -> tuple:
+    """The state and moment of `estimator: observer`, symbolic: the momentum observer
+    (`MomentObserver.update`, ideal components), the state from the encoder and the gauges
+    (`estimate_state`: isothermal gas, rigid cables) and the oil-volume observer
+    (`OilVolumeObserver.update`). Returns (x, τ̂, the observers' next memory by name)."""
+    p, dt = c.params, c.sample_time
+    theta, omega = meas[0], meas[1]
+    P = [meas[2 + i] for i in range(4)]
+    S, r = p.piston_area, p.pulley_radius
+    obs = c.observer
+    tau = r * (S * (P[1] - P[0]) - S * (P[3] - P[2]))
+    momentum = obs._inertia * omega
+    damping = obs._damping * omega
+    tau_g = -p.link_weight_moment * ca.cos(theta)
+    tau_hat = obs.gain * (momentum - m["momentum0"] - m["integral"])
+    integral = m["integral"] + dt * (tau - damping + tau_g + tau_hat)
+    C, v0, x0 = p.gas_constant, p.hpa_volume, p.mid_stroke
+    v = [C / Pi for Pi in P]
+    x1 = x0 + r * (theta - p.theta_mid)
+    x2 = x0 - r * (theta - p.theta_mid)
+    measured_oil = ca.vertcat(
+        v0 - v[0] - S * (x1 - x0),
+        v0 - v[1] + S * (x1 - x0),
+        v0 - v[2] - S * (x2 - x0),
+        v0 - v[3] + S * (x2 - x0),
+    )
+    oo = c.oil_observer
+    predicted_oil = m["oil"] + oo.dt * m["last_q"]
+    oil = predicted_oil + oo.gain * oo.dt * (measured_oil - predicted_oil)
+    memory = {"momentum0": m["momentum0"], "integral": integral, "oil": oil}
+    return ca.vertcat(theta, omega, oil), tau_hat, memory
+
+
+def _ekf_estimate(c: NmpcController, meas, m: dict) -> tuple:
+    """The state and moment of `estimator: ekf`: one sample of the controller's own filter
+    (`ExtendedKalmanFilter.function`, the Function its Python `update` calls) on the encoder
+    and the four gauges, under the command of the sample that ended. The measured rate
+    (meas[1]) is not read. Returns (x, τ̂, the filter's next memory by name)."""
+    ekf = c.ekf
+    nz = ekf.nz
+    y = ca.vertcat(meas[0], meas[2:6])
+    z, P = ekf.function(m["ekf_z"], ca.reshape(m["ekf_P"], nz, nz), m["last_q"], y)
+    return z[: nz - 1], z[nz - 1], {"ekf_z": z, "ekf_P": ca.vec(P)}
+
+
 def step_function(
     c: NmpcController, dc: DirectCollocation | None = None, name: str = STEP_NAME
 ) -> ca.Function:
@@ -223,35 +281,11 @@ def step_function(
     ref = ca.MX.sym("ref", 2 * (N + 1))
     mem = ca.MX.sym("mem", layout.size)
     m = layout.split(mem)
-    theta, omega = meas[0], meas[1]
-    P = [meas[2 + i] for i in range(4)]
-
-    # the momentum observer (`MomentObserver.update`, ideal components)
-    S, r = p.piston_area, p.pulley_radius
-    obs = c.observer
-    tau = r * (S * (P[1] - P[0]) - S * (P[3] - P[2]))
-    momentum = obs._inertia * omega
-    damping = obs._damping * omega
-    tau_g = -p.link_weight_moment * ca.cos(theta)
-    tau_hat = obs.gain * (momentum - m["momentum0"] - m["integral"])
-    integral = m["integral"] + dt * (tau - damping + tau_g + tau_hat)
-
-    # the state estimate (`estimate_state`, isothermal gas, rigid cables)
-    C, v0, x0 = p.gas_constant, p.hpa_volume, p.mid_stroke
-    v = [C / Pi for Pi in P]
-    x1 = x0 + r * (theta - p.theta_mid)
-    x2 = x0 - r * (theta - p.theta_mid)
-    measured_oil = ca.vertcat(
-        v0 - v[0] - S * (x1 - x0),
-        v0 - v[1] + S * (x1 - x0),
-        v0 - v[2] - S * (x2 - x0),
-        v0 - v[3] + S * (x2 - x0),
-    )
-    # the oil-volume observer (`OilVolumeObserver.update`)
-    oo = c.oil_observer
-    predicted_oil = m["oil"] + oo.dt * m["last_q"]
-    oil = predicted_oil + oo.gain * oo.dt * (measured_oil - predicted_oil)
-    x = ca.vertcat(theta, omega, oil)
+    if c.ekf is not None:
+        x, tau_hat, estimator = _ekf_estimate(c, meas, m)
+    else:
+        x, tau_hat, estimator = _observer_estimate(c, meas, m)
+    r = p.pulley_radius
 
     # the tightening (`NmpcController._tighten`)
     path = dc.structure.path
@@ -337,20 +371,19 @@ def step_function(
     a = dc._offsets["X"][0]
     x_next = W[a + nx : a + 2 * nx] * xs
     q = ca.fmin(ca.fmax(u0, ca.DM(c._input_lb)), ca.DM(c._input_ub))
-    mem_next = ca.vertcat(
-        W,
-        res["lam_x"],
-        res["lam_g"],
-        m["momentum0"],
-        integral,
-        oil,
-        q,
-        backoff,
-        x_next,
-        u0,
-        ca.repmat(tau_hat, nd, 1),
-        governor,
-    )
+    parts = {
+        "x": W,
+        "lam_x": res["lam_x"],
+        "lam_g": res["lam_g"],
+        **estimator,
+        "last_q": q,
+        "backoff": backoff,
+        "pred_x": x_next,
+        "pred_u": u0,
+        "pred_d": ca.repmat(tau_hat, nd, 1),
+        "governor": governor,
+    }
+    mem_next = ca.vertcat(*[parts[n] for n, _ in layout.sizes])
     return ca.Function(
         name,
         [t, meas, ref, mem],
@@ -363,16 +396,19 @@ def step_function(
 def memory_of(c: NmpcController) -> np.ndarray:
     """The live controller's memory after its last step, as the step Function's `mem`."""
     start, pred = c._start, c._prediction
-    if start is None or pred is None or c.oil_observer.estimate is None:
+    if c.ekf is not None:
+        estimated = c.ekf.z is not None
+        estimator = [c.ekf.z, np.asarray(c.ekf.P).ravel(order="F")] if estimated else []
+    else:
+        estimated = c.oil_observer.estimate is not None
+        estimator = [[c.observer._p0], [c.observer._integral], c.oil_observer.estimate]
+    if start is None or pred is None or not estimated:
         raise ValueError(f"{c.name}: no plan to take the memory from (a failed last step?)")
-    obs = c.observer
     parts = [
         np.array(start.x0).ravel(),
         np.array(start.lam_x0).ravel(),
         np.array(start.lam_g0).ravel(),
-        [obs._p0],
-        [obs._integral],
-        c.oil_observer.estimate,
+        *estimator,
         c._last_flows,
         c._backoff,
         pred[0],
