@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from bmvsa_ocp.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
@@ -75,12 +76,36 @@ def ekf_file(folder: Path) -> Path:
 @NEEDS_CC
 def test_codegen_of_an_ekf_controller_replays_the_python_commands(tmp_path, capsys):
     """The EKF's prediction and correction, its covariance in the memory, are in the C step:
-    the replay gives the live EKF controller's commands (paper scenario, 0.3 s)."""
+    the replay gives the live EKF controller's commands (paper scenario, 0.3 s). With a gauge
+    dropped out (NaN) on some rows, the C step leaves it out of the correction as the Python
+    step Function does (the same commands)."""
+    from bmvsa_ocp.codegen.log import record_log, replay_python
+    from bmvsa_ocp.codegen.step import step_function
+    from bmvsa_ocp.sim.scenario import load_simulations
+
     out = tmp_path / "c"
-    summary, stdout = _generate_build_replay(ekf_file(tmp_path), out)
-    header = (out / "bmvsa_nmpc.h").read_text()
-    assert "extended Kalman filter" in header
+    file = ekf_file(tmp_path)
+    summary, stdout = _generate_build_replay(file, out)
+    assert "extended Kalman filter" in (out / "bmvsa_nmpc.h").read_text()
     _check_replay(summary, stdout)
+
+    dropped, column = [10, 11, 12, 30], 1 + MEASUREMENT_NAMES.index("P12")
+    lines = (out / "log.csv").read_text().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for k in dropped:
+        rows[k][column] = "nan"
+    (out / "dropped.csv").write_text("\n".join([lines[0], *map(",".join, rows)]) + "\n")
+    subprocess.run(
+        ["./replay", "dropped.csv", "1", "q.csv"], cwd=out, check=True, capture_output=True
+    )
+    q_c = np.loadtxt(out / "q.csv", delimiter=",", ndmin=2)[:, -4:]
+    (sim,) = (s for s in load_simulations(file) if s.name == summary["case"])
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    log = record_log(sim, c, summary["log_duration_s"])  # its memory0 is the C code's
+    log.meas[dropped, column - 1] = np.nan
+    q_python, _ = replay_python(step_function(c), log)
+    assert np.isfinite(q_c).all()
+    assert abs(q_c - q_python).max() / c.limits.flow_max <= 1e-12
 
 
 def test_codegen_refuses_a_controller_it_does_not_cover(tmp_path, capsys):

@@ -107,13 +107,11 @@ def _estimator_fields(c) -> dict:
     """What the header says of the step's estimator (`NmpcSettings.estimator`)."""
     if c.ekf is not None:
         return {
-            "estimator": (
-                "extended Kalman filter (encoder and gauges,\n * its covariance in the memory)"
-            ),
+            "estimator": "extended Kalman filter on the encoder and the gauges",
             "omega_note": " (omega not read)",
         }
     return {
-        "estimator": "momentum observer, state estimate, oil-volume\n * observer",
+        "estimator": "momentum observer, state from the gauges, oil-volume observer",
         "omega_note": "",
     }
 
