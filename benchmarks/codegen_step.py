@@ -3,7 +3,9 @@
 For each case of problems/nmpc_vs_paper.yaml asked for (default: paper and stress), runs
 `bmvsa-ocp codegen` for controller `nmpc` (the live Python controller in closed loop over
 `--duration` seconds: its step times are the Python figures), builds the folder with `make`
-and runs `./replay log.csv REPEATS`. Per case:
+and runs `./replay log.csv REPEATS`. `--estimator ekf` does the same for that NMPC with
+`nmpc.estimator: ekf` (the extended Kalman filter in the step instead of the observers).
+Per case:
 
 * the C step's median / p99 / max wall time [µs] (replay's own clock_gettime figures, over
   every row of every repeat), the same in the thread's CPU time (what the step costs whatever
@@ -17,17 +19,20 @@ Usage (from the repository root)::
     python benchmarks/codegen_step.py                      # paper and stress, 2 s, 5 repeats
     python benchmarks/codegen_step.py --json out.json      # also write every figure as JSON
     python benchmarks/codegen_step.py --quick              # smoke test: paper, 0.3 s, 1 repeat
+    python benchmarks/codegen_step.py --estimator ekf      # the NMPC with the EKF
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import re
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
+import yaml
 from rich.console import Console
 from rich.table import Table
 
@@ -41,10 +46,27 @@ MAX = re.compile(r"^rows=.* max_us=(\S+)", re.M)
 CPU = re.compile(r"cpu_median_us=(\S+) cpu_p99_us=(\S+) cpu_max_us=(\S+)")
 
 
-def run_case(case: str, duration: float, repeats: int, work: Path) -> dict:
-    """Generate, build and replay one case; the figures of both implementations."""
+def simulation_file(estimator: str, folder: Path) -> Path:
+    """problems/nmpc_vs_paper.yaml as it is (`observer`, the default), or with every NMPC
+    named `nmpc` (the file's own and those of its cases) estimating by `estimator`."""
+    if estimator == "observer":
+        return FILE
+    raw = yaml.safe_load(FILE.read_text())
+    lists = [raw["controllers"]]
+    lists += [c["set"]["controllers"] for c in raw["cases"] if "controllers" in c["set"]]
+    for controllers in lists:
+        for spec in controllers:
+            if spec["name"] == "nmpc":
+                spec["nmpc"] = {**copy.deepcopy(spec.get("nmpc", {})), "estimator": estimator}
+    path = folder / f"nmpc_vs_paper_{estimator}.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def run_case(file: Path, case: str, duration: float, repeats: int, work: Path) -> dict:
+    """Generate, build and replay one case of `file`; the figures of both implementations."""
     out = work / case
-    summary = generate(FILE, "nmpc", out, case, duration)
+    summary = generate(file, "nmpc", out, case, duration)
     t0 = time.perf_counter()
     subprocess.run(["make", "-s"], cwd=out, check=True, capture_output=True)
     build = time.perf_counter() - t0
@@ -81,16 +103,29 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="replays of the log")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--quick", action="store_true", help="paper, 0.3 s, one replay")
+    parser.add_argument(
+        "--estimator",
+        choices=("observer", "ekf"),
+        default="observer",
+        help="the NMPC's estimator (nmpc.estimator)",
+    )
     args = parser.parse_args()
     if args.quick:
         args.cases, args.duration, args.repeats = ["paper"], 0.3, 1
     console = Console()
     started = time.perf_counter()
-    out = {"environment": environment(), "duration": args.duration, "cases": []}
+    out = {
+        "environment": environment(),
+        "duration": args.duration,
+        "estimator": args.estimator,
+        "cases": [],
+    }
     with tempfile.TemporaryDirectory() as tmp:
+        file = simulation_file(args.estimator, Path(tmp))
         for case in args.cases:
-            out["cases"].append(run_case(case, args.duration, args.repeats, Path(tmp)))
-    table = Table(title="NMPC step: generated C against Python (same run)")
+            out["cases"].append(run_case(file, case, args.duration, args.repeats, Path(tmp)))
+    title = f"NMPC step ({args.estimator}): generated C against Python (same run)"
+    table = Table(title=title)
     for col in (
         "case",
         "rows × repeats",

@@ -2,10 +2,12 @@
 
 `step_function(controller)` moves into a single graph what `NmpcController.step` does on
 every sample of a steady loop (a sample after the previous one, the previous step
-successful): the reference governor, the momentum observer, the state estimate from the
-encoder and the gauges, the oil-volume observer, the bound tightening by the measured
-one-step prediction error, the cables' reserve and the co-contraction target, the parameter
-vector of the OCP, the shift of the previous primal-dual solution, the one SQP iteration
+successful): the reference governor, the state and moment estimate (`estimator: observer`:
+the momentum observer, the state from the encoder and the gauges and the oil-volume
+observer; `estimator: ekf`: one sample of the controller's extended Kalman filter, the very
+Function its Python `update` calls), the bound tightening by the measured one-step
+prediction error, the cables' reserve and the co-contraction target, the parameter vector
+of the OCP, the shift of the previous primal-dual solution, the one SQP iteration
 (sqpmethod + qrqp, the same NLP of `DirectCollocation`, not JIT-compiled: CasADi generates
 its derivatives as C), the first interval's flows clipped to the valves' range, and the
 memory the next sample needs.
@@ -13,14 +15,16 @@ memory the next sample needs.
     bmvsa_nmpc_step(t, meas[6], ref[2 (N+1)], mem[n_mem]) -> (q[nu], mem_next[n_mem], tau_hat)
 
 * t: the sample's time [s] (the reference governor's clock);
-* meas: θ [rad], θ̇ [rad/s], P11, P12, P21, P22 [Pa] (what `Measurement` holds);
+* meas: θ [rad], θ̇ [rad/s], P11, P12, P21, P22 [Pa] (what `Measurement` holds; the EKF does
+  not read θ̇, and leaves a gauge that reads NaN out of its correction);
 * ref: the requested references [θ_ref; K_ref] at the horizon's nodes t + i dt, i = 0..N,
   column after column (θ_0, K_0, θ_1, K_1 …), as the scenario's reference signals give them;
   the reference governor (`control.governor`: the feasible set's table and the rate limiter,
   `governor_function`) is in the step;
 * mem: the controller's memory (`MemoryLayout`): the warm start (primal, bound and
-  constraint multipliers in the solver's order), the observers' states, the last command,
-  the tightening's back-off, the last plan's one-step prediction and the governor's state.
+  constraint multipliers in the solver's order), the estimator's state (the observers', or
+  the EKF's estimate and covariance), the last command, the tightening's back-off, the last
+  plan's one-step prediction and the governor's state.
 
 Not in the step (they stay in Python, `NmpcController`): the first plan (solved to
 convergence by IPOPT before the loop; its memory is the C code's initial memory), the
@@ -121,6 +125,8 @@ def check_supported(c: NmpcController) -> None:
         problems.append("warm_duals: false")
     if c.dc.stagewise:
         problems.append("the stage-wise layout")
+    if s.fault_diagnosis:
+        problems.append("fault diagnosis (its screening of the measurement is Python's)")
     if problems:
         raise ValueError(f"{c.name}: no C step for " + "; ".join(problems))
 
