@@ -136,3 +136,19 @@ def test_the_step_function_governs_and_steps_as_the_live_controller():
         assert (np.array(governed).T.ravel() == live).all()
     q, _ = replay_python(step, log)
     assert abs(q - log.q_live).max() / c.limits.flow_max <= 1e-8
+
+
+def test_the_step_refuses_fault_diagnosis():
+    """The diagnosis screens the measurement in Python; a C step without it would not be the
+    controller's, so `step_function` refuses a controller that diagnoses."""
+    from dataclasses import replace
+
+    from bmvsa_ocp.codegen.step import check_supported
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sim = load_simulations(FILE)[0]
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    check_supported(c)
+    c.s = replace(c.s, fault_diagnosis=True)
+    with pytest.raises(ValueError, match="fault diagnosis"):
+        check_supported(c)
