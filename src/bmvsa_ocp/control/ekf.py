@@ -108,15 +108,16 @@ class ExtendedKalmanFilter:
         y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], self._p))
         measure = ca.Function("ekf_measure", [zs], [y_of, ca.jacobian(y_of, zs)])
         y_hat, H = measure(z_pred)
-        # whitened by the sensors' σ (R = I): S's rows span 1e-9 rad² to 1e7 Pa² otherwise,
-        # beyond what an unpivoted symbolic QR solves to working accuracy
+        # whitened by the sensors' σ (R becomes I): unwhitened, S's diagonal spans 1e-9 rad²
+        # to 1e7 Pa²
         sigma = ca.DM(np.sqrt(np.diag(self._R)))
         read = ca.fabs(y) < np.inf  # false for NaN (and ±inf)
         innovation = ca.if_else(read, (y - y_hat) / sigma, 0.0)
         H = ca.repmat(ca.if_else(read, 1 / sigma, 0.0), 1, nz) * H
         S = H @ P_pred @ H.T + ca.DM.eye(5)
-        # S is symmetric positive definite: by its Cholesky factor, S = Cᵀ C (a symbolic QR
-        # of S loses ~1e-8 of θ̇ per sample, cond(S) ≈ 1e5 even whitened)
+        # S (symmetric positive definite) solved by its Cholesky factor, S = Cᵀ C: CasADi's
+        # symbolic QR of the whitened S (cond ≈ 4e5) lost up to 2e-7 of θ̇ per sample against
+        # NumPy's LU, the Cholesky solve 2e-12 (measured)
         C = ca.chol(S)
         K = ca.solve(C, ca.solve(C.T, H @ P_pred)).T
         z_next = z_pred + K @ innovation
