@@ -1,5 +1,6 @@
 """`bmvsa-ocp codegen`: the C step of the default NMPC, built with make and replayed over its
-example log, gives the Python controller's commands (issue 12, item 3)."""
+example log, gives the Python controller's commands (issue 12, item 3); so does that of an
+NMPC whose estimate is the EKF (`estimator: ekf`, issue 12, item 4)."""
 
 from __future__ import annotations
 
@@ -11,20 +12,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from bmvsa_ocp.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "problems" / "nmpc_vs_paper.yaml"
 LAST_LINE = re.compile(r"median_us=(\S+) p99_us=(\S+) max_rel_error=(\S+)$")
 
 
-@pytest.mark.skipif(
+NEEDS_CC = pytest.mark.skipif(
     shutil.which("make") is None or shutil.which("gcc") is None, reason="needs make and gcc"
 )
-def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
-    out = tmp_path / "c"
-    argv = ["codegen", str(FILE), "--controller", "nmpc", "--out", str(out), "--duration", "0.3"]
+
+
+def _generate_build_replay(file: Path, out: Path) -> tuple[dict, str]:
+    """`bmvsa-ocp codegen` of controller nmpc of `file` on 0.3 s of its first case, checked
+    and built; replay's output on the log."""
+    argv = ["codegen", str(file), "--controller", "nmpc", "--out", str(out), "--duration", "0.3"]
     assert main(argv) == EXIT_OK
     names = {p.name for p in out.iterdir()}
     for name in ("bmvsa_nmpc.h", "bmvsa_nmpc.c", "replay.c", "Makefile", "log.csv"):
@@ -37,14 +43,69 @@ def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
     run = subprocess.run(
         ["./replay", "log.csv"], cwd=out, check=True, capture_output=True, text=True, timeout=60
     )
-    last = run.stdout.strip().splitlines()[-1]
+    return summary, run.stdout
+
+
+def _check_replay(summary: dict, stdout: str) -> None:
+    """replay's last line: every command within 1e-8 of q_max of the live controller's."""
+    last = stdout.strip().splitlines()[-1]
     match = LAST_LINE.match(last)
     assert match, last
     median_us, p99_us, error = (float(x) for x in match.groups())
     print(f"C step on {summary['rows']} rows: {last}")  # timing is reported, not asserted
     assert error <= 1e-8
     assert 0 < median_us <= p99_us
-    assert "failed_steps=0" in run.stdout
+    assert "failed_steps=0" in stdout
+
+
+@NEEDS_CC
+def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
+    _check_replay(*_generate_build_replay(FILE, tmp_path / "c"))
+
+
+def ekf_file(folder: Path) -> Path:
+    """problems/nmpc_vs_paper.yaml with its NMPC `nmpc` estimating by the EKF."""
+    raw = yaml.safe_load(FILE.read_text())
+    (spec,) = (c for c in raw["controllers"] if c["name"] == "nmpc")
+    spec["nmpc"]["estimator"] = "ekf"
+    path = folder / "nmpc_vs_paper_ekf.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@NEEDS_CC
+def test_codegen_of_an_ekf_controller_replays_the_python_commands(tmp_path, capsys):
+    """The EKF's prediction and correction, its covariance in the memory, are in the C step:
+    the replay gives the live EKF controller's commands (paper scenario, 0.3 s). With a gauge
+    dropped out (NaN) on some rows, the C step leaves it out of the correction as the Python
+    step Function does (the same commands)."""
+    from bmvsa_ocp.codegen.log import record_log, replay_python
+    from bmvsa_ocp.codegen.step import step_function
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    out = tmp_path / "c"
+    file = ekf_file(tmp_path)
+    summary, stdout = _generate_build_replay(file, out)
+    assert "extended Kalman filter" in (out / "bmvsa_nmpc.h").read_text()
+    _check_replay(summary, stdout)
+
+    dropped, column = [10, 11, 12, 30], 1 + MEASUREMENT_NAMES.index("P12")
+    lines = (out / "log.csv").read_text().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for k in dropped:
+        rows[k][column] = "nan"
+    (out / "dropped.csv").write_text("\n".join([lines[0], *map(",".join, rows)]) + "\n")
+    subprocess.run(
+        ["./replay", "dropped.csv", "1", "q.csv"], cwd=out, check=True, capture_output=True
+    )
+    q_c = np.loadtxt(out / "q.csv", delimiter=",", ndmin=2)[:, -4:]
+    (sim,) = (s for s in load_simulations(file) if s.name == summary["case"])
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    log = record_log(sim, c, summary["log_duration_s"])  # its memory0 is the C code's
+    log.meas[dropped, column - 1] = np.nan
+    q_python, _ = replay_python(step_function(c), log)
+    assert np.isfinite(q_c).all()
+    assert abs(q_c - q_python).max() / c.limits.flow_max <= 1e-12
 
 
 def test_codegen_refuses_a_controller_it_does_not_cover(tmp_path, capsys):
@@ -75,3 +136,19 @@ def test_the_step_function_governs_and_steps_as_the_live_controller():
         assert (np.array(governed).T.ravel() == live).all()
     q, _ = replay_python(step, log)
     assert abs(q - log.q_live).max() / c.limits.flow_max <= 1e-8
+
+
+def test_the_step_refuses_fault_diagnosis():
+    """The diagnosis screens the measurement in Python; a C step without it would not be the
+    controller's, so `step_function` refuses a controller that diagnoses."""
+    from dataclasses import replace
+
+    from bmvsa_ocp.codegen.step import check_supported
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    sim = load_simulations(FILE)[0]
+    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == "nmpc"))
+    check_supported(c)
+    c.s = replace(c.s, fault_diagnosis=True)
+    with pytest.raises(ValueError, match="fault diagnosis"):
+        check_supported(c)
