@@ -67,11 +67,10 @@ class SearchSpec(BaseModel):
     @field_validator("ranges")
     @classmethod
     def _fields(cls, v):
-        from bmvsa_ocp.studies.study import DESIGN_FIELDS
+        from bmvsa_ocp.studies.study import check_design_field
 
         for key in v:
-            if key not in DESIGN_FIELDS:
-                raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
+            check_design_field(key)
         return v
 
 

@@ -38,14 +38,41 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
-from bmvsa_ocp.params import PARAMETER_NAMES
+from bmvsa_ocp.params import PARAMETER_NAMES, PARAMETER_UNITS
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
 from bmvsa_ocp.studies.search import SearchSpec, non_dominated, objective_values, run_search
 from bmvsa_ocp.studies.static import static_figures
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-DESIGN_FIELDS = (*PARAMETER_NAMES, "precharge_pressure")
+#: Parameters a study may not vary, and why: the polytropic exponent belongs to the retired
+#: polytropic law, so no gas law of an input file reads it
+#: (docs/physics.md#the-gas-as-a-design-choice).
+RETIRED_DESIGN_FIELDS = {
+    "polytropic_exponent": "polytropic_exponent is no design field: no gas law of an input file "
+    "uses it (the polytropic law is retired). How close the gas stays to isothermal (n = 1) "
+    "or adiabatic (n = γ = 1.4, nitrogen) is the accumulator's heat exchange: vary "
+    "thermal_time_constant [s] with a task whose model has gas_law: thermal",
+}
+#: Design fields that set a physics component of the model (`ModelComponents`) rather than a
+#: parameter: τ_th of `gas_law: thermal` (the heat exchange of the accumulator) [SI unit].
+COMPONENT_DESIGN_UNITS = {"thermal_time_constant": "s"}
+#: Every design field of a sweep or search, and its SI unit: the parameters (but the retired),
+#: the precharge P0 (then C = P0 v0), the components'.
+DESIGN_UNITS = {
+    **{n: PARAMETER_UNITS[n] for n in PARAMETER_NAMES if n not in RETIRED_DESIGN_FIELDS},
+    "precharge_pressure": "Pa",
+    **COMPONENT_DESIGN_UNITS,
+}
+DESIGN_FIELDS = tuple(DESIGN_UNITS)
+
+
+def check_design_field(key: str) -> None:
+    """Raise ValueError, saying what to use instead, unless `key` is a design field."""
+    if key in RETIRED_DESIGN_FIELDS:
+        raise ValueError(RETIRED_DESIGN_FIELDS[key])
+    if key not in DESIGN_FIELDS:
+        raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
 
 
 class DesignSweep(BaseModel):
@@ -54,7 +81,10 @@ class DesignSweep(BaseModel):
 
     model_config = _STRICT
     sweep: dict[str, list[float]] | None = Field(
-        None, min_length=1, description="design field → values: the cartesian product"
+        None,
+        min_length=1,
+        description="design field → values: the cartesian product; a parameter (not "
+        "polytropic_exponent), precharge_pressure, or thermal_time_constant (with a thermal task)",
     )
     search: SearchSpec | None = Field(None, description="NSGA-II over ranges of design fields")
 
@@ -68,8 +98,7 @@ class DesignSweep(BaseModel):
     @classmethod
     def _fields(cls, v):
         for key, values in (v or {}).items():
-            if key not in DESIGN_FIELDS:
-                raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
+            check_design_field(key)
             if not values or any(x <= 0 for x in values):
                 raise ValueError(f"{key!r} needs a non-empty list of positive values")
         return v
@@ -156,6 +185,17 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
         for axis in ("x", "y"):
             if getattr(spec.heatmap, axis) not in keys:
                 raise SpecError(path, f"heatmap.{axis}", f"expected one of the swept fields {keys}")
+    section = "designs.search.ranges" if searching else "designs.sweep"
+    component_keys = [k for k in keys if k in COMPONENT_DESIGN_UNITS]
+    for key in component_keys:
+        if spec.task is None or spec.closed_loop is not None:
+            raise SpecError(
+                path,
+                f"{section}.{key}",
+                "a component of the gas model changes only the task's solves (the static "
+                "figures are at rest, isothermal; closed-loop runs do not take it yet): "
+                "expected a task and no closed_loop",
+            )
     if spec.task is not None:
         task_file = (path.parent / spec.task.file).resolve()
         from bmvsa_ocp.spec import load
@@ -166,6 +206,15 @@ def load_study(path: str | Path) -> tuple[StudyFile, list[dict]]:
             if name not in names:
                 raise SpecError(
                     path, "task.cases", f"no case {name!r} in {task_file.name}: {names}"
+                )
+        used = [c for c in batch.cases if not spec.task.cases or c.name in spec.task.cases]
+        for key, case in itertools.product(component_keys, used):
+            if case.spec.model.gas_law != "thermal":
+                raise SpecError(
+                    path,
+                    f"{section}.{key}",
+                    f"τ_th is the time constant of gas_law: thermal; case {case.name!r} of "
+                    f"{task_file.name} has gas_law: {case.spec.model.gas_law}: expected thermal",
                 )
         spec = spec.model_copy(
             update={"task": spec.task.model_copy(update={"file": str(task_file)})}
@@ -244,7 +293,8 @@ def design_id(design: dict) -> str:
 def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) -> dict:
     """Score one design (runs in a worker: rebuilds everything from plain data)."""
     spec = StudyFile.model_validate_json(spec_json)
-    overrides = dict(design)
+    overrides = {k: v for k, v in design.items() if k not in COMPONENT_DESIGN_UNITS}
+    component_values = {k: v for k, v in design.items() if k in COMPONENT_DESIGN_UNITS}
     base = spec.model.joint_parameters()
     if "precharge_pressure" in overrides:
         p0 = overrides.pop("precharge_pressure")
@@ -266,7 +316,7 @@ def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) 
             np.isfinite(lo) and lo <= req.stiffness_min and hi >= req.stiffness_max
         )
     if spec.task is not None:
-        row.update(_task_figures(spec.task, params, design, table_dir))
+        row.update(_task_figures(spec.task, params, design, table_dir, component_values))
     if spec.closed_loop is not None:
         row.update(_closed_loop_figures(spec.closed_loop, overrides))
     return {"status": "ok", "design": design, "parameters": params.as_dict(), "figures": row}
@@ -295,8 +345,11 @@ def _closed_loop_figures(cl: ClosedLoopSpec, overrides: dict) -> dict:
 _WORKER_SOLVER = None
 
 
-def _task_figures(task: TaskSpec, params, design: dict, table_dir: str | None) -> dict:
-    """Solve the task's cases for this design; aggregate feasibility and effort."""
+def _task_figures(
+    task: TaskSpec, params, design: dict, table_dir: str | None, component_values: dict
+) -> dict:
+    """Solve the task's cases for this design (its parameters, and `component_values`, e.g.
+    τ_th, replacing those of the task's model); aggregate feasibility and effort."""
     from bmvsa_ocp.ocp.problems import JointOcp
     from bmvsa_ocp.runner import Solver, write_case
     from bmvsa_ocp.spec import Case, load
@@ -315,6 +368,7 @@ def _task_figures(task: TaskSpec, params, design: dict, table_dir: str | None) -
         if sp.codesign is not None:
             initial = kind.initial.model_copy(update={"free": True})
             kind = kind.model_copy(update={"initial": initial})
+        sp = sp.model_copy(update={"model": sp.model.model_copy(update=component_values)})
         ocp = JointOcp(kind, params, sp.limits.limits(), sp.transcription, sp.model.components())
         mine = Case(case.name, sp, ocp, case.overrides)
         res = solver.solve(mine, warm_start=False)  # deterministic whatever the order
@@ -502,12 +556,7 @@ def _write_outputs(spec: StudyFile, results: list[dict], out_dir: Path) -> None:
         rows.append(row)
     write_summary(out_dir / "summary.csv", rows)
     units = {
-        "hpa_volume": "m^3",
-        "precharge_pressure": "Pa",
-        "gas_constant": "Pa m^3",
-        "piston_area": "m^2",
-        "pulley_radius": "m",
-        "polytropic_exponent": "1",
+        **DESIGN_UNITS,
         "actuator_stiffness_min": "N/m",
         "actuator_stiffness_max": "N/m",
         "joint_stiffness_min": "N m/rad",
