@@ -11,6 +11,16 @@ from __future__ import annotations
 import casadi as ca
 
 GAS_LAWS = ("isothermal", "polytropic")
+#: Why the polytropic exponent n is no design field (of a study or a co-design): only the
+#: retired polytropic law reads it. How close the gas stays to isothermal (n = 1) or adiabatic
+#: (n = γ = 1.4, nitrogen) is set by the accumulator's heat exchange, τ_th of gas_law: thermal
+#: (docs/physics.md#the-gas-as-a-design-choice).
+EXPONENT_NOT_A_DESIGN = (
+    "polytropic_exponent is no design field: no gas law of an input file uses it (the "
+    "polytropic law is retired). How close the gas stays to isothermal (n = 1) or adiabatic "
+    "(n = γ = 1.4, nitrogen) is the accumulator's heat exchange: vary thermal_time_constant [s] "
+    "in a design study whose task has gas_law: thermal"
+)
 
 
 def _check(law: str) -> None:

@@ -51,6 +51,7 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
 from bmvsa_ocp.ocp.collocation import DesignSpace
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
 
@@ -65,6 +66,14 @@ DESIGN_SCALE = {
 }
 #: The design fields that take bounds, in the NLP's order (the precharge's: `precharge`).
 BOUNDED_FIELDS = ("hpa_volume", "piston_area", "pulley_radius")
+#: Fields asked for as co-design variables that are not, and why (instead of "extra input").
+NOT_DESIGN_VARIABLES = {
+    "polytropic_exponent": EXPONENT_NOT_A_DESIGN,
+    "thermal_time_constant": "thermal_time_constant is no co-design variable: τ_th of gas_law: "
+    "thermal is a constant of the compiled model (a component), not a parameter the NLP can "
+    "vary; vary it in a design study (designs.sweep.thermal_time_constant) with this file as "
+    "its task",
+}
 #: The volume cost is the total HPA volume (four accumulators) in litres.
 TOTAL_VOLUME_UNIT = 1e-3
 #: Rows of the free initial equilibrium: θ = θ0, θ̇ = 0, θ̈ = 0 (static under τ_ext(0) and
@@ -118,6 +127,15 @@ class CodesignSettings(BaseModel):
         description="on the total HPA volume 4 v0 in litres (the trajectory's own "
         "cost is the regularisation); unused while v0 is fixed",
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _not_design_variables(cls, data):
+        """Say why a field that is no co-design variable is refused (`NOT_DESIGN_VARIABLES`)."""
+        for name, why in NOT_DESIGN_VARIABLES.items():
+            if isinstance(data, dict) and name in data:
+                raise ValueError(why)
+        return data
 
     @field_validator("precharge", mode="before")
     @classmethod

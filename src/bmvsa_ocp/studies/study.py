@@ -38,6 +38,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
+from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
 from bmvsa_ocp.params import PARAMETER_NAMES, PARAMETER_UNITS
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
@@ -45,15 +46,8 @@ from bmvsa_ocp.studies.search import SearchSpec, non_dominated, objective_values
 from bmvsa_ocp.studies.static import static_figures
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-#: Parameters a study may not vary, and why: the polytropic exponent belongs to the retired
-#: polytropic law, so no gas law of an input file reads it
-#: (docs/physics.md#the-gas-as-a-design-choice).
-RETIRED_DESIGN_FIELDS = {
-    "polytropic_exponent": "polytropic_exponent is no design field: no gas law of an input file "
-    "uses it (the polytropic law is retired). How close the gas stays to isothermal (n = 1) "
-    "or adiabatic (n = γ = 1.4, nitrogen) is the accumulator's heat exchange: vary "
-    "thermal_time_constant [s] with a task whose model has gas_law: thermal",
-}
+#: Parameters a study may not vary, and why (`models.gas.EXPONENT_NOT_A_DESIGN`).
+RETIRED_DESIGN_FIELDS = {"polytropic_exponent": EXPONENT_NOT_A_DESIGN}
 #: Design fields that set a physics component of the model (`ModelComponents`) rather than a
 #: parameter: τ_th of `gas_law: thermal` (the heat exchange of the accumulator) [SI unit].
 COMPONENT_DESIGN_UNITS = {"thermal_time_constant": "s"}
