@@ -1,6 +1,7 @@
 """The gas's heat exchange as a design field (issue 14, item 4): τ_th of `gas_law: thermal`
 swept in a design study; the polytropic exponent refused as a design field (no input-file gas
-law reads it), with a message saying what to vary instead (docs/physics.md#the-gas-as-a-design-choice).
+law reads it), with a message saying what to vary instead
+(docs/physics.md#the-gas-as-a-design-choice).
 """
 
 from __future__ import annotations
