@@ -203,3 +203,34 @@ def test_the_gas_fields_are_no_codesign_variables(tmp_path, name, says):
     error = _error(_write(tmp_path / "codesign.yaml", data))
     assert error.path == "codesign", str(error)
     assert says in error.message, str(error)
+
+
+@pytest.mark.parametrize("omega_tau", [0.1, 1.0, 10.0])
+def test_the_effective_exponent_is_that_of_the_temperature_law(omega_tau):
+    """A small volume oscillation, v = v̄ (1 + ε sin ωt), through the model's own temperature
+    law (`thermal.temperature_rate`, `thermal.pressure`), integrated to its periodic steady
+    state: the pressure's fundamental over the volume's is −n, n = `effective_exponent`."""
+    from scipy.integrate import solve_ivp
+
+    tau, eps, C, v_mean = 1.0, 1e-4, 300.0, 1.5e-4
+    omega = omega_tau / tau
+    period = 2 * np.pi / omega
+
+    def volume(t):
+        return v_mean * (1 + eps * np.sin(omega * t)), v_mean * eps * omega * np.cos(omega * t)
+
+    def rate(t, y):
+        v, v_dot = volume(t)
+        return [thermal.temperature_rate(v, v_dot, y[0], tau)]
+
+    settle = 20 * max(tau, period)  # the transient decays as exp(−t/τ_th)
+    t = settle + np.linspace(0, period, 2001)[:-1]
+    sol = solve_ivp(rate, (0, t[-1]), [thermal.WALL_TEMPERATURE], t_eval=t, rtol=1e-11, atol=1e-11)
+    v, _ = volume(sol.t)
+    pressure = thermal.pressure(v, sol.y[0], C)
+    phase = np.exp(-1j * omega * sol.t)
+    dp = 2 * np.mean((pressure / np.mean(pressure)) * phase)
+    dv = 2 * np.mean((v / v_mean) * phase)
+    n = thermal.effective_exponent(omega, tau)
+    assert -dp / dv == pytest.approx(n, rel=1e-3), (-dp / dv, n)
+    assert 1 < abs(n) < thermal.HEAT_CAPACITY_RATIO
