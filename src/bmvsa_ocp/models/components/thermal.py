@@ -61,8 +61,9 @@ def heat_flow(temperature, C, time_constant):
 def effective_exponent(angular_frequency: float, time_constant: float) -> complex:
     """The polytropic exponent the gas shows to a small volume oscillation at
     `angular_frequency` [rad/s]: δP/P = −n δv/v with the temperature law linearised about the
-    wall temperature, n = 1 + (γ − 1) jωτ_th/(1 + jωτ_th) (docs/physics.md#the-gas-as-a-design-
-    choice). |n| runs from 1 (ωτ_th ≪ 1, isothermal) to γ (ωτ_th ≫ 1, adiabatic); Im n, the
-    heat lost per cycle, is largest, (γ − 1)/2, at ωτ_th = 1."""
+    wall temperature, n = 1 + (γ − 1) jωτ_th/(1 + jωτ_th)
+    (docs/physics.md#the-gas-as-a-design-choice). |n| runs from 1 (ωτ_th ≪ 1, isothermal) to
+    γ (ωτ_th ≫ 1, adiabatic); Im n, the heat lost per cycle, is largest, (γ − 1)/2, at
+    ωτ_th = 1."""
     s = 1j * angular_frequency * time_constant
     return 1 + (HEAT_CAPACITY_RATIO - 1) * s / (1 + s)
