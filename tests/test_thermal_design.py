@@ -16,6 +16,7 @@ import yaml
 
 from bmvsa_ocp import cli
 from bmvsa_ocp.models.components import thermal
+from bmvsa_ocp.runner import run_batch
 from bmvsa_ocp.spec import SpecError, load
 from bmvsa_ocp.studies.study import DESIGN_FIELDS, DESIGN_UNITS, load_study, run_study
 
@@ -99,6 +100,17 @@ def test_a_sweep_of_the_thermal_time_constant_moves_the_task_not_the_static_figu
         )
     assert np.all(np.diff(excursion) > 0), excursion
     assert excursion[0] > 0, excursion
+    # the same task file with that τ_th in its own model section: the same solve
+    middle = rows[1]
+    data = yaml.safe_load((tmp_path / "task_thermal.yaml").read_text())
+    data["model"]["thermal_time_constant"] = TIME_CONSTANTS[1]
+    task = _write(tmp_path / "task_middle.yaml", data)
+    (direct,) = run_batch(load(task), tmp_path / "direct", plots=False).results
+    for column, metric in (
+        ("task_oil_moved", "oil_moved"),
+        ("task_pressure_peak", "pressure_peak"),
+    ):
+        assert float(middle[column]) == pytest.approx(direct.metrics[metric], rel=1e-5), column
 
 
 def _error(path: Path) -> SpecError:
