@@ -18,7 +18,13 @@ from bmvsa_ocp import cli
 from bmvsa_ocp.models.components import thermal
 from bmvsa_ocp.runner import run_batch
 from bmvsa_ocp.spec import SpecError, load
-from bmvsa_ocp.studies.study import DESIGN_FIELDS, DESIGN_UNITS, load_study, run_study
+from bmvsa_ocp.studies.study import (
+    DESIGN_FIELDS,
+    DESIGN_UNITS,
+    design_id,
+    load_study,
+    run_study,
+)
 
 #: A loaded quarter-turn move holding 30 N m/rad, on a 20 ms grid (quick).
 MOVE = {
@@ -246,3 +252,26 @@ def test_the_effective_exponent_is_that_of_the_temperature_law(omega_tau):
     n = thermal.effective_exponent(omega, tau)
     assert -dp / dv == pytest.approx(n, rel=1e-3), (-dp / dv, n)
     assert 1 < abs(n) < thermal.HEAT_CAPACITY_RATIO
+
+
+def test_a_search_over_the_thermal_time_constant_stays_in_its_range(tmp_path):
+    """`designs.search.ranges.thermal_time_constant`: every proposal within the range, each
+    solved with its τ_th (the exported case's components)."""
+    bounds = {"min": 0.05, "max": 2.0}
+    search = {
+        "ranges": {"thermal_time_constant": bounds},
+        "objectives": {"task_oil_moved": "min"},
+        "population": 2,
+        "generations": 1,
+    }
+    out = tmp_path / "out"
+    results = run_study(_study(tmp_path, {"search": search}), out, "serial", log=lambda *_: None)
+    assert results and all(r["status"] == "ok" for r in results), results
+    for r in results:
+        tau = r["design"]["thermal_time_constant"]
+        assert bounds["min"] <= tau <= bounds["max"], tau
+        folder = out / "designs" / design_id(r["design"])
+        (case,) = [d for d in folder.iterdir() if d.is_dir()]
+        assert json.loads((case / "metadata.json").read_text())["components"][
+            "thermal_time_constant"
+        ] == pytest.approx(tau, rel=1e-12)
