@@ -13,6 +13,11 @@ A study file:
     requirement: {stiffness_min: 20, stiffness_max: 200, deflection: 0.3}
     heatmap: {x: hpa_volume, y: precharge_pressure, metric: stiffness_ratio}
 
+The design fields (`DESIGN_UNITS`): the fields of JointParameters but the polytropic exponent
+(read by no gas law of an input file), the precharge P0, and thermal_time_constant, τ_th [s] of
+a task whose model has `gas_law: thermal` (the accumulator's heat exchange: it replaces that
+model's τ_th; the static figures, at rest and at wall temperature, do not depend on it).
+
 Every design is evaluated in a worker from plain data (no CasADi object crosses a process
 boundary); its result is written atomically to `designs/<id>.json` with its provenance key
 (`design_key`: the study as resolved except the sweep and the plots, the design, the task
