@@ -18,13 +18,8 @@ from bmvsa_ocp import cli
 from bmvsa_ocp.models.components import thermal
 from bmvsa_ocp.runner import run_batch
 from bmvsa_ocp.spec import SpecError, load
-from bmvsa_ocp.studies.study import (
-    DESIGN_FIELDS,
-    DESIGN_UNITS,
-    design_id,
-    load_study,
-    run_study,
-)
+from bmvsa_ocp.studies.fields import DESIGN_FIELDS, DESIGN_UNITS
+from bmvsa_ocp.studies.study import design_id, load_study, run_study
 
 #: A loaded quarter-turn move holding 30 N m/rad, on a 20 ms grid (quick).
 MOVE = {
@@ -139,7 +134,7 @@ def _error(path: Path) -> SpecError:
         (
             {"sweep": {"polytropic_exponent": [1.0, 1.3]}},
             "thermal",
-            "designs.sweep",
+            "designs.sweep.polytropic_exponent",
             "vary thermal_time_constant",
         ),
         (
@@ -150,7 +145,7 @@ def _error(path: Path) -> SpecError:
                 }
             },
             "thermal",
-            "designs.search.ranges",
+            "designs.search.ranges.polytropic_exponent",
             "no gas law of an input file uses it",
         ),
         (

@@ -332,6 +332,8 @@ def _clean_loc(loc: tuple, data) -> tuple:
     for part in loc:
         if isinstance(part, str) and "(" in part:
             continue  # e.g. 'function-before[_coerce(), tagged-union[...]]', never a key
+        if part == "[key]":
+            continue  # pydantic's mark of an error in a mapping's key: the key names it
         if not tag_dropped and _is_union_tag(node, part):
             tag_dropped = True
             continue

@@ -29,7 +29,9 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from bmvsa_ocp.studies.fields import DesignField
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 #: what a failed design, or one without an objective's figure, is told [objective units]
@@ -56,22 +58,15 @@ class SearchSpec(BaseModel):
     """NSGA-II over `ranges`, minimising or maximising `objectives` (summary figures)."""
 
     model_config = _STRICT
-    ranges: dict[str, SearchRange] = Field(min_length=1, description="design field → bounds")
+    ranges: dict[DesignField, SearchRange] = Field(
+        min_length=1, description="design field → bounds"
+    )
     objectives: dict[str, Literal["min", "max"]] = Field(
         min_length=1, description="summary figure → min or max"
     )
     population: int = Field(8, ge=2, le=500, description="designs per generation")
     generations: int = Field(4, ge=1, le=200, description="populations proposed in turn")
     seed: int = Field(0, ge=0, description="NSGA-II's random seed: equal seeds, equal designs")
-
-    @field_validator("ranges")
-    @classmethod
-    def _fields(cls, v):
-        from bmvsa_ocp.studies.study import check_design_field
-
-        for key in v:
-            check_design_field(key)
-        return v
 
 
 def propose(x: np.ndarray, fields: list[str]) -> dict:

@@ -43,35 +43,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from bmvsa_ocp.export import atomic_file, json_safe, write_json, write_summary
-from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
-from bmvsa_ocp.params import PARAMETER_NAMES, PARAMETER_UNITS
 from bmvsa_ocp.provenance import check_output_folder, provenance_key
 from bmvsa_ocp.spec import FileHeader, SpecError, read_file
+from bmvsa_ocp.studies.fields import COMPONENT_DESIGN_UNITS, DESIGN_UNITS, DesignField
 from bmvsa_ocp.studies.search import SearchSpec, non_dominated, objective_values, run_search
 from bmvsa_ocp.studies.static import static_figures
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-#: Parameters a study may not vary, and why (`models.gas.EXPONENT_NOT_A_DESIGN`).
-RETIRED_DESIGN_FIELDS = {"polytropic_exponent": EXPONENT_NOT_A_DESIGN}
-#: Design fields that set a physics component of the model (`ModelComponents`) rather than a
-#: parameter: τ_th of `gas_law: thermal` (the heat exchange of the accumulator) [SI unit].
-COMPONENT_DESIGN_UNITS = {"thermal_time_constant": "s"}
-#: Every design field of a sweep or search, and its SI unit: the parameters (but the retired),
-#: the precharge P0 (then C = P0 v0), the components'.
-DESIGN_UNITS = {
-    **{n: PARAMETER_UNITS[n] for n in PARAMETER_NAMES if n not in RETIRED_DESIGN_FIELDS},
-    "precharge_pressure": "Pa",
-    **COMPONENT_DESIGN_UNITS,
-}
-DESIGN_FIELDS = tuple(DESIGN_UNITS)
-
-
-def check_design_field(key: str) -> None:
-    """Raise ValueError, saying what to use instead, unless `key` is a design field."""
-    if key in RETIRED_DESIGN_FIELDS:
-        raise ValueError(RETIRED_DESIGN_FIELDS[key])
-    if key not in DESIGN_FIELDS:
-        raise ValueError(f"unknown design field {key!r}; expected one of {DESIGN_FIELDS}")
 
 
 class DesignSweep(BaseModel):
@@ -79,7 +57,7 @@ class DesignSweep(BaseModel):
     search proposes over ranges of them (`search`, `studies/search.py`); exactly one."""
 
     model_config = _STRICT
-    sweep: dict[str, list[float]] | None = Field(
+    sweep: dict[DesignField, list[float]] | None = Field(
         None,
         min_length=1,
         description="design field → values: the cartesian product; a parameter (not "
@@ -97,7 +75,6 @@ class DesignSweep(BaseModel):
     @classmethod
     def _fields(cls, v):
         for key, values in (v or {}).items():
-            check_design_field(key)
             if not values or any(x <= 0 for x in values):
                 raise ValueError(f"{key!r} needs a non-empty list of positive values")
         return v
