@@ -133,8 +133,6 @@ NOTES: dict[str, str] = {
     "StudyFile.heatmap": "optional: a heatmap of one figure over two swept fields",
     "StudyFile.task": "optional: an OCP solved for every design",
     "StudyFile.closed_loop": "optional: a simulation file run in closed loop for every design",
-    "DesignSweep.sweep": "design field → list of values (SI); any parameter or "
-    "`precharge_pressure` P0 [Pa] (then C = P0 v0)",
     "Heatmap.x": "a swept field",
     "Heatmap.y": "a swept field",
     "Heatmap.metric": "a summary.csv column, e.g. `joint_stiffness_max@0.3rad`",
