@@ -175,3 +175,65 @@ def test_a_dropped_gauge_costs_no_tracking():
     assert dropped.metrics["theta_rms_error"] == pytest.approx(
         clean.metrics["theta_rms_error"], rel=0.05
     )
+
+
+#: the top-of-range design of problems/robustness_matrix.yaml (P0 2 MPa, C 400 J)
+TOP = {"hpa_volume": 2.0e-4, "gas_constant": 400.0, "pulley_radius": 0.045}
+
+
+def run_on_top(fault: dict, duration: float = 1.6):
+    """The default NMPC on the top-of-range design (θ ± 0.5 rad at 0.3 Hz, K_d 60 ± 30 N m/rad,
+    a 0.4 N m square moment at 0.5 Hz) with `fault` at 1 s: a file none of the thresholds
+    were set on."""
+    doc = {
+        "model": {"parameters": "lugo2019", "overrides": TOP},
+        "scenario": {
+            "duration": duration,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": 0.5,
+                "frequency": 0.3,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 60.0, "amplitude": 30.0, "frequency": 0.3},
+            "tau_ext": {
+                "type": "square",
+                "amplitude": 0.4,
+                "frequency": 0.5,
+                "phase": 0.5,
+            },
+            "faults": [{**fault, "time": 1.0}],
+        },
+        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_top_")) / "top.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    return sim, run_controller(sim, ctrl)
+
+
+def test_a_bias_at_high_pressure_is_found_as_a_bias():
+    """−150 kPa on P22 while it reads ~4 MPa: the implied oil moves by C ΔP / P² ≈ 1.9 % of v0
+    only, below a threshold on oil of 2 % v0 (which took it for a stuck valve, then raised
+    glitches and a leak); the test on the pressure jump finds it as what it is."""
+    sim, case = run_on_top({"type": "gauge_bias", "gauge": "P22", "bias": -1.5e5})
+    (record,) = case.result.faults
+    assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    first = case.result.detections[0]
+    assert (first["type"], first["target"]) == ("gauge_bias", "P22")
+    assert first["estimate"] == pytest.approx(-1.5e5, rel=0.05)
+
+
+@pytest.mark.parametrize(("valve", "flow"), [("q21", 0.0), ("q11", -1.5e-5)])
+def test_a_stuck_valve_is_not_taken_for_a_leak_afterwards(valve, flow):
+    """Once the stuck flow is in the model the line's evidence starts afresh: the residual
+    the detection left behind no longer sums to a leak (before: a safe hold 80 ms later)."""
+    sim, case = run_on_top({"type": "valve_stuck", "valve": valve, "flow": flow})
+    (record,) = case.result.faults
+    assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    assert np.nanmax(case.result.table["nmpc_safe_hold"]) == 0.0
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) <= 0.05, outside

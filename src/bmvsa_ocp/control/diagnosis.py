@@ -13,19 +13,25 @@ mark on the residuals between them:
   consistent: another large error within `GLITCH_CONFIRM` samples revokes it (the prediction
   was off — a plan against a limit, a saturated valve — not the encoder), and none is looked
   for during `GLITCH_QUIET`.
-- **gauge bias**: the oil a gauge implies jumps in one sample by more than valves or leaks can
-  move (`BIAS_JUMP` of v0; two valves at q_max move 2 q_max dt, far less). The jump is mapped
-  back to a pressure offset, which is removed from that gauge's later readings (isolated).
+- **gauge bias**: a gauge's reading jumps in one sample by more than the oil the commands do
+  not explain could move it. The test is on the pressure the jump amounts to, C Δv / v²
+  (a fixed oil threshold would miss at high pressure what it finds at the precharge, since
+  the same offset moves the implied oil by C ΔP / P²): beyond `BIAS_JUMP` of P0, and beyond
+  `BIAS_MARGIN` times what the largest unexplained flow (a valve stuck against its command,
+  2 q_max) moves the pressure in one sample. The jump is mapped back to a pressure offset,
+  which is removed from that gauge's later readings (isolated).
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
   at a rate the commanded flow does not explain, by more than an allowance for noise and for
   a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
   deliver at most q_max: an apparent flow beyond `LEAK_FLOW` q_max is no valve, it is the gas
   constant of that accumulator falling (its gauge reads less than the model's C/v), a leak.
   Otherwise the valve is taken as stuck at the flow the gauge shows, and that flow is fixed in
-  the NMPC's model: it re-plans with the three valves left. If the line still shows oil the
-  flows do not explain two windows later, the hypothesis was wrong (a fixed valve explains a
-  stuck one): it is a leak. A leak changes the model itself: the controller declares a safe
-  hold (valves closed) and says so.
+  the NMPC's model: it re-plans with the three valves left. The line's evidence then starts
+  afresh (its CUSUM at zero, its drift observer on the reading): if it again sums to
+  `CUSUM_VOLUME` of oil the fixed flow does not explain, the hypothesis was wrong (a fixed
+  flow explains a stuck valve; a leaking accumulator's valve, commanded at that flow, drains
+  the line on top of the leak): it is a leak. A leak changes the model itself: the
+  controller declares a safe hold (valves closed) and says so.
 
 Every detection is an event (type, target, time, action, estimate); `sim/runner.py` matches
 them with the injected faults for metadata.json, and lists events that match none as false
@@ -54,10 +60,12 @@ GLITCH_FLOOR = 1.5e-2
 #: prediction was off, not the encoder), and no glitch is looked for during `GLITCH_QUIET` [s]
 GLITCH_CONFIRM = 3
 GLITCH_QUIET = 0.5
-#: a jump of the gauge-implied oil within one sample beyond this fraction of v0 is a bias (a
-#: valve moves at most q_max dt ≈ 1e-3 v0 per sample at Table I's 5 ms; 5 kPa of gauge noise
-#: ≈ 2.5e-3 v0)
+#: a one-sample jump of a gauge's reading beyond this fraction of P0 (40 kPa at Table I: 8 σ
+#: of 5 kPa gauge noise) that the commands do not explain is a bias ...
 BIAS_JUMP = 2e-2
+#: ... and beyond this multiple of the pressure step the largest unexplained flow (2 q_max, a
+#: valve stuck against its command) makes in one sample, (P² / C) 2 q_max dt
+BIAS_MARGIN = 3.0
 #: the flow residual: averaged over `WINDOW` [s]; what exceeds an allowance of `FLOW_RESIDUAL`
 #: q_max (with 5 kPa gauge noise the average's scatter is ~7 % of q_max at Table I) is summed
 #: (a CUSUM) until it makes `CUSUM_VOLUME` of v0 of oil the commands do not explain. Model
@@ -178,7 +186,7 @@ class FaultDiagnosis:
         """After the estimate: `oil` is what the (screened) gauges imply [m³], `flows` what was
         commanded over the sample that ended [m³/s]. Returns `oil` with a bias jump found here
         taken out, after checking for one and for a flow residual."""
-        v0, dt = self.params.hpa_volume, self.sample_time
+        dt = self.sample_time
         oil = np.asarray(oil, dtype=float).copy()
         flows = np.asarray(flows, dtype=float)
         if self._drift is None:
@@ -186,7 +194,7 @@ class FaultDiagnosis:
             return oil
         predicted = self._drift + dt * flows
         jump = oil - predicted
-        for i in np.flatnonzero(np.abs(jump) > BIAS_JUMP * v0):
+        for i in np.flatnonzero(self._pressure_jump(jump, m) > 1.0):
             if GAUGES[i] in self.out:
                 continue
             bias = self._pressure_offset(i, m, oil[i], predicted[i])
@@ -202,15 +210,34 @@ class FaultDiagnosis:
         self._residuals.append(gain * innovation)
         if len(self._residuals) == self._residuals.maxlen:
             allowance = FLOW_RESIDUAL * self.flow_max
-            self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance)
+            self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance, oil)
         return oil
+
+    def _pressure_jump(self, jump: np.ndarray, m: Measurement) -> np.ndarray:
+        """Per gauge, the one-sample jump `jump` of its implied oil [m³] as the pressure
+        step it amounts to, P² / C |Δv|, over the bias threshold (> 1: a bias)."""
+        p = self.params
+        P = np.abs(np.asarray(m.pressures, dtype=float))
+        step = P**2 / p.gas_constant
+        unexplained = BIAS_MARGIN * step * 2 * self.flow_max * self.sample_time
+        threshold = np.maximum(BIAS_JUMP * p.precharge_pressure, unexplained)
+        return np.nan_to_num(step * np.abs(jump) / threshold)
 
     def _pressure_offset(self, i: int, m: Measurement, oil_read: float, oil_true: float) -> float:
         """The pressure offset [Pa] that makes gauge i imply `oil_read` instead of `oil_true`."""
         C = self.params.gas_constant
         return C / self._volume(i, m.theta, oil_read) - C / self._volume(i, m.theta, oil_true)
 
-    def _flow_residuals(self, t: float, residual, flows, allowance: float) -> None:
+    def _restart_evidence(self, i: int, oil: np.ndarray) -> None:
+        """Line i's evidence from now on only: its CUSUM at zero, its drift observer on the
+        reading and its residual history cleared (the stuck-valve hypothesis is tested on
+        what the line does once the fixed flow is in the model)."""
+        self._cusum[i] = 0.0
+        self._drift[i] = oil[i]
+        for r in self._residuals:
+            r[i] = 0.0
+
+    def _flow_residuals(self, t: float, residual, flows, allowance: float, oil) -> None:
         """A line whose gauges show oil moving at a rate the commands do not explain (by more
         than `allowance` [m³/s], summed to `CUSUM_VOLUME`): a stuck valve, or a leak."""
         excess = (np.abs(residual) - allowance) * self.sample_time
@@ -235,6 +262,7 @@ class FaultDiagnosis:
             else:
                 self.stuck[i] = apparent
                 self._stuck_at[i] = t
+                self._restart_evidence(i, oil)
                 action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
                 self._event("valve_stuck", VALVES[i], t, action, apparent)
 
