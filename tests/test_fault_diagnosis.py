@@ -214,7 +214,7 @@ def run_on_top(fault: dict, duration: float = 1.6):
 
 
 def test_a_bias_at_high_pressure_is_found_as_a_bias():
-    """−150 kPa on P22 while it reads ~4 MPa: the implied oil moves by C ΔP / P² ≈ 1.9 % of v0
+    """−150 kPa on P22 while it reads 5.6 MPa: the implied oil moves by C ΔP / P² ≈ 1 % of v0
     only, below a threshold on oil of 2 % v0 (which took it for a stuck valve, then raised
     glitches and a leak); the test on the pressure jump finds it as what it is."""
     sim, case = run_on_top({"type": "gauge_bias", "gauge": "P22", "bias": -1.5e5})
