@@ -32,6 +32,7 @@ JOBS: tuple[tuple[str, str, str], ...] = (
     ("felt_stiffness", "simulate", "problems/felt_stiffness.yaml"),
     ("fidelity_study", "simulate", "problems/fidelity_study.yaml"),
     ("robustness_matrix", "simulate", "problems/robustness_matrix.yaml"),
+    ("fault_scenarios", "simulate", "problems/fault_scenarios.yaml"),
     ("hpa_sizing", "study", "problems/hpa_sizing.yaml"),
     ("lugo2019_fig5_fig6", "study", "problems/lugo2019_fig5_fig6.yaml"),
     ("hpa_codesign", "solve", "problems/hpa_codesign.yaml"),

@@ -26,7 +26,7 @@ from bmvsa_ocp.sim.scenario import load_simulations
 FAULT_TIME = 0.3
 FAULTS = {
     "none": None,
-    "valve_stuck": {"type": "valve_stuck", "valve": "q12", "flow": 2.0e-5},
+    "valve_stuck": {"type": "valve_stuck", "valve": "q12", "flow": -1.0e-5},
     "gauge_dropout": {"type": "gauge_dropout", "gauge": "P21", "duration": 0.2},
     "gauge_bias": {"type": "gauge_bias", "gauge": "P11", "bias": 2.0e5},
     "gas_leak": {"type": "gas_leak", "accumulator": "22", "rate": 0.5},
@@ -34,7 +34,7 @@ FAULTS = {
 }
 #: (target, the estimate the diagnosis should find, its relative tolerance)
 EXPECTED = {
-    "valve_stuck": ("q12", 2.0e-5, 0.2),
+    "valve_stuck": ("q12", -1.0e-5, 0.2),
     "gauge_dropout": ("P21", None, None),
     "gauge_bias": ("P11", 2.0e5, 0.05),
     "gas_leak": ("22", None, None),

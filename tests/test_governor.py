@@ -83,18 +83,24 @@ def test_the_stiffness_rate_is_the_models_dk_dt_at_full_flow():
         model_rate = (k1 - k0) / h
         governor_rate = rates.stiffness_rate_max(stiffness, 0.0) / REFERENCE_FLOW_SHARE
         assert governor_rate == pytest.approx(model_rate, rel=1e-3)
+        # the angle and the stiffness share the reference's flow: half of it on the angle
+        # leaves half for the stiffness, all of it none
         half = rates.stiffness_rate_max(stiffness, 0.5 * rates.theta_rate_max())
         assert half == pytest.approx(0.5 * rates.stiffness_rate_max(stiffness, 0.0))
+        assert rates.stiffness_rate_max(stiffness, rates.theta_rate_max()) == 0.0
 
 
 def test_follow_moves_no_faster_than_the_rates_and_reaches_a_still_target():
     """A step of the stiffness reference is followed at the rate limit and then held; the
-    angle moves at most q_max/(S r) per second."""
+    angle moves at most the reference's share of q_max/(S r) per second."""
     rates = RateLimits(Limits().flow_max, P.piston_area, P.pulley_radius, P.gas_constant)
     times = np.arange(0, 4.0, 5e-3)
     theta = np.full(times.size, P.theta_mid + 0.3)
     stiffness = np.full(times.size, 120.0)
     th, k = rates.follow((P.theta_mid, 40.0), times, theta, stiffness)
+    assert rates.theta_rate_max() == pytest.approx(
+        REFERENCE_FLOW_SHARE * Limits().flow_max / (P.piston_area * P.pulley_radius)
+    )
     assert np.all(np.abs(np.diff(th)) <= rates.theta_rate_max() * 5e-3 * (1 + 1e-12))
     allowed = rates.stiffness_rate_max(k[:-1], np.diff(th) / 5e-3) * 5e-3
     assert np.all(np.abs(np.diff(k)) <= allowed * (1 + 1e-9))

@@ -1,5 +1,5 @@
 """The robustness matrix (problems/robustness_matrix.yaml) at reduced length: three designs
-across the reachable range × three scenario types × the default NMPC and the paper's
+across the reachable range × four scenario types × the default NMPC and the paper's
 controller, nothing tuned per cell. The NMPC keeps every limit in every cell and every log
 verifies interval by interval; the paper's controller, for contrast, leaves the gas-volume
 limit on every stress cell. Step times are reported in comparison.csv, not asserted (the
@@ -36,7 +36,7 @@ def matrix(run) -> list[dict]:
 
 
 def test_every_cell_ran_the_shortened_scenario(matrix):
-    assert len(matrix) == 18
+    assert len(matrix) == 24
     designs = {r["scenario"].split("_")[0] for r in matrix}
     assert designs == {"table1", "top", "bottom"}
     assert all(r["verified"] == "True" for r in matrix)
@@ -51,7 +51,26 @@ def test_the_nmpc_keeps_every_limit_on_every_design_and_scenario(matrix):
         assert float(r["time_outside_total"]) == 0.0, (r["scenario"], r["violations"])
         assert float(r["tension_min"]) >= 0.0
         assert int(r["fallbacks"]) == 0, r["scenario"]
-        assert float(r["theta_eq_rms_error"]) < 0.01, r["scenario"]
+        if not r["scenario"].endswith("_steps"):  # against a stepping reference: below
+            assert float(r["theta_eq_rms_error"]) < 0.01, r["scenario"]
+
+
+def test_steps_of_the_reference_are_followed_within_the_governed_rate(run, matrix):
+    """A 0.35 rad step of θ_ref (at 0.5 s) is governed into a ramp within the reference's
+    share of the valves' flow: the NMPC's θ_eq follows the governed reference to within 5 %
+    of the step's size, from a start co-contracted against the −0.4 N m moment. (The plant
+    starts at rest on θ_ref under that moment, so θ_eq starts τ/K away, 0.04 rad on the
+    bottom design: the first 0.1 s are the NMPC moving the oil there.)"""
+    from bmvsa_ocp.export import read_table
+
+    for design in ("table1", "top", "bottom"):
+        t = read_table(run / f"{design}_steps" / "nmpc" / "trajectory.csv")
+        th_gov = t["theta_ref"] + t["governor_theta_clip"]
+        settled = t["t"] >= 0.1
+        error = np.abs(t["theta_eq"] - th_gov)[settled]
+        assert np.max(error) < 0.05 * 0.35, design
+        assert np.max(t["theta_eq"]) > t["theta_ref"][0] + 0.3, design  # the step was made
+        assert min(t["T1"].min(), t["T2"].min()) > 0.0, design
 
 
 def test_the_paper_controller_leaves_the_gas_limit_under_stress(matrix):

@@ -179,14 +179,13 @@ def governor_function(c: NmpcController) -> ca.Function:
         return th, ca.fmin(ca.fmax(stiffness, lo), ca.fmax(lo, hi))
 
     rates = c.rates
-    w_max = rates.theta_rate_max()
+    w_max, w_full = rates.theta_rate_max(), rates.full_theta_rate()
 
     def follow_step(th, k, h, th_target, k_target):
         dth = ca.fmin(ca.fmax(th_target - th, -w_max * h), w_max * h)
-        angle_free = ca.if_else(h > 0, 1.0 - ca.fabs(dth) / (w_max * h), 0.0)
+        free = ca.if_else(h > 0, ca.fmax(REFERENCE_FLOW_SHARE - ca.fabs(dth) / (w_full * h), 0), 0)
         volume = 2 * rates.pulley_radius * rates.piston_area * (rates.gas_constant / k) ** 0.5
-        q = REFERENCE_FLOW_SHARE * angle_free * rates.flow_max
-        dk_max = 2 * k * q / volume * h
+        dk_max = 2 * k * free * rates.flow_max / volume * h
         return th + dth, k + ca.fmin(ca.fmax(k_target - k, -dk_max), dk_max)
 
     nodes = [t0 + float(x) for x in dt * np.arange(N + 1)]  # t0 + dt * arange, as numpy

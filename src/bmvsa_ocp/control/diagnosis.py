@@ -75,8 +75,12 @@ BIAS_MARGIN = 3.0
 WINDOW = 0.04
 FLOW_RESIDUAL = 0.25
 CUSUM_VOLUME = 1e-3
-#: samples of the residual that say how large the unexplained flow is at detection
+#: samples of the residual that say how large the unexplained flow is at detection, when the
+#: CUSUM rose within fewer than `ONSET_SAMPLES` samples (otherwise: the oil the gauge shows
+#: moved since the CUSUM last stood at zero, the change point, over the time since: unbiased
+#: whatever the commands did meanwhile, while the drift observer's residual still lags)
 RECENT = 2
+ONSET_SAMPLES = 2
 #: an apparent flow beyond this multiple of q_max is not a valve's: the gas constant falls
 LEAK_FLOW = 1.05
 
@@ -123,6 +127,7 @@ class FaultDiagnosis:
         self._glitch_quiet_until = -np.inf
         self._drift: np.ndarray | None = None
         self._cusum = np.zeros(4)  # [m³]
+        self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
 
     # ------------------------------------------------------------- screening
@@ -237,18 +242,29 @@ class FaultDiagnosis:
         for r in self._residuals:
             r[i] = 0.0
 
+    def _apparent_flow(self, i: int, t: float, oil: np.ndarray, flows: np.ndarray) -> float:
+        """The flow [m³/s] line i's gauge shows at detection: the oil moved since the change
+        point over the time since (`ONSET_SAMPLES`), or else the commanded flow plus the
+        latest residuals (the window's mean lags a leak that grows)."""
+        t0, oil0 = self._onset[0][i], self._onset[1][i]
+        if t - t0 >= ONSET_SAMPLES * self.sample_time * (1 - 1e-9):
+            return float((oil[i] - oil0) / (t - t0))
+        recent = np.mean(list(self._residuals)[-RECENT:], axis=0)[i]
+        return float(flows[i] + recent)
+
     def _flow_residuals(self, t: float, residual, flows, allowance: float, oil) -> None:
         """A line whose gauges show oil moving at a rate the commands do not explain (by more
         than `allowance` [m³/s], summed to `CUSUM_VOLUME`): a stuck valve, or a leak."""
         excess = (np.abs(residual) - allowance) * self.sample_time
         self._cusum = np.maximum(0.0, self._cusum + excess)
+        if self._onset is None:
+            self._onset = (np.full(4, t), oil.copy())
+        at_zero = self._cusum == 0.0
+        self._onset[0][at_zero], self._onset[1][at_zero] = t, oil[at_zero]
         for i in np.flatnonzero(self._cusum > CUSUM_VOLUME * self.params.hpa_volume):
             if GAUGES[i] in self.out or self.hold:
                 continue
-            # the flow the gauge shows now [m³/s]: the latest residuals (the window's mean lags
-            # a leak that grows)
-            recent = np.mean(list(self._residuals)[-RECENT:], axis=0)[i]
-            apparent = float(flows[i] + recent)
+            apparent = self._apparent_flow(i, t, oil, flows)
             if i in self.stuck:
                 # the valve's flow is fixed in the model at what the gauge showed, and still
                 # the gauge shows oil the flows do not explain: not a valve, the gas leaks

@@ -44,13 +44,17 @@ DEFLECTION_STEPS = 6
 STEP_PEAK = 2.0
 #: grid sizes: rest angles over the stroke, stiffness levels (log-spaced), bisection steps
 THETA_POINTS, STIFFNESS_POINTS, BISECTION_STEPS = 41, 48, 12
-#: the share of the flow the angle leaves that the governed stiffness may use; the rest is left
-#: to the feedback (prediction errors, the moment). Measured (`bmvsa-ocp simulate`): at 1 the
-#: bottom-of-range design of problems/robustness_matrix.yaml, whose low-stiffness reference
-#: asks for more than the valves give all the time, kept two valves on their bounds and the
-#: real-time QP's active set changing (p99 71 ms); at 0.5 the paper scenario, which the joint
-#: follows at full flow (K RMS 0.005 N m/rad ungoverned), was clipped for 11.5 of 20 s (K RMS
-#: 3.1); at 0.8 neither
+#: the share of each valve's q_max that a governed reference may ask for, the angle's and the
+#: stiffness's together; the rest is left to the feedback (prediction errors, the moment).
+#: Measured (`bmvsa-ocp simulate`): with the stiffness's share alone at 1 the bottom-of-range
+#: design of problems/robustness_matrix.yaml, whose low-stiffness reference asks for more than
+#: the valves give all the time, kept two valves on their bounds and the real-time QP's active
+#: set changing (p99 71 ms); at 0.5 the paper scenario, which the joint follows at full flow
+#: (K RMS 0.005 N m/rad ungoverned), was clipped for 11.5 of 20 s (K RMS 3.1); at 0.8 neither.
+#: The angle then still had the full q_max: a step of θ_ref was governed into a ramp at full
+#: flow, which the plan could follow only with every valve on its bound, and the QP's active
+#: set changed at every sample (a 0.7 rad step on a 60 mm pulley: 168 of 1200 steps over dt,
+#: p99 15 ms); with the angle inside the share, none
 REFERENCE_FLOW_SHARE = 0.8
 #: the quantities checked at each (θ_d, K, τ): gas volumes, pressures, tensions, strokes
 _CHECKED = ("v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22", "T1", "T2", "x1", "x2")
@@ -260,13 +264,14 @@ def _bisect(passes, inside: np.ndarray, outside: np.ndarray, active: np.ndarray)
 @dataclass(frozen=True)
 class RateLimits:
     """How fast the valves can move the references (rigid cables, symmetric chambers,
-    isothermal gas: the governor's model of the flow a reference asks for).
+    isothermal gas: the governor's model of the flow a reference asks for), within the
+    reference's share of the flow (`REFERENCE_FLOW_SHARE`).
 
-    * θ_eq moves by differential oil: d θ_eq/dt = q / (S r) per valve, so |θ̇_ref| ≤
-      q_max / (S r);
+    * θ_eq moves by differential oil: d θ_eq/dt = q / (S r) per valve, so at full flow
+      |θ̇| ≤ q_max / (S r) (`full_theta_rate`), and the reference |θ̇_ref| ≤ share · that;
     * K moves by common oil: with all four gas volumes at v(K) = 2 r S sqrt(C / K)
       (K_joint = 4 r² C S² / v², eq. 4 and 19), dK/dt = 2 K q / v(K); a valve that spends
-      |θ̇_ref| S r of its q_max on the angle has the rest for the stiffness.
+      |θ̇_ref| S r of its flow on the angle has share · q_max − |θ̇_ref| S r for the stiffness.
     """
 
     flow_max: float  # q_max per valve [m³/s]
@@ -274,34 +279,37 @@ class RateLimits:
     pulley_radius: float
     gas_constant: float
 
-    def theta_rate_max(self) -> float:
-        """|θ̇_ref| the valves can follow at full flow [rad/s]."""
+    def full_theta_rate(self) -> float:
+        """|θ̇_eq| [rad/s] the valves make at full flow."""
         return self.flow_max / (self.piston_area * self.pulley_radius)
 
-    def stiffness_rate_max(self, stiffness, theta_rate) -> np.ndarray:
-        """|K̇_ref| [N m/rad/s] the valves can follow at stiffness K while the angle takes
-        |θ̇_ref| [rad/s] of their flow."""
-        share = np.clip(1.0 - np.abs(theta_rate) / self.theta_rate_max(), 0.0, 1.0)
-        return self._stiffness_rate(np.asarray(stiffness, dtype=float), share)
+    def theta_rate_max(self) -> float:
+        """|θ̇_ref| [rad/s] a governed reference may ask for (the share of full flow)."""
+        return REFERENCE_FLOW_SHARE * self.full_theta_rate()
 
-    def _stiffness_rate(self, stiffness, angle_free):
-        """dK/dt = 2 K q / v(K) with q the reference's share of the flow the angle leaves free
-        (`angle_free`, a fraction of q_max); arithmetic only, for floats and arrays alike."""
+    def stiffness_rate_max(self, stiffness, theta_rate) -> np.ndarray:
+        """|K̇_ref| [N m/rad/s] a governed reference may ask for at stiffness K while the angle
+        takes |θ̇_ref| [rad/s] of the flow."""
+        free = np.clip(REFERENCE_FLOW_SHARE - np.abs(theta_rate) / self.full_theta_rate(), 0, 1)
+        return self._stiffness_rate(np.asarray(stiffness, dtype=float), free)
+
+    def _stiffness_rate(self, stiffness, free):
+        """dK/dt = 2 K q / v(K) with q = `free` q_max, the flow the angle leaves of the
+        reference's share; arithmetic only, for floats and arrays alike."""
         volume = 2 * self.pulley_radius * self.piston_area * (self.gas_constant / stiffness) ** 0.5
-        q = REFERENCE_FLOW_SHARE * angle_free * self.flow_max
-        return 2 * stiffness * q / volume
+        return 2 * stiffness * free * self.flow_max / volume
 
     def follow(self, start: tuple[float, float], times, theta, stiffness) -> np.ndarray:
         """[θ; K] at `times` (times[0] is the start's), each step moving from the previous
         value towards the target (`theta`, `stiffness` at those times) by at most what the
         rates allow over the step (plain floats: it runs on every NMPC sample)."""
-        w_max = self.theta_rate_max()
+        w_max, w_full = self.theta_rate_max(), self.full_theta_rate()
         th, k = [float(start[0])], [float(start[1])]
         for i in range(1, len(times)):
             h = float(times[i] - times[i - 1])
             dth = min(max(float(theta[i]) - th[-1], -w_max * h), w_max * h)
-            angle_free = 1.0 - abs(dth) / (w_max * h) if h > 0 else 0.0
-            dk_max = self._stiffness_rate(k[-1], angle_free) * h
+            free = max(REFERENCE_FLOW_SHARE - abs(dth) / (w_full * h), 0.0) if h > 0 else 0.0
+            dk_max = self._stiffness_rate(k[-1], free) * h
             th.append(th[-1] + dth)
             k.append(k[-1] + min(max(float(stiffness[i]) - k[-1], -dk_max), dk_max))
         return np.array([th, k])
