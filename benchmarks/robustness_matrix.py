@@ -1,5 +1,5 @@
 """The robustness matrix at full length: problems/robustness_matrix.yaml (three designs ×
-three scenario types × the default NMPC and the paper's controller), every cell's time outside
+four scenario types × the default NMPC and the paper's controller), every cell's time outside
 each limit, tracking, felt stiffness and step time against its sample time.
 
     python benchmarks/robustness_matrix.py [--duration S] [--json FILE]

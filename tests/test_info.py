@@ -73,3 +73,13 @@ def test_info_of_a_bad_file_is_a_clear_error(tmp_path, capsys):
     path.write_text("problem: {kind: tracking}\nlimits: {gas_pressure_min_ratio: 0.5}\n")
     assert cli.main(["info", str(path)]) == cli.EXIT_BAD_INPUT
     assert "gas_pressure_min_ratio" in capsys.readouterr().err
+
+
+def test_info_lists_each_cases_injected_faults(capsys):
+    card = _card(capsys, PROBLEMS / "fault_scenarios.yaml")
+    assert card["cases"][0] == "none" and "none" not in card["faults"]
+    assert card["faults"]["gauge_bias"] == ["gauge_bias gauge P22, time 1, bias -150000"]
+    assert len(card["faults"]["two"]) == 2
+    assert cli.main(["info", str(PROBLEMS / "fault_scenarios.yaml")]) == cli.EXIT_OK
+    text = capsys.readouterr().out
+    assert "faults  gas_leak: gas_leak accumulator 11, time 1, rate 0.2" in text

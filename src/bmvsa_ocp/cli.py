@@ -389,6 +389,8 @@ def _cmd_info(args, out: Console, err: Console) -> int:
     say(f"  natural frequency {f['min']:.3g} … {f['max']:.3g} Hz (passive joint)")
     for name, what in card["components"].items():
         say(f"  {name:8s} {what}")
+    for case, faults in card.get("faults", {}).items():
+        say(f"  faults  {case}: " + "; ".join(faults))
     return EXIT_OK
 
 

@@ -93,6 +93,14 @@ def card(params: JointParameters, limits: Limits, components: ModelComponents | 
     return out
 
 
+def _fault_line(fault) -> str:
+    """One injected fault as a line: its type, then its fields (`scenario.faults`)."""
+    fields = fault.model_dump(exclude={"type"})
+    return f"{fault.type} " + ", ".join(
+        f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in fields.items()
+    )
+
+
 def model_card(path: str | Path) -> dict:
     """The model card of an input file; raises `SpecError` on bad input (as `validate`)."""
     from bmvsa_ocp.sim.scenario import load_simulations
@@ -106,12 +114,15 @@ def model_card(path: str | Path) -> dict:
         out = card(spec.model.joint_parameters(), spec.limits.limits(), spec.model.components())
         return {"file": str(path), "kind": "study", "designs": len(designs), **out}
     if "scenario" in raw:
-        sim = load_simulations(path)[0]
+        sims = load_simulations(path)
+        sim = sims[0]
         out = card(sim.model_params, sim.limits, sim.model_components)
         plant = {
             k: v for k, v in sim.plant.params.as_dict().items() if v != getattr(sim.model_params, k)
         }
         out = {"file": str(path), "kind": "simulation", **out, "plant_differs": plant}
+        out["cases"] = [s.name for s in sims]
+        out["faults"] = {s.name: [_fault_line(f) for f in s.faults] for s in sims if s.faults}
         if sim.plant.components != sim.model_components:
             out["plant"] = card(sim.plant.params, sim.limits, sim.plant.components)
         return out
