@@ -1146,17 +1146,31 @@ class DirectCollocation:
             if name in self._g_slices
         }
 
+        # the map (path_lb, path_ub) -> (lbg, ubg) as one CasADi Function: the rows it does
+        # not touch are constants of it, and its outputs are DMs in the solver's order (building
+        # two DMs of the whole g from NumPy at every sample took ~0.1 ms, measured)
+        ng = len(gscale)
+        path_lb_sym, path_ub_sym = ca.SX.sym("path_lb", ng), ca.SX.sym("path_ub", ng)
+        plb, pub = path_lb_sym / ca.DM(gscale), path_ub_sym / ca.DM(gscale)
+        glb, gub = ca.SX(ca.DM(lbg)), ca.SX(ca.DM(ubg))
+
+        def tiled(rows, idx):
+            return ca.repmat(rows[idx], self.n_points, 1)
+
+        if "path" in blocks:
+            glb[range(blocks["path"].start, blocks["path"].stop)] = tiled(plb, hard)
+            gub[range(blocks["path"].start, blocks["path"].stop)] = tiled(pub, hard)
+        if "soft_lower" in blocks:
+            sl, su = blocks["soft_lower"], blocks["soft_upper"]
+            glb[range(sl.start, sl.stop)] = tiled(plb, soft)
+            gub[range(su.start, su.stop)] = tiled(pub, soft)
+        if self.stagewise:
+            order = [int(i) for i in self._gperm]
+            glb, gub = glb[order], gub[order]
+        rebound = ca.Function("rebound", [path_lb_sym, path_ub_sym], [glb, gub])
+
         def update(path_lb: np.ndarray, path_ub: np.ndarray) -> SolverBounds:
-            plb, pub = np.asarray(path_lb) / gscale, np.asarray(path_ub) / gscale
-            if "path" in blocks:
-                lbg[blocks["path"]] = np.tile(plb[hard], self.n_points)
-                ubg[blocks["path"]] = np.tile(pub[hard], self.n_points)
-            if "soft_lower" in blocks:
-                lbg[blocks["soft_lower"]] = np.tile(plb[soft], self.n_points)
-                ubg[blocks["soft_upper"]] = np.tile(pub[soft], self.n_points)
-            if self.stagewise:
-                return SolverBounds(lbx, ubx, ca.DM(lbg[self._gperm]), ca.DM(ubg[self._gperm]))
-            return SolverBounds(lbx, ubx, ca.DM(lbg), ca.DM(ubg))
+            return SolverBounds(lbx, ubx, *rebound(path_lb, path_ub))
 
         return update
 
