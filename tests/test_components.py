@@ -53,6 +53,8 @@ FULL = ModelComponents(
     line={"length": 1.0, "diameter": 0.006},
     cable={"stiffness": K_CABLE},
 )
+#: ELASTIC with the full model's τ_th (an entry of the parameter vector).
+FULL_PARAMS = FULL.into_parameters(ELASTIC)
 
 
 def _simulate(model, x0, u, d, times, params, rtol=1e-10):
@@ -216,14 +218,15 @@ def test_thermal_joint_at_rest_and_its_fast_stiffness():
     −dτ/dθ, temperatures moved along T v^0.4 = const, is γ K_joint = K_joint_fast, the slow one
     (temperatures at the wall) K_joint."""
     c = _thermal(0.5)
+    params = c.into_parameters(TABLE_I)  # τ_th is an entry of the parameter vector
     model = joint_model(c)
     x = equilibrium_state(TABLE_I, TABLE_I.theta_mid + 0.1, 60.0, 15.0, 0.3, c)
     temps = [model.state_index(f"Tg{k}") for k in CHAMBERS]
     assert np.all(x[temps] == T_WALL)
-    rates = np.array(model.ode(x, np.zeros(4), 0.3, TABLE_I.vector())).ravel()
+    rates = np.array(model.ode(x, np.zeros(4), 0.3, params.vector())).ravel()
     assert np.all(rates[temps] == 0.0)
     assert np.max(np.abs(rates / model.state_scale)) < 1e-9
-    y0 = _outputs(model, x, np.zeros(4), 0.3, TABLE_I)
+    y0 = _outputs(model, x, np.zeros(4), 0.3, params)
     assert y0["K_joint"] == pytest.approx(60.0, rel=1e-9)
     assert y0["K_joint_fast"] == pytest.approx(GAMMA * 60.0, rel=1e-9)
     v_rest = np.array([y0[f"v{k}"] for k in CHAMBERS])
@@ -232,10 +235,10 @@ def test_thermal_joint_at_rest_and_its_fast_stiffness():
         xs = x.copy()
         xs[0] = theta
         if adiabatic:
-            y = _outputs(model, xs, np.zeros(4), 0.3, TABLE_I)
+            y = _outputs(model, xs, np.zeros(4), 0.3, params)
             v = np.array([y[f"v{k}"] for k in CHAMBERS])
             xs[temps] = T_WALL * (v_rest / v) ** (GAMMA - 1)
-        return _outputs(model, xs, np.zeros(4), 0.3, TABLE_I)["tau"]
+        return _outputs(model, xs, np.zeros(4), 0.3, params)["tau"]
 
     h = 1e-6
     for adiabatic, k in ((True, y0["K_joint_fast"]), (False, y0["K_joint"])):
@@ -250,11 +253,12 @@ def test_thermal_joint_oscillates_at_the_fast_or_slow_stiffness(time_constant, g
     """A small free oscillation of the rigid joint, oil held: ω = √(γ K/J_eff) when the gas
     cannot exchange heat within a period, √(K/J_eff) when it exchanges it at once."""
     c = _thermal(time_constant)
+    params = c.into_parameters(TABLE_I)
     model = joint_model(c)
     x0 = equilibrium_state(TABLE_I, TABLE_I.theta_mid, 60.0, 0.0, 0.0, c)
     x0[0] += 1e-3
     t = np.linspace(0.0, 0.2, 4001)
-    omega = _simulate(model, x0, np.zeros(4), 0.0, t, TABLE_I)[1]
+    omega = _simulate(model, x0, np.zeros(4), 0.0, t, params)[1]
     up = np.where((omega[:-1] < 0) & (omega[1:] >= 0))[0]
     crossings = t[up] - omega[up] * (t[up + 1] - t[up]) / (omega[up + 1] - omega[up])
     assert len(crossings) >= 3
@@ -293,16 +297,17 @@ def test_fast_stiffness_with_elastic_cables_is_the_series_of_gamma_k():
     r² Σ K_j k_c/(K_j + k_c) (= K_joint), the fast one r² Σ γK_j k_c/(γK_j + k_c) — the cable
     is in series with the *adiabatic* gas spring, which is not γ × the series stiffness."""
     c = _thermal(1e4, cable={"stiffness": K_CABLE})
+    params = c.into_parameters(ELASTIC)
     model = joint_model(c)
     x = equilibrium_state(ELASTIC, ELASTIC.theta_mid, 60.0, 20.0, 0.0, c)
-    y = _outputs(model, x, np.zeros(4), 0.0, ELASTIC)
+    y = _outputs(model, x, np.zeros(4), 0.0, params)
     k_gas = (y["K1"], y["K2"])
     slow = R_PULLEY**2 * sum(_series(k) for k in k_gas)
     fast = R_PULLEY**2 * sum(_series(GAMMA * k) for k in k_gas)
     h = 1e-5
     for adiabatic, k in ((False, slow), (True, fast)):
-        up = _settled_moment(model, x, x[0] + h, ELASTIC, adiabatic)
-        down = _settled_moment(model, x, x[0] - h, ELASTIC, adiabatic)
+        up = _settled_moment(model, x, x[0] + h, params, adiabatic)
+        down = _settled_moment(model, x, x[0] - h, params, adiabatic)
         assert -(up - down) / (2 * h) == pytest.approx(k, rel=1e-6)
     assert y["K_joint"] == pytest.approx(slow, rel=1e-9)
     assert slow == pytest.approx(60.0, rel=1e-9)
@@ -312,7 +317,7 @@ def test_fast_stiffness_with_elastic_cables_is_the_series_of_gamma_k():
 def _thermal_on_cables():
     c = _thermal(1e4, cable={"stiffness": K_CABLE})
     x = equilibrium_state(ELASTIC, ELASTIC.theta_mid, 60.0, 20.0, 0.0, c)
-    return c, _outputs(joint_model(c), x, np.zeros(4), 0.0, ELASTIC)
+    return c, _outputs(joint_model(c), x, np.zeros(4), 0.0, c.into_parameters(ELASTIC))
 
 
 def test_k_joint_fast_output_includes_the_cables():
@@ -575,7 +580,7 @@ def test_energy_balance_of_the_full_model():
     (∫ |power_in| + |power_loss| dt; the loss includes the heat to the wall, negative when the
     gas is colder); the integrals are states of the same CVODES run."""
     model = joint_model(FULL)
-    p = ELASTIC.vector()
+    p = FULL_PARAMS.vector()
     x0 = equilibrium_state(ELASTIC, ELASTIC.theta_mid, 60.0, 20.0, 0.0, FULL)
     x0[model.state_index("theta")] += 0.01
     x0[model.state_index("Tg11")] += 2.0
@@ -615,7 +620,7 @@ def full_table():
     """A 0.12 s trajectory of the full model, piecewise-constant spool commands every 2 ms
     and a sinusoidal moment, integrated by CVODES (time as a state for the moment)."""
     model = joint_model(FULL)
-    p = ELASTIC.vector()
+    p = FULL_PARAMS.vector()
     x0 = equilibrium_state(ELASTIC, ELASTIC.theta_mid, 60.0, 20.0, 0.0, FULL)
     x0[model.state_index("theta")] += 0.01
     n, h = 60, 2e-3
@@ -654,11 +659,11 @@ def test_resimulation_reproduces_every_component_state(full_table):
         *(f"spool{k}" for k in CHAMBERS),
     )
     assert np.ptp(table["Tg11"]) > 0.1 and np.ptp(table["spool21"]) > 0.1  # they do move
-    errors = verify.resimulation_errors(model, table, ELASTIC, _disturbance)
+    errors = verify.resimulation_errors(model, table, FULL_PARAMS, _disturbance)
     assert errors["resim_other_error"] < 1e-6
     assert errors["resim_theta_error"] < 1e-6
     assert errors["resim_oil_error"] < 1e-6 * ELASTIC.hpa_volume
-    assert verify.resimulation_ok(errors, ELASTIC, verify.Tolerances())
+    assert verify.resimulation_ok(errors, FULL_PARAMS, verify.Tolerances())
 
 
 def test_resimulation_sees_a_wrong_component_state(full_table):
@@ -668,11 +673,11 @@ def test_resimulation_sees_a_wrong_component_state(full_table):
     for name in model.state_names[6:]:
         bad = {k: v.copy() for k, v in table.items()}
         bad[name][50] += 1e-3 * model.state_scale[model.state_index(name)]
-        error = verify.resimulation_errors(model, bad, ELASTIC, _disturbance)
+        error = verify.resimulation_errors(model, bad, FULL_PARAMS, _disturbance)
         assert error["resim_other_error"] == pytest.approx(1e-3, rel=2e-3), name
     bad = {k: v.copy() for k, v in table.items()}
     bad["Tg12"][55] += 1.0
-    errors = verify.resimulation_errors(model, bad, ELASTIC, _disturbance)
+    errors = verify.resimulation_errors(model, bad, FULL_PARAMS, _disturbance)
     scale = model.state_scale[model.state_index("Tg12")]  # 1 K against the declared scale
     assert errors["resim_other_error"] == pytest.approx(1.0 / scale, rel=1e-3)
-    assert not verify.resimulation_ok(errors, ELASTIC, verify.Tolerances())
+    assert not verify.resimulation_ok(errors, FULL_PARAMS, verify.Tolerances())

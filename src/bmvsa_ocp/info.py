@@ -50,6 +50,7 @@ def _adds(c: ModelComponents) -> dict[str, list[str]]:
 def card(params: JointParameters, limits: Limits, components: ModelComponents | str) -> dict:
     """The model card of one parameter set, its limits and components (module docstring)."""
     c = as_components(components)
+    params = c.into_parameters(params)  # τ_th of a thermal gas is listed with the parameters
     model = joint_model(c)
     lo, hi = stiffness_range(params, limits, components=c)
     units = {v.name: v.unit for v in model.states + model.inputs}

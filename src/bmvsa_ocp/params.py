@@ -23,6 +23,12 @@ class JointParameters:
     The paper's symbols: r = pulley_radius, m = piston_mass, k_v = viscous_damping,
     S = piston_area, C = gas_constant (P v = C, eq. 2), v(0) = hpa_volume, n = polytropic
     exponent, T_pre = cable_pretension, x(0) = mid_stroke, θ0 = theta_mid.
+
+    `thermal_time_constant` is τ_th of a gas with heat transfer (`gas_law: thermal`): a
+    parameter, not a constant of the compiled model, so that a co-design can vary it. Files
+    give it as `model.thermal_time_constant` (`ModelComponents.into_parameters` copies it
+    here); its default, 0 s, is instant heat exchange, the isothermal gas, which reads no τ_th
+    (the thermal law divides by it, so a thermal model evaluated without it is not finite).
     """
 
     pulley_radius: float = 0.0477  # r [m]
@@ -40,6 +46,7 @@ class JointParameters:
     mid_stroke: float = 0.075  # x0 [m]
     theta_mid: float = math.pi / 2  # θ0, both pistons at mid-stroke [rad]
     link_length: float = 0.15  # l_link, pulley centre A to link end B [m] (geometry only)
+    thermal_time_constant: float = 0.0  # τ_th [s] of gas_law: thermal (docstring)
 
     def vector(self) -> np.ndarray:
         """The parameters in `PARAMETER_NAMES` order, as the models expect them."""
@@ -95,6 +102,7 @@ PARAMETER_UNITS: dict[str, str] = {
     "mid_stroke": "m",
     "theta_mid": "rad",
     "link_length": "m",
+    "thermal_time_constant": "s",
 }
 
 #: Order of the numeric parameter vector that every symbolic model takes.

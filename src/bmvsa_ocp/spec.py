@@ -115,9 +115,12 @@ class ModelSpec(ModelComponents):
         return v
 
     def joint_parameters(self) -> JointParameters:
-        """The parameter set with the overrides applied."""
+        """The parameter set with the overrides applied, and the components' numbers that
+        are parameters (τ_th of a thermal gas, `ModelComponents.into_parameters`)."""
         base = PARAMETER_SETS[self.parameters]
-        return base.with_values(**self.overrides.model_dump(exclude_none=True))
+        return self.into_parameters(
+            base.with_values(**self.overrides.model_dump(exclude_none=True))
+        )
 
 
 class LimitsSpec(BaseModel):
@@ -537,8 +540,8 @@ def _check_physics(file: Path, prefix: str, spec: ProblemFile, ocp: JointOcp) ->
 
 def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
     """What co-design cannot take: a free horizon, absolute gas-volume limits while v0 is
-    designed, a fixed initial stiffness or pre-load (the design chooses its initial
-    equilibrium)."""
+    designed, τ_th without a thermal gas, a fixed initial stiffness or pre-load (the design
+    chooses its initial equilibrium)."""
     if not isinstance(spec.problem, Tracking | PointToPoint):
         raise SpecError(
             file,
@@ -554,6 +557,13 @@ def _check_codesign(file: Path, prefix: str, spec: ProblemFile) -> None:
                 "under co-design the gas-volume limits follow the designed v0 (v0/4 and v0); "
                 "expected it unset",
             )
+    if spec.codesign.thermal_time_constant is not None and spec.model.gas_law != "thermal":
+        raise SpecError(
+            file,
+            f"{prefix}codesign.thermal_time_constant",
+            "τ_th is the time constant of the gas's heat exchange, which only gas_law: thermal "
+            f"has: expected model.gas_law: thermal, got {spec.model.gas_law}",
+        )
     for key in ("stiffness", "preload_force"):
         if getattr(spec.problem.initial, key) is not None:
             raise SpecError(

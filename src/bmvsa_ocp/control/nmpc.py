@@ -265,7 +265,7 @@ class NmpcController:
         components: ModelComponents = IDEAL,
     ) -> None:
         self.reference = reference  # JointReference: .theta(t), .stiffness(t)
-        self.params = params or JointParameters()
+        self.params = components.into_parameters(params or JointParameters())
         self.components = components
         self.model = joint_model(components)
         #: what the step returns: the model's inputs (flows, or spool commands of its valves)

@@ -343,7 +343,7 @@ def _joint_expressions(x, u, d, p, c: ModelComponents, leaks=()) -> tuple[ca.SX,
     potential = _gas_energy(c, vols, xs, Cs, p) + _link_weight(p) * ca.sin(theta) + springs
     loss = sum(damping * vel[j] ** 2 + f_fric[j] * vel[j] for j in range(2))
     if c.gas_law == "thermal":
-        tau_th = c.thermal_time_constant
+        tau_th = param(p, "thermal_time_constant")  # a parameter: a co-design may vary it
         for i, k in enumerate(("11", "12", "21", "22")):
             T_gas = xs[f"Tg{k}"]
             rates[f"Tg{k}"] = thermal.temperature_rate(vols[i], vol_rates[i], T_gas, tau_th)

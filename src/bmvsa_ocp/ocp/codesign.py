@@ -1,6 +1,6 @@
-"""Co-design of the joint: the HPA gas volume v0, the precharge, the piston area S and the
-pulley radius r as decision variables of the OCP, together with the trajectory (issue 5,
-part 2; S and r: issue 14, item 4).
+"""Co-design of the joint: the HPA gas volume v0, the precharge, the piston area S, the
+pulley radius r and the gas's thermal time constant τ_th as decision variables of the OCP,
+together with the trajectory (issue 5, part 2; S, r and τ_th: issue 14, item 4).
 
 The design variables z enter the generic transcription as a `DesignSpace` (see
 `collocation.py`); this module says which they are and how they set the model's parameters:
@@ -9,10 +9,12 @@ precharge              design z                  model parameters
   fixed_pressure       [v0]                      v0 = z0, C = P0 v0, P0 = C/v0 of `model` kept
   fixed_gas_constant   [v0]                      v0 = z0, C of `model` kept (P0 = C/v0 falls)
   {min, max}           [v0, P0]                  v0 = z0, C = z1 z0
-Each of v0, S and r is a decision variable only when its bounds are given (at least one of
-them, or the precharge's); without `hpa_volume` v0 is the model's, and the two fixed precharge
-modes coincide. S and r, when given, follow v0 and P0 in z, and replace the model's values:
-z = [v0?, P0?, S?, r?].
+Each of v0, S, r and τ_th is a decision variable only when its bounds are given (at least one
+of them, or the precharge's); without `hpa_volume` v0 is the model's, and the two fixed
+precharge modes coincide. S, r and τ_th, when given, follow v0 and P0 in z, and replace the
+model's values: z = [v0?, P0?, S?, r?, τ_th?]. τ_th needs `model.gas_law: thermal` (it is the
+time constant of that law's heat exchange, an entry of the parameter vector; the other laws
+read none); what it trades is in docs/physics.md#the-gas-as-a-design-choice.
 
 Cost: `volume_weight` · (total HPA volume 4 v0) / 1 L, plus the problem's own running cost
 (its `weights`, at least the flow effort) as a small trajectory regularisation. The goal "the
@@ -51,29 +53,26 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from bmvsa_ocp.models.components import ModelComponents
 from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
 from bmvsa_ocp.ocp.collocation import DesignSpace
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 PRECHARGE_MODES = ("fixed_pressure", "fixed_gas_constant")
-#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa, S in cm², r in cm.
+#: Scales of the design variables in the NLP: v0 in 0.1 L, P0 in MPa, S in cm², r in cm, τ_th
+#: in s.
 DESIGN_SCALE = {
     "hpa_volume": 1e-4,
     "precharge_pressure": 1e6,
     "piston_area": 1e-4,
     "pulley_radius": 1e-2,
+    "thermal_time_constant": 1.0,
 }
 #: The design fields that take bounds, in the NLP's order (the precharge's: `precharge`).
-BOUNDED_FIELDS = ("hpa_volume", "piston_area", "pulley_radius")
+BOUNDED_FIELDS = ("hpa_volume", "piston_area", "pulley_radius", "thermal_time_constant")
 #: Fields asked for as co-design variables that are not, and why (instead of "extra input").
-NOT_DESIGN_VARIABLES = {
-    "polytropic_exponent": EXPONENT_NOT_A_DESIGN,
-    "thermal_time_constant": "thermal_time_constant is no co-design variable: τ_th of gas_law: "
-    "thermal is a constant of the compiled model (a component), not a parameter the NLP can "
-    "vary; vary it in a design study (designs.sweep.thermal_time_constant) with this file as "
-    "its task",
-}
+NOT_DESIGN_VARIABLES = {"polytropic_exponent": EXPONENT_NOT_A_DESIGN}
 #: The volume cost is the total HPA volume (four accumulators) in litres.
 TOTAL_VOLUME_UNIT = 1e-3
 #: Rows of the free initial equilibrium: θ = θ0, θ̇ = 0, θ̈ = 0 (static under τ_ext(0) and
@@ -88,7 +87,8 @@ class DesignBounds(BaseModel):
 
     model_config = _STRICT
     min: float = Field(
-        gt=0, description="lower bound, the field's SI unit (v0 [m³], P0 [Pa], S [m²], r [m])"
+        gt=0,
+        description="lower bound, the field's SI unit (v0 [m³], P0 [Pa], S [m²], r [m], τ_th [s])",
     )
     max: float = Field(gt=0, description="upper bound, the field's SI unit")
     guess: float | None = Field(
@@ -116,6 +116,11 @@ class CodesignSettings(BaseModel):
     )
     pulley_radius: DesignBounds | None = Field(
         None, description="r, pulley radius [m]; null: the model's r, fixed"
+    )
+    thermal_time_constant: DesignBounds | None = Field(
+        None,
+        description="τ_th, the gas's thermal time constant [s] (needs `model.gas_law: "
+        "thermal`); null: the model's τ_th, fixed",
     )
     precharge: Literal["fixed_pressure", "fixed_gas_constant"] | DesignBounds = Field(
         "fixed_pressure",
@@ -163,14 +168,15 @@ class CodesignSettings(BaseModel):
         misspelt or forgotten key is not silently a fixed design."""
         if not self.names:
             raise ValueError(
-                "expected at least one design variable: bounds {min, max} of hpa_volume, "
-                "piston_area or pulley_radius, or of the precharge"
+                "expected at least one design variable: bounds {min, max} of "
+                + ", ".join(BOUNDED_FIELDS)
+                + ", or of the precharge"
             )
         return self
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The design variables, in the NLP's order: v0, P0, S, r (those given)."""
+        """The design variables, in the NLP's order: v0, P0, S, r, τ_th (those given)."""
         free = isinstance(self.precharge, DesignBounds)
         return (
             (("hpa_volume",) if self.hpa_volume is not None else ())
@@ -201,7 +207,8 @@ class CodesignSettings(BaseModel):
         """The design the solve starts from: the given guesses; else P0, S and r in the
         geometric middle of their bounds, and v0 in the geometric middle of the range that
         holds the task's lowest and highest stiffness targets at rest (`static_volume_range`,
-        at the guessed P0, S and r), clipped to its bounds."""
+        at the guessed P0, S and r; τ_th does not change a state at rest), clipped to its
+        bounds."""
         z = {
             n: (np.sqrt(b.min * b.max) if b.guess is None else b.guess)
             for n, b in zip(self.names, self._bounds(), strict=True)
@@ -237,7 +244,7 @@ def design_space(settings: CodesignSettings) -> DesignSpace:
         gas_constant = zi["precharge_pressure"] * v0
     rows = [p[i] for i in range(len(PARAMETER_NAMES))]
     rows[i_v0], rows[i_c] = v0, gas_constant
-    for name in ("piston_area", "pulley_radius"):
+    for name in BOUNDED_FIELDS[1:]:
         if name in zi:
             rows[PARAMETER_NAMES.index(name)] = zi[name]
     # with v0 fixed the volume term is a constant: the trajectory's cost alone (module docstring)
@@ -249,6 +256,16 @@ def design_space(settings: CodesignSettings) -> DesignSpace:
         parameters=ca.Function("design_parameters", [z, p], [ca.vertcat(*rows)]),
         cost=ca.Function("design_cost", [z, p], [cost]),
     )
+
+
+def design_components(components: ModelComponents, params: JointParameters) -> ModelComponents:
+    """The model's components at a design's parameters `params`: a thermal gas with their
+    τ_th (a decision variable of the co-design, so that the components exported with the
+    optimum say which); other components as they are."""
+    tau = params.thermal_time_constant
+    if components.gas_law != "thermal" or components.thermal_time_constant == tau:
+        return components
+    return components.model_copy(update={"thermal_time_constant": tau})
 
 
 def design_parameters(params: JointParameters, settings: CodesignSettings, z) -> JointParameters:
@@ -326,7 +343,8 @@ def static_volume_range(
 
 
 def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
-    """The optimal design as exported: v0, P0, C, S, r, total HPA volume, which bounds bind."""
+    """The optimal design as exported: v0, P0, C, S, r, total HPA volume (and τ_th when it is
+    a decision variable), which bounds bind."""
     z = [getattr(params, n) for n in settings.names]
     lo, hi = settings.lower(), settings.upper()
     at = [
@@ -344,6 +362,11 @@ def design_report(settings: CodesignSettings, params: JointParameters) -> dict:
         "piston_area": params.piston_area,
         "pulley_radius": params.pulley_radius,
         "total_hpa_volume": 4 * params.hpa_volume,
+        **(
+            {"thermal_time_constant": params.thermal_time_constant}
+            if "thermal_time_constant" in settings.names
+            else {}
+        ),
         "bounds": {n: [float(a), float(b)] for n, a, b in zip(settings.names, lo, hi, strict=True)},
         "at_bounds": at,
     }

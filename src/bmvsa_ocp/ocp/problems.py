@@ -43,6 +43,7 @@ from bmvsa_ocp.ocp.codesign import (
     INITIAL_ROW_SCALES,
     INITIAL_ROWS,
     CodesignSettings,
+    design_components,
     design_parameters,
     design_space,
     initial_rows,
@@ -324,6 +325,7 @@ class JointOcp:
 
     def __post_init__(self) -> None:
         self.components = as_components(self.components)
+        self.params = self.components.into_parameters(self.params)  # τ_th of a thermal gas
         self.given_limits = self.limits  # defaults still open: they follow a design's v0
         self.limits = self.limits.resolved(self.params, self.components)
 
@@ -594,7 +596,13 @@ class JointOcp:
     def at_design(self, z) -> JointOcp:
         """The fixed-parameter problem of the design z (its limits resolved for that v0)."""
         params = design_parameters(self.params, self.codesign, z)
-        return JointOcp(self.kind, params, self.given_limits, self.transcription, self.components)
+        return JointOcp(
+            self.kind,
+            params,
+            self.given_limits,
+            self.transcription,
+            design_components(self.components, params),
+        )
 
     def at_solution(self, sol: CollocationSolution) -> JointOcp:
         """This problem with the parameters a solution used (itself without co-design)."""

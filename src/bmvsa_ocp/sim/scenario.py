@@ -27,7 +27,7 @@ from pydantic import (
 from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
-from bmvsa_ocp.models.components import ModelComponents
+from bmvsa_ocp.models.components import COMPONENT_PARAMETERS, ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model, least_preload
 from bmvsa_ocp.models.leak import with_clock
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
@@ -89,6 +89,8 @@ class PlantSpec(PlantComponents):
     @model_validator(mode="after")
     def _known_scales(self):
         for key, factor in self.scale.items():
+            if key in COMPONENT_PARAMETERS:
+                raise ValueError(f"{key} is a component's: give plant.{key}, not a scale")
             if key not in PARAMETER_NAMES:
                 raise ValueError(f"unknown parameter {key!r} in scale; known: {PARAMETER_NAMES}")
             if factor <= 0:
@@ -506,11 +508,11 @@ def _resolve(path: Path, spec: SimulationFile, name: str, prefix: str = "") -> S
     nominal = spec.model.joint_parameters()
     model_components = spec.model.components()
     check_components(path, "model", model_components, nominal)
-    plant_params = _plant_parameters(spec, nominal)
     try:
         plant_components = spec.plant.components(model_components)
     except ValidationError as exc:
         raise SpecError(path, "plant", str(exc.errors()[0]["msg"])) from None
+    plant_params = plant_components.into_parameters(_plant_parameters(spec, nominal))
     check_components(path, "plant", plant_components, plant_params)
     limits = spec.limits.limits()
     resolved = limits.resolved(plant_params, plant_components)

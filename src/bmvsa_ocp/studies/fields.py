@@ -2,9 +2,10 @@
 units, and why the polytropic exponent is not one (docs/physics.md#the-gas-as-a-design-choice).
 
 A design field is a `JointParameters` field (but the polytropic exponent, which only the
-retired polytropic law reads), the precharge P0 (`precharge_pressure`: then C = P0 v0), or a
-number of a physics component of the task's model: τ_th of `gas_law: thermal`
-(`thermal_time_constant`, the accumulator's heat exchange).
+retired polytropic law reads) or the precharge P0 (`precharge_pressure`: then C = P0 v0). Of
+the parameters, those a physics component of the task's model gives in files
+(`COMPONENT_PARAMETERS`: τ_th of `gas_law: thermal`, `thermal_time_constant`, the
+accumulator's heat exchange) replace that component's number as well.
 """
 
 from __future__ import annotations
@@ -13,19 +14,19 @@ from typing import Annotated
 
 from pydantic import AfterValidator
 
+from bmvsa_ocp.models.components import COMPONENT_PARAMETERS
 from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
 from bmvsa_ocp.params import PARAMETER_NAMES, PARAMETER_UNITS
 
 #: Parameters a study may not vary, and why.
 RETIRED_DESIGN_FIELDS = {"polytropic_exponent": EXPONENT_NOT_A_DESIGN}
-#: Design fields that set a number of a physics component (`ModelComponents`) of the task's
-#: model rather than a parameter, and their SI units.
-COMPONENT_DESIGN_UNITS = {"thermal_time_constant": "s"}
+#: Design fields that are also a number of a physics component (`ModelComponents`) of the
+#: task's model, and their SI units.
+COMPONENT_DESIGN_UNITS = {n: PARAMETER_UNITS[n] for n in COMPONENT_PARAMETERS}
 #: Every design field and its SI unit (the summary's units for the swept columns).
 DESIGN_UNITS = {
     **{n: PARAMETER_UNITS[n] for n in PARAMETER_NAMES if n not in RETIRED_DESIGN_FIELDS},
     "precharge_pressure": "Pa",
-    **COMPONENT_DESIGN_UNITS,
 }
 DESIGN_FIELDS = tuple(DESIGN_UNITS)
 

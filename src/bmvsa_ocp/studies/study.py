@@ -276,7 +276,7 @@ def evaluate_design(spec_json: str, design: dict, table_dir: str | None = None) 
         p0 = overrides.pop("precharge_pressure")
         v0 = overrides.get("hpa_volume", base.hpa_volume)
         overrides["gas_constant"] = p0 * v0
-    params = base.with_values(**overrides)
+    params = base.with_values(**overrides, **component_values)  # τ_th: the task's components'
     limits = spec.limits.limits()  # unset v_min, v_max follow each design's v0 (v0/4, v0)
     deflections = list(spec.static.get("deflections", []))
     if spec.requirement is not None and spec.requirement.deflection not in deflections:

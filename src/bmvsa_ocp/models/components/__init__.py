@@ -25,8 +25,13 @@ from bmvsa_ocp.models.components.cable import ElasticCable
 from bmvsa_ocp.models.components.friction import SealFriction
 from bmvsa_ocp.models.components.line import HoseLine
 from bmvsa_ocp.models.components.valve import IdealValve, OrificeValve
+from bmvsa_ocp.params import JointParameters
 
 GasLaw = Literal["isothermal", "polytropic", "thermal"]
+#: Parameters (`JointParameters` fields, entries of the models' parameter vector) whose file key
+#: is a component's (`model.thermal_time_constant`), not `model.overrides`: the components carry
+#: them into the parameters (`ModelComponents.into_parameters`).
+COMPONENT_PARAMETERS: tuple[str, ...] = ("thermal_time_constant",)
 Valve = Annotated[IdealValve | OrificeValve, Field(discriminator="type")]
 #: the `type` tags of the valve models
 VALVE_TYPES: tuple[str, ...] = tuple(
@@ -69,6 +74,14 @@ class ModelComponents(BaseModel):
         if self.gas_law != "thermal" and self.thermal_time_constant is not None:
             raise ValueError("thermal_time_constant is only used with gas_law: thermal")
         return self
+
+    def into_parameters(self, params: JointParameters) -> JointParameters:
+        """`params` with the numbers of these components that the model reads from its
+        parameter vector (`COMPONENT_PARAMETERS`): τ_th of a thermal gas. Other gas laws read
+        none, so their parameters are returned as they are."""
+        if self.gas_law != "thermal" or params.thermal_time_constant == self.thermal_time_constant:
+            return params
+        return params.with_values(thermal_time_constant=self.thermal_time_constant)
 
     @property
     def ideal(self) -> bool:
