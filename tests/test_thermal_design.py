@@ -1,7 +1,7 @@
 """The gas's heat exchange as a design field (issue 14, item 4): τ_th of `gas_law: thermal`
-swept in a design study; the polytropic exponent refused as a design field (no input-file gas
-law reads it), with a message saying what to vary instead
-(docs/physics.md#the-gas-as-a-design-choice).
+swept in a design study and a co-design decision variable (checked against a sweep of fixed
+τ_th); the polytropic exponent refused as a design field (no input-file gas law reads it), with
+a message saying what to vary instead (docs/physics.md#the-gas-as-a-design-choice).
 """
 
 from __future__ import annotations
@@ -15,7 +15,12 @@ import pytest
 import yaml
 
 from bmvsa_ocp import cli
-from bmvsa_ocp.models.components import thermal
+from bmvsa_ocp.models.components import ModelComponents, thermal
+from bmvsa_ocp.ocp.codesign import CodesignSettings
+from bmvsa_ocp.ocp.kinds import PointToPoint
+from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
+from bmvsa_ocp.ocp.result import trajectory_table
+from bmvsa_ocp.params import JointParameters, Limits
 from bmvsa_ocp.runner import run_batch
 from bmvsa_ocp.spec import SpecError, load
 from bmvsa_ocp.studies.fields import DESIGN_FIELDS, DESIGN_UNITS
@@ -198,24 +203,129 @@ def test_a_bad_thermal_design_field_is_a_clear_error(tmp_path, designs, task, wh
     assert says in error.message, str(error)
 
 
-@pytest.mark.parametrize(
-    ("name", "says"),
-    [
-        ("polytropic_exponent", "no gas law of an input file uses it"),
-        ("thermal_time_constant", "designs.sweep.thermal_time_constant"),
-    ],
-)
-def test_the_gas_fields_are_no_codesign_variables(tmp_path, name, says):
-    """A co-design asked to vary the exponent (read by no gas law) or τ_th (compiled into the
-    model) says why and where to vary the heat exchange instead."""
+def test_the_exponent_is_no_codesign_variable(tmp_path):
+    """A co-design asked to vary the exponent (read by no gas law) says why and that the heat
+    exchange, τ_th, is what to vary instead."""
     data = yaml.safe_load(_task(tmp_path).read_text())
     data["codesign"] = {
         "hpa_volume": {"min": 5e-5, "max": 1e-3},
-        name: {"min": 1.0, "max": 1.4},
+        "polytropic_exponent": {"min": 1.0, "max": 1.4},
     }
     error = _error(_write(tmp_path / "codesign.yaml", data))
     assert error.path == "codesign", str(error)
-    assert says in error.message, str(error)
+    assert "no gas law of an input file uses it" in error.message, str(error)
+
+
+# ------------------------------------------------------------- τ_th as a co-design variable
+#: A stiffening at rest: K_joint ramped from 30 to 38 N m/rad over 0.5 s and held to 1 s, the
+#: flow effort its cost (a 20 ms grid keeps the solves quick). Compressing the gas heats it;
+#: while the heat stays (a long τ_th) the gas is stiffer than at wall temperature, so less oil
+#: reaches and holds the target (docs/physics.md#the-gas-as-a-design-choice).
+STIFFENING = {
+    "kind": "point_to_point",
+    "duration": 1.0,
+    "theta_start": float(np.pi / 2),
+    "theta_end": float(np.pi / 2),
+    "stiffness": {"type": "ramp", "start_time": 0.0, "end_time": 0.5, "start": 30.0, "end": 38.0},
+    "stiffness_tolerance": 0.01,
+    "tau_ext": 0.3,
+    "weights": {"stiffness": 10.0, "flow": 1e-3},
+}
+#: The co-design's box for τ_th [s], from faster than the ramp to slower than the task.
+TAU_BOUNDS = {"min": 0.05, "max": 5.0}
+#: Fixed τ_th [s] of the sweep: the box's ends and two points between.
+TAU_GRID = [0.05, 0.3, 1.5, 5.0]
+#: Half-width of a "fixed" τ_th's box, relative: the sweep's points are the same co-design
+#: pinned there, so that they are the same NLP as the free co-design (its free initial
+#: equilibrium, its cost) but for the box.
+PINNED = 1e-6
+
+
+def _tau_codesign(bounds: dict):
+    """The STIFFENING task with τ_th within `bounds` (the model's τ_th, 1 s, is replaced)."""
+    ocp = JointOcp(
+        PointToPoint(**STIFFENING),
+        JointParameters(),
+        Limits(flow_max=3.3333333e-5),
+        TranscriptionSettings(step=0.02),
+        ModelComponents(gas_law="thermal", thermal_time_constant=1.0),
+        CodesignSettings(thermal_time_constant=bounds),
+    )
+    sol, _ = ocp.solve(ocp.build())
+    assert sol.success, (bounds, sol.status)
+    return ocp, sol
+
+
+def test_the_codesign_of_the_thermal_time_constant_is_the_best_of_a_sweep():
+    """τ_th free in TAU_BOUNDS against the same co-design pinned at each of TAU_GRID: the
+    sweep's flow effort falls as τ_th grows (the compression heat kept stiffens the gas, so
+    less oil is moved), so its best point is the box's upper end; the co-design lies in the
+    bracket of the sweep's best point, at that same bound, and its cost is no more than the
+    best point's."""
+    sweep = [
+        _tau_codesign({"min": tau * (1 - PINNED), "max": tau * (1 + PINNED)})[1] for tau in TAU_GRID
+    ]
+    cost = [s.objective for s in sweep]
+    assert np.all(np.diff(cost) < 0), cost
+    i = int(np.argmin(cost))
+    assert i == len(TAU_GRID) - 1, cost
+    ocp, best = _tau_codesign(TAU_BOUNDS)
+    (tau_opt,) = best.design
+    assert TAU_GRID[max(i - 1, 0)] <= tau_opt <= TAU_GRID[min(i + 1, len(TAU_GRID) - 1)]
+    assert tau_opt == pytest.approx(TAU_BOUNDS["max"], rel=1e-5)
+    assert best.objective <= cost[i] * (1 + 1e-5), (best.objective, cost)
+    # the design is the model's τ_th at the optimum: parameters and components alike
+    at = ocp.at_solution(best)
+    assert at.params.thermal_time_constant == pytest.approx(tau_opt, rel=1e-12)
+    assert at.components.thermal_time_constant == at.params.thermal_time_constant
+
+
+def test_a_free_initial_thermal_gas_starts_at_the_wall_temperature():
+    """Under co-design the initial state is free but at rest, and a gas at rest is at the wall
+    temperature: the solve may not start from a hot gas that cools to change the stiffness."""
+    ocp, sol = _tau_codesign(TAU_BOUNDS)
+    at = ocp.at_solution(sol)
+    table = trajectory_table(at, at.model, sol)
+    for k in ("11", "12", "21", "22"):
+        assert table[f"Tg{k}"][0] == pytest.approx(thermal.WALL_TEMPERATURE, abs=1e-6)
+
+
+def test_a_codesign_of_the_thermal_time_constant_is_exported_with_it(tmp_path):
+    """The file key `codesign.thermal_time_constant`: the case is valid (re-simulated at the
+    optimal τ_th), its design report and summary row carry τ_th, and its metadata's components
+    and parameters agree on it."""
+    data = {
+        "name": "tau_codesign",
+        "model": {"gas_law": "thermal", "thermal_time_constant": 1.0},
+        "limits": {"flow_max": 3.3333333e-5},
+        "transcription": {"step": 0.02},
+        "problem": STIFFENING,
+        "codesign": {"thermal_time_constant": TAU_BOUNDS},
+    }
+    out = tmp_path / "out"
+    report = run_batch(load(_write(tmp_path / "tau.yaml", data)), out, plots=False)
+    (result,) = report.results
+    assert result.status == "optimal" and result.valid, result.reason
+    tau = result.design["thermal_time_constant"]
+    assert tau == pytest.approx(TAU_BOUNDS["max"], rel=1e-5)
+    assert result.design["variables"] == ["thermal_time_constant"]
+    assert result.design["at_bounds"] == ["thermal_time_constant_max"]
+    meta = json.loads((out / "case" / "metadata.json").read_text())
+    assert meta["components"]["thermal_time_constant"] == pytest.approx(tau, rel=1e-12)
+    assert meta["parameters"]["thermal_time_constant"] == pytest.approx(tau, rel=1e-12)
+    with open(out / "summary.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    assert float(row["design_thermal_time_constant"]) == pytest.approx(tau, rel=1e-6)
+
+
+def test_the_thermal_time_constant_needs_a_thermal_gas_to_be_a_codesign_variable(tmp_path):
+    """`codesign.thermal_time_constant` with an isothermal model: an error naming the file and
+    the field, saying which gas law it needs."""
+    data = yaml.safe_load(_task(tmp_path, "isothermal").read_text())
+    data["codesign"] = {"thermal_time_constant": TAU_BOUNDS}
+    error = _error(_write(tmp_path / "codesign.yaml", data))
+    assert error.path == "codesign.thermal_time_constant", str(error)
+    assert "expected model.gas_law: thermal" in error.message, str(error)
 
 
 @pytest.mark.parametrize("omega_tau", [0.1, 1.0, 10.0])

@@ -47,13 +47,15 @@ SUMMARY_METRICS = (
     "iterations",
     "solve_time",
 )
-#: Co-design columns of the summary (prefixed `design_`).
+#: Co-design columns of the summary (prefixed `design_`); τ_th only where it is a decision
+#: variable (`codesign.design_report`).
 DESIGN_COLUMNS = (
     "hpa_volume",
     "precharge_pressure",
     "gas_constant",
     "piston_area",
     "pulley_radius",
+    "thermal_time_constant",
     "total_hpa_volume",
     "at_bounds",
 )
@@ -129,7 +131,7 @@ def summary_row(result: OcpResult, case: Case) -> dict:
     row = {"case": result.name, "status": result.status, "valid": result.valid}
     row.update(case.overrides)
     if result.design is not None:
-        row.update({f"design_{k}": result.design[k] for k in DESIGN_COLUMNS})
+        row.update({f"design_{k}": result.design[k] for k in DESIGN_COLUMNS if k in result.design})
     row.update({k: result.metrics[k] for k in SUMMARY_METRICS})
     row.update({k: result.metrics[k] for k in KIND_METRICS.get(result.ocp.kind.kind, ())})
     row["active_limits"] = result.active

@@ -53,7 +53,8 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from bmvsa_ocp.models.components import ModelComponents
+from bmvsa_ocp.models.components import ModelComponents, thermal
+from bmvsa_ocp.models.description import names
 from bmvsa_ocp.models.gas import EXPONENT_NOT_A_DESIGN
 from bmvsa_ocp.ocp.collocation import DesignSpace
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters
@@ -274,14 +275,26 @@ def design_parameters(params: JointParameters, settings: CodesignSettings, z) ->
     return params.with_values(**dict(zip(PARAMETER_NAMES, vec.tolist(), strict=True)))
 
 
+#: The gas temperatures of a thermal model: a joint at rest has them at the wall temperature
+#: (dT/dt = 0 with the volumes still only there), so a free initial state at rest pins them;
+#: left free, the solve would start from a hot gas and let it cool to soften the joint.
+GAS_TEMPERATURE_ROWS = names(thermal.states())
 #: Rows a free initial state may be constrained by (`initial_rows`): the link's angle, rate
-#: and acceleration, and log K_joint_eq, the oil's equilibrium stiffness (a level to pin).
-INITIAL_ROW_SCALES = {"theta": 1.0, "omega": 1.0, "omega_dot": 10.0, "log_stiffness_eq": 1.0}
+#: and acceleration, log K_joint_eq, the oil's equilibrium stiffness (a level to pin), and the
+#: gas temperatures of a thermal model (in its state scale, 10 K).
+INITIAL_ROW_SCALES = {
+    "theta": 1.0,
+    "omega": 1.0,
+    "omega_dot": 10.0,
+    "log_stiffness_eq": 1.0,
+    **{v.name: v.scale for v in thermal.states()},
+}
 
 
 def initial_rows(model, names: tuple[str, ...] = INITIAL_ROWS, references: int = 2) -> ca.Function:
     """(x, u, d, r, p) -> the named rows of a free initial state (`INITIAL_ROW_SCALES`; the
-    default, `INITIAL_ROWS`, is a static equilibrium: θ, θ̇, θ̈); r has `references` rows."""
+    default, `INITIAL_ROWS`, is a static equilibrium: θ, θ̇, θ̈; a thermal model's at rest adds
+    `GAS_TEMPERATURE_ROWS`); r has `references` rows."""
     x, u, d = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("d", model.nd)
     r, p = ca.SX.sym("r", references), ca.SX.sym("p", model.np)
     y = model.outputs(x, u, d, p)
@@ -292,6 +305,9 @@ def initial_rows(model, names: tuple[str, ...] = INITIAL_ROWS, references: int =
         "omega_dot": out["omega_dot"],
         "log_stiffness_eq": ca.log(out["K_joint_eq"]),
     }
+    values.update(
+        {n: x[model.state_names.index(n)] for n in GAS_TEMPERATURE_ROWS if n in model.state_names}
+    )
     rows = ca.vertcat(*[values[n] for n in names]) if names else ca.SX(0, 1)
     return ca.Function("initial_rows", [x, u, d, r, p], [rows])
 

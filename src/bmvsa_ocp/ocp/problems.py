@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from bmvsa_ocp.models.components import ModelComponents, as_components
+from bmvsa_ocp.models.components import ModelComponents, as_components, thermal
 from bmvsa_ocp.models.joint import (
     OIL,
     JointModel,
@@ -40,6 +40,7 @@ from bmvsa_ocp.models.joint import (
     stiffness_range,
 )
 from bmvsa_ocp.ocp.codesign import (
+    GAS_TEMPERATURE_ROWS,
     INITIAL_ROW_SCALES,
     INITIAL_ROWS,
     CodesignSettings,
@@ -356,15 +357,17 @@ class JointOcp:
         """The rows that constrain a free initial state (`codesign.INITIAL_ROW_SCALES`): a
         static equilibrium at the initial angle, but for the hammer (at rest at θ_start, at
         equilibrium only if `start: equilibrium`) and periodic orbits (free but for a pinned
-        `stiffness_level`); both pin log K_joint_eq to a given `stiffness_level`."""
+        `stiffness_level`); both pin log K_joint_eq to a given `stiffness_level`. A thermal gas
+        starting at rest starts at the wall temperature (`codesign.GAS_TEMPERATURE_ROWS`)."""
         k = self.kind
         level = ("log_stiffness_eq",) if getattr(k, "stiffness_level", None) else ()
+        wall = GAS_TEMPERATURE_ROWS if self.components.gas_law == "thermal" else ()
         if isinstance(k, MaxVelocity):
             rest = ("omega_dot",) if k.start == "equilibrium" else ()
-            return ("theta", "omega", *rest, *level)
+            return ("theta", "omega", *rest, *level, *wall)
         if isinstance(k, Periodic):
             return level
-        return INITIAL_ROWS
+        return INITIAL_ROWS + wall
 
     def _initial_row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of `initial_row_names` (all equalities)."""
@@ -374,6 +377,7 @@ class JointOcp:
             "omega": 0.0,
             "omega_dot": 0.0,
             "log_stiffness_eq": np.log(level) if level else 0.0,
+            **dict.fromkeys(GAS_TEMPERATURE_ROWS, thermal.WALL_TEMPERATURE),
         }
         b = np.array([values[n] for n in self.initial_row_names()], dtype=float)
         return b, b.copy()
