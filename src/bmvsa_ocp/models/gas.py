@@ -19,7 +19,8 @@ EXPONENT_NOT_A_DESIGN = (
     "polytropic_exponent is no design field: no gas law of an input file uses it (the "
     "polytropic law is retired). How close the gas stays to isothermal (n = 1) or adiabatic "
     "(n = γ = 1.4, nitrogen) is the accumulator's heat exchange: vary thermal_time_constant [s] "
-    "in a design study whose task has gas_law: thermal"
+    "(in a design study whose task has gas_law: thermal, or as a co-design variable with "
+    "model.gas_law: thermal)"
 )
 
 
