@@ -276,7 +276,7 @@ def design_parameters(params: JointParameters, settings: CodesignSettings, z) ->
 
 
 #: The gas temperatures of a thermal model: a joint at rest has them at the wall temperature
-#: (dT/dt = 0 with the volumes still only there), so a free initial state at rest pins them;
+#: (with the volumes still, dT/dt = 0 only at T = T_w), so a free initial state at rest pins them;
 #: left free, the solve would start from a hot gas and let it cool to soften the joint.
 GAS_TEMPERATURE_ROWS = names(thermal.states())
 #: Rows a free initial state may be constrained by (`initial_rows`): the link's angle, rate

@@ -327,6 +327,9 @@ class JointOcp:
     def __post_init__(self) -> None:
         self.components = as_components(self.components)
         self.params = self.components.into_parameters(self.params)  # τ_th of a thermal gas
+        tau_designed = self.codesign is not None and "thermal_time_constant" in self.codesign.names
+        if tau_designed and self.components.gas_law != "thermal":
+            raise ValueError("a co-design of thermal_time_constant needs gas_law: thermal")
         self.given_limits = self.limits  # defaults still open: they follow a design's v0
         self.limits = self.limits.resolved(self.params, self.components)
 
