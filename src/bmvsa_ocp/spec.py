@@ -52,7 +52,8 @@ class SpecError(Exception):
 
 
 class ParameterOverrides(BaseModel):
-    """Any field of `JointParameters`, SI units; positivity where physics needs it."""
+    """Any field of `JointParameters`, SI units; positivity where physics needs it. Not τ_th:
+    a file gives it as `model.thermal_time_constant`, with the gas law that reads it."""
 
     model_config = _STRICT
     pulley_radius: float | None = Field(None, gt=0)
