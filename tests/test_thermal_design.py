@@ -20,8 +20,9 @@ from bmvsa_ocp.ocp.codesign import CodesignSettings
 from bmvsa_ocp.ocp.kinds import PointToPoint
 from bmvsa_ocp.ocp.problems import JointOcp, TranscriptionSettings
 from bmvsa_ocp.ocp.result import trajectory_table
-from bmvsa_ocp.params import JointParameters, Limits
+from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits
 from bmvsa_ocp.runner import run_batch
+from bmvsa_ocp.sim.scenario import load_simulations
 from bmvsa_ocp.spec import SpecError, load
 from bmvsa_ocp.studies.fields import DESIGN_FIELDS, DESIGN_UNITS
 from bmvsa_ocp.studies.study import design_id, load_study, run_study
@@ -380,3 +381,32 @@ def test_a_search_over_the_thermal_time_constant_stays_in_its_range(tmp_path):
         assert json.loads((case / "metadata.json").read_text())["components"][
             "thermal_time_constant"
         ] == pytest.approx(tau, rel=1e-12)
+
+
+def _simulation(folder: Path, plant: dict) -> Path:
+    """A simulation file: the isothermal Table I model as the controllers', `plant` the
+    simulated joint's components and parameters."""
+    data = {
+        "name": "thermal_plant",
+        "model": {"parameters": "lugo2019"},
+        "plant": plant,
+        "scenario": {"duration": 0.1, "theta_ref": 1.5708, "stiffness_ref": 60.0},
+        "controllers": [{"name": "exact", "type": "exact", "sample_time": 0.001}],
+    }
+    return _write(folder / "simulation.yaml", data)
+
+
+def test_a_thermal_plant_carries_its_time_constant_in_its_parameters(tmp_path):
+    """`plant.thermal_time_constant` reaches the plant's parameter vector (the thermal gas reads
+    it there); the controllers' isothermal model keeps the default, 0 s, which it does not
+    read. τ_th is not a `plant.scale` key: the file names the field and what to give."""
+    plant = {"gas_law": "thermal", "thermal_time_constant": 2.0}
+    (sim,) = load_simulations(_simulation(tmp_path, plant))
+    assert sim.plant.params.thermal_time_constant == 2.0
+    assert sim.plant.params.vector()[PARAMETER_NAMES.index("thermal_time_constant")] == 2.0
+    assert sim.model_params.thermal_time_constant == 0.0
+    scaled = {**plant, "scale": {"thermal_time_constant": 2.0}}
+    with pytest.raises(SpecError) as info:
+        load_simulations(_simulation(tmp_path, scaled))
+    assert info.value.path.startswith("plant"), str(info.value)
+    assert "give plant.thermal_time_constant" in info.value.message, str(info.value)
