@@ -24,6 +24,7 @@ successful step ends the hold.
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,7 @@ from bmvsa_ocp.ocp.collocation import (
     OcpData,
     WarmStart,
 )
+from bmvsa_ocp.ocp.condensed import CondensedRti
 from bmvsa_ocp.ocp.problems import BASE_ROWS, SOFT_WEIGHT, joint_structure, path_bounds
 from bmvsa_ocp.params import JointParameters, Limits
 
@@ -151,6 +153,11 @@ class NmpcSettings:
     #: SQP iterations per sample for `sqp_rti` (1: the classic real-time iteration)
     sqp_iterations: int = 1
     qp_max_iter: int = 200
+    #: `rti_condensed` (`ocp/condensed.py`): "point" keeps the NLP's slack per soft row and
+    #: point in the dense QP (L1), "row" one per soft row over the horizon (L∞, N× the weight)
+    condensed_slacks: str = "point"
+    #: `rti_condensed`: pass the last QP's multipliers to the dense QP solver as its start
+    condensed_warm: bool = True
     #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
     #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
     warm_duals: bool = True
@@ -231,7 +238,11 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "max_iter_ls": 0,
         }
         return "sqpmethod", {**opts, **jit, **s.options}
-    raise ValueError(f"NMPC solver must be 'ipopt', 'fatrop' or 'sqp_rti', got {s.solver!r}")
+    if s.solver == "rti_condensed":  # the transcription's NLP for IPOPT's first plan only
+        return _solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200, jit=False))
+    raise ValueError(
+        f"NMPC solver must be 'ipopt', 'fatrop', 'sqp_rti' or 'rti_condensed', got {s.solver!r}"
+    )
 
 
 class NmpcController:
@@ -305,6 +316,12 @@ class NmpcController:
             self.dc
             if solver in ("ipopt", "fatrop")
             else DirectCollocation(structure, self.s.horizon, scheme, *init_setup, **layout)
+        )
+        # the condensed real-time iteration reads the same NLP (ocp/condensed.py)
+        self._rti = (
+            CondensedRti(self.dc, self.s.qpsol, self.s.condensed_slacks, self.s.jit)
+            if self.s.solver == "rti_condensed"
+            else None
         )
         # the references the NMPC tracks: the requested ones, governed into the set this design
         # holds under its load (control/governor.py)
@@ -621,7 +638,11 @@ class NmpcController:
                 start = self.dc.shift(start)
             if not self.s.warm_duals:
                 start = WarmStart(start.x0)
-            sol = self._solve(self.dc, start, self._bounds)
+            sol = (
+                self._solve(self.dc, start, self._bounds)
+                if self._rti is None
+                else self._solve_condensed(start)
+            )
             converged = False
         if self._plan is not None and m.t - self._prev_t > 0.5 * self.sample_time:
             self._plan_age += 1
@@ -676,6 +697,26 @@ class NmpcController:
         except RuntimeError as exc:
             log.warning("%s: solver raised at t = %.4g s: %s", self.name, self._prev_t, exc)
             return None
+
+    def _solve_condensed(self, start: WarmStart) -> CollocationSolution:
+        """One condensed real-time iteration (`ocp/condensed.py`) from the shifted plan; a QP
+        the dense solver does not solve is a failed step."""
+        b = self._bounds
+        p = self.dc.parameters(self._data)
+        t0 = time.perf_counter()
+        w, stats = self._rti.step(start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg, self.s.condensed_warm)
+        ok = bool(stats.get("success", False))
+        raw = {"x": w, "lam_x": start.lam_x0, "lam_g": start.lam_g0}
+        return CollocationSolution(
+            success=ok,
+            status="Solve_Succeeded" if ok else "QP_Failed",
+            iterations=1,
+            wall_time=time.perf_counter() - t0,
+            objective=float("nan"),
+            _dc=self.dc,
+            _raw=raw,
+            _params=p,
+        )
 
     def _fallback_input(self) -> tuple[np.ndarray, bool]:
         """(flows, safe hold?) after a failed step: the last plan's input for this sample (the

@@ -171,6 +171,10 @@ class OcpStructure:
     junction: ca.Function | None = None  # (x, u, d, r, p) -> nj at the end of every phase
     junction_names: tuple[str, ...] = ()
     junction_scale: np.ndarray = field(default_factory=lambda: np.ones(0))
+    #: (x, u, d, r, p, w) -> nres with stage_cost = ‖residuals‖² (a least-squares cost): the
+    #: Gauss-Newton Hessian of the condensed real-time iteration (`ocp/condensed.py`); None:
+    #: the cost is not given in that form
+    stage_residuals: ca.Function | None = None
 
 
 @dataclass
@@ -792,12 +796,39 @@ class DirectCollocation:
             elif solver == "sqpmethod" and opts.get("qpsol") in ("fatrop", "hpipm"):
                 opts["qpsol_options"] = self._structured_qp_options(opts)
         nlp = {"x": W, "p": P, "f": obj, "g": gall}
+        #: the NLP as built (MX): what other solvers of this one transcription read
+        #: (`ocp/condensed.py`), and the cost's residual vector R with f = ‖R‖² + the slacks'
+        #: penalty (None without `stage_residuals`)
+        self.nlp = nlp
+        self.residuals = self._residual_vector(XC, U, Dc, Rc, p, w, h)
         self.solver_name = solver
         self.solver = jit.nlpsol("ocp", solver, nlp, opts)
         zout = z if z is not None else ca.DM.zeros(0, 1)
         self._model_parameters = ca.Function("model_parameters", [W, P], [zout, p])
         if not self.free_initial:  # the receding-horizon shift assumes a fixed initial state
             self._build_shift()
+
+    def _residual_vector(self, XC, U, Dc, Rc, p, w, h) -> ca.MX | None:
+        """The stage residuals at every collocation point, times √(B_j h), stacked interval
+        after interval ((k, j, row) order): ‖R‖² is the running cost of the quadrature (the
+        collocation points carry it; the boundary X_k does not)."""
+        s, N, d = self.structure, self.N, self.scheme.degree
+        if s.stage_residuals is None or self.stagewise:
+            return None
+        nx, nd, nr = self.nx, self.nd, self.nr
+        B = self.scheme.coefficients()[2][1:]
+        cols = np.repeat(np.arange(N), d).tolist()  # column k d + j belongs to interval k
+        res = s.stage_residuals.map(N * d)(
+            ca.reshape(XC, nx, d * N),
+            U[:, cols],
+            ca.reshape(Dc, nd, d * N),
+            ca.reshape(Rc, nr, d * N),
+            p,
+            w,
+        )
+        hk = h[:, cols] if h.numel() > 1 else ca.repmat(h, 1, N * d)
+        root = ca.sqrt(hk * ca.repmat(ca.DM(B).T, 1, N))
+        return ca.vec(res * ca.repmat(root, res.size1(), 1))
 
     def _structured_qp_options(self, opts: dict) -> dict:
         """sqpmethod's `qpsol_options` with the stage dimensions of this layout for its

@@ -218,8 +218,16 @@ def joint_structure(
         + w[1] * scaled[1] * k_err**2
         + w[2] * scaled[2] * ca.sumsqr(u / model.input_scale)
     )
+    # the same cost as residuals, cost = ‖residuals‖² (weights ≥ 0): the Gauss-Newton Hessian
+    # of the condensed real-time iteration (ocp/condensed.py)
+    residuals = [
+        ca.sqrt(w[0] * scaled[0]) * th_err,
+        ca.sqrt(w[1] * scaled[1]) * k_err,
+        ca.sqrt(w[2] * scaled[2]) * u / model.input_scale,
+    ]
     if rate_cost:
         cost += w[weight_names.index(RATE_WEIGHT)] * x[1] ** 2
+        residuals.append(ca.sqrt(w[weight_names.index(RATE_WEIGHT)]) * x[1])
     if co_contraction_cost:
         S, C = (
             p[model.parameter_names.index("piston_area")],
@@ -227,6 +235,9 @@ def joint_structure(
         )
         excess = (out["F1"] + out["F2"]) / 2 - w[weight_names.index(CO_CONTRACTION_TARGET)]
         cost += w[weight_names.index(CO_CONTRACTION_WEIGHT)] * (excess / (S * C / v0)) ** 2
+        residuals.append(
+            ca.sqrt(w[weight_names.index(CO_CONTRACTION_WEIGHT)]) * excess / (S * C / v0)
+        )
     args = [x, u, d, r, p]
     term = ca.vertcat(th_err, x[1], out["omega_dot"], k_err)
     mayer = None
@@ -244,6 +255,7 @@ def joint_structure(
         reference_names=reference_names,
         weight_names=weight_names,
         stage_cost=ca.Function("stage_cost", [*args, w], [cost]),
+        stage_residuals=ca.Function("stage_residuals", [*args, w], [ca.vertcat(*residuals)]),
         path=ca.Function("path", args, [ca.vertcat(*path)]),
         path_names=names,
         path_scale=np.array([ROW_SCALE[n] for n in names]),
