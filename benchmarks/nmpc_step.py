@@ -18,6 +18,11 @@ controller option:
     rti_d1, rti_d3  the default at Radau degree 1 (implicit Euler) and 3
     ipopt_d3        IPOPT, degree 3 (the issue's reference OCP class)
     fatrop_d2       fatrop on the stage-wise layout, degree 2
+    cond_row_qpoases, cond_row_daqp, cond_point_daqp
+                    the condensed real-time iteration (`solver: rti_condensed`,
+                    ocp/condensed.py): one Gauss-Newton SQP step condensed onto the 80 flows,
+                    a dense QP with one slack per soft row over the horizon (row: 88
+                    variables) or per row and point (point: 240), by qpOASES or DAQP
     paper           the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
@@ -96,6 +101,9 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "rti_d3": {"degree": 3},
     "ipopt_d3": {"solver": "ipopt", "degree": 3, "jit": False},
     "fatrop_d2": {"solver": "fatrop", "jit": False},
+    "cond_row_qpoases": {"solver": "rti_condensed", "qpsol": "qpoases", "condensed_slacks": "row"},
+    "cond_row_daqp": {"solver": "rti_condensed", "qpsol": "daqp", "condensed_slacks": "row"},
+    "cond_point_daqp": {"solver": "rti_condensed", "qpsol": "daqp", "condensed_slacks": "point"},
     "paper": None,
 }
 QUICK_OPTIONS = ("ipopt_d2", "default", "rti_d1", "paper")
@@ -109,8 +117,10 @@ if not console.is_terminal:  # piped or redirected: wide enough for the tables
 class Scenario:
     """One case of `PROBLEM`: its signals, plant, limits, sensors and initial state."""
 
-    def __init__(self, case: str = "paper") -> None:
-        sims = {sim.name: sim for sim in load_simulations(PROBLEM)}
+    def __init__(self, case: str = "paper", problem: Path = PROBLEM) -> None:
+        sims = {sim.name: sim for sim in load_simulations(problem)}
+        if case not in sims:
+            raise SystemExit(f"{problem} has no case {case!r}; it has {sorted(sims)}")
         self.case = case
         self.sim = sims[case]
         spec = self.sim.spec.scenario
@@ -171,11 +181,20 @@ def warm_up() -> float:
 # ------------------------------------------------------------------------------------- runs
 class TimedReset:
     """The controller, with the wall time of its `reset` (the first converged solve and the
-    fast solver's first call, before the loop) measured; everything else is passed through."""
+    fast solver's first call, before the loop) measured, and the CPU time of this thread in
+    every `step` (`time.thread_time`: what the step costs, whatever else runs on the machine);
+    everything else is passed through."""
 
     def __init__(self, controller: NmpcController | PaperController) -> None:
         self._controller = controller
         self.reset_time = 0.0
+        self.step_cpu: list[float] = []
+
+    def step(self, measurement: Any) -> Any:
+        t0 = time.thread_time()
+        out = self._controller.step(measurement)
+        self.step_cpu.append(time.thread_time() - t0)
+        return out
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._controller, name)
@@ -211,10 +230,14 @@ def timed_run(build: Callable[[], Any], scenario: Scenario, duration: float, lab
         "loop_wall_time": result.wall_time,
         "stopped": result.slack,
         **summarize(result, scenario),
+        "step_cpu": step_stats(np.asarray(timed.step_cpu)),
+        "step_cpu_all": timed.step_cpu,
     }
     console.log(
         f"{label}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
         f"loop {result.wall_time:.2f} s, median step {1e3 * figures['step_time']['median']:.2f} ms"
+        f" (CPU {1e3 * figures['step_cpu']['median']:.2f} ms, p99 "
+        f"{1e3 * figures['step_cpu']['p99']:.2f} ms)"
     )
     return figures
 
@@ -337,6 +360,21 @@ def print_timing(runs: list[dict[str, Any]], duration: float, scenario: str) -> 
     )
 
 
+def print_cpu(runs: list[dict[str, Any]], rounds: int) -> None:
+    """The CPU time of a step (this thread's, `time.thread_time`), pooled over the rounds."""
+    table = Table(title=f"Controller step CPU time (ms), pooled over {rounds} interleaved round(s)")
+    for col in ("option", "median", "p90", "p99", "max", "> Ts"):
+        table.add_column(col, justify="left" if col == "option" else "right")
+    for name in dict.fromkeys(r["option"] for r in runs):
+        cpu = np.concatenate([r["step_cpu_all"] for r in runs if r["option"] == name])
+        st = step_stats(cpu)
+        ts = next(r["sample_time"] for r in runs if r["option"] == name)
+        table.add_row(
+            name, *(_ms(st[k]) for k in ("median", "p90", "p99", "max")), str(int(np.sum(cpu > ts)))
+        )
+    console.print(table)
+
+
 def print_quality(runs: list[dict[str, Any]]) -> None:
     table = Table(title="Closed-loop quality: tracking RMS, fallbacks, time outside limits")
     cols = ("option", "fallbacks", "θ RMS (rad)", "K_joint RMS (N m/rad)", "outside (s)")
@@ -372,9 +410,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--json", type=Path, metavar="FILE", help="write all figures as JSON")
     parser.add_argument(
         "--scenario",
-        choices=SCENARIOS,
         default="paper",
-        help=f"case of {PROBLEM.relative_to(ROOT)} (default paper)",
+        help=f"case of the problem file (default paper; of {PROBLEM.relative_to(ROOT)}: "
+        f"{', '.join(SCENARIOS)})",
+    )
+    parser.add_argument(
+        "--problem",
+        type=Path,
+        default=PROBLEM,
+        help=f"the problem file whose case is run (default {PROBLEM.relative_to(ROOT)})",
+    )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="run the options this many times, interleaved (CPU times pooled; default 1)",
     )
     parser.add_argument(
         "--options", nargs="+", choices=tuple(OPTIONS), metavar="NAME", help="run only these"
@@ -403,11 +453,13 @@ def main(argv: list[str] | None = None) -> int:
     }
     t0 = time.perf_counter()
     out["environment"]["warm_up_time"] = warm_up()
-    scenario = Scenario(args.scenario)
-    runs = [run_option(name, scenario, duration) for name in options]
+    scenario = Scenario(args.scenario, args.problem)
+    out["problem"] = str(args.problem)
+    runs = [run_option(name, scenario, duration) for _ in range(args.rounds) for name in options]
     add_ratios(runs)
     out["runs"] = runs
     print_timing(runs, duration, args.scenario)
+    print_cpu(runs, args.rounds)
     print_quality(runs)
     finish(out, t0, args.json, console)
     return 0

@@ -98,59 +98,69 @@ class CondensedRti:
             start = dc.block_slice(block).start
             return list(range(start + k * n, start + (k + 1) * n))
 
-        nres = R.numel() // N  # residual rows per interval
-        # the defects' block in the collocation states, inverted (nx·d square: small, dense;
-        # scalar code rather than a linear-solver node, which the compiled code calls slowly)
-        Ds = ca.SX.sym("D", nc, nc)
-        inverse = ca.Function("collocation_inverse", [Ds], [ca.solve(Ds, ca.SX.eye(nc))])
-        w = ca.MX.sym("w", dc.n_var)
-        p = ca.MX.sym("p", dc.n_par)
-        lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
-        lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
-        gv, J, gf, JR = lin(w, p)
         nU = N * nu
 
         def pad(M: ca.MX) -> ca.MX:  # columns of the first flows, padded to all nU flows
             return ca.horzcat(M, ca.MX(M.size1(), nU - M.size2())) if M.size2() < nU else M
 
+        stage = self._stage_function(nx, nu, nc, R.numel() // N).map(N)
+        w = ca.MX.sym("w", dc.n_var)
+        p = ca.MX.sym("p", dc.n_par)
+        lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
+        lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
+        gv, J, gf, JR = lin(w, p)
+        nres = R.numel() // N
+
+        def blocks(M, row, col) -> ca.MX:  # interval k's blocks side by side, dense
+            return ca.horzcat(*[ca.densify(M[row(k), col(k)]) for k in range(N)])
+
+        rd = lambda k: rows("defect", k, nc)  # noqa: E731
+        rc = lambda k: rows("continuity", k, nx)  # noqa: E731
+        rr = lambda k: list(range(k * nres, (k + 1) * nres))  # noqa: E731
+        per_interval = stage(
+            blocks(J, rd, X),
+            blocks(J, rd, C),
+            blocks(J, rd, U),
+            ca.reshape(gv[dc.block_slice("defect")], nc, N),
+            blocks(J, rc, X),
+            blocks(J, rc, C),
+            ca.reshape(gv[dc.block_slice("continuity")], nx, N),
+            blocks(JR, rr, C),
+            blocks(JR, rr, U),
+            ca.reshape(gf[o["XC"][0] : o["XC"][1]], nc, N),
+            ca.reshape(gf[o["U"][0] : o["U"][1]], nu, N),
+        )
+        Phi, Gam, phi, Pc, Qc, rcol, Q, Sm, Rm, Ge, Fe = (
+            ca.horzsplit(M, M.size2() // N) for M in per_interval
+        )
         # x(0): J_init dX_0 = −g_init (no flow dependence)
         r0 = rows("initial", 0, dc.n_init)
-        sx = -ca.solve(J[r0, X(0)], gv[r0])
-        Sx = ca.MX(nx, 0)
-        Sx_all, sx_all, Sc_all, sc_all = [Sx], [sx], [], []
-        Lrows, lrows, grad_u = [], [], gf[o["U"][0] : o["U"][1]]
+        sx = [-ca.solve(ca.densify(J[r0, X(0)]), gv[r0])]
+        Sx = [ca.MX(nx, 0)]
         Arows, brows = [], []
-        for k in range(N):
-            rd, rc = rows("defect", k, nc), rows("continuity", k, nx)
-            Sxe = ca.horzcat(Sx, ca.MX(nx, nu))  # dX_k does not depend on U_k
-            # defects: Dx dX_k + Dc dXC_k + Du dU_k = −defect_k
-            Du_e = ca.horzcat(ca.MX(nc, k * nu), ca.densify(J[rd, U(k)]))
-            rhs = ca.horzcat(J[rd, X(k)] @ Sxe + Du_e, J[rd, X(k)] @ sx + gv[rd])
-            sol = -inverse(ca.densify(J[rd, C(k)])) @ rhs
-            Sc, sc = sol[:, : (k + 1) * nu], sol[:, -1]
-            # the running cost's residuals of interval k (at its collocation points) and the
-            # gradient of f along the condensed directions
-            rr = list(range(k * nres, (k + 1) * nres))
-            Ur = ca.horzcat(ca.MX(nres, k * nu), ca.densify(JR[rr, U(k)]))
-            Lrows.append(pad(JR[rr, C(k)] @ Sc + Ur))
-            lrows.append(JR[rr, C(k)] @ sc)
-            grad_u = grad_u + pad(Sc).T @ gf[C(k)]
-            # continuity: dX_{k+1} = −(c_k + Ex dX_k + Ec dXC_k)
-            Sx = -(J[rc, X(k)] @ Sxe + J[rc, C(k)] @ Sc)
-            sx = -(gv[rc] + J[rc, X(k)] @ sx + J[rc, C(k)] @ sc)
-            grad_u = grad_u + pad(Sx).T @ gf[X(k + 1)]
-            # the soft rows at X_{k+1} (with U_k): G(w) + dG = G + A_k dU + b_k
+        for k in range(N):  # forward: dX_{k+1} = Φ_k dX_k + Γ_k dU_k + φ_k
+            Sx.append(ca.horzcat(Phi[k] @ Sx[k], Gam[k]))
+            sx.append(Phi[k] @ sx[k] + phi[k])
+            # the soft rows at X_{k+1} (with U_k): G(w) + dG = A_k dU + b_k + the slack
             rs = rows("soft_lower", k, ns)
             Gu = ca.horzcat(ca.MX(ns, k * nu), ca.densify(J[rs, U(k)]))
-            Arows.append(pad(J[rs, X(k + 1)] @ Sx + Gu))
-            brows.append(gv[rs] - w[S(k)] + J[rs, X(k + 1)] @ sx)
-            Sc_all.append(Sc)
-            sc_all.append(sc)
-            Sx_all.append(Sx)
-            sx_all.append(sx)
-        L, l0 = ca.vertcat(*Lrows), ca.vertcat(*lrows)
-        Huu = 2 * (L.T @ L)
-        g_u = grad_u + 2 * L.T @ l0
+            Arows.append(pad(J[rs, X(k + 1)] @ Sx[k + 1] + Gu))
+            brows.append(gv[rs] - w[S(k)] + J[rs, X(k + 1)] @ sx[k + 1])
+        # backward: the condensed Gauss-Newton Hessian 2 LᵀL, block row by block row, from
+        # the cost-to-go W_k = Q_k + Φ_kᵀ W_{k+1} Φ_k, and the gradient by the adjoint μ
+        W_ = ca.MX(nx, nx)
+        mu = gf[X(N)]
+        lower, diag, grad = [None] * N, [None] * N, [None] * N
+        for i in reversed(range(N)):
+            diag[i] = 2 * (Rm[i] + Gam[i].T @ W_ @ Gam[i])
+            K = 2 * (Sm[i] + Gam[i].T @ W_ @ Phi[i])
+            lower[i] = ca.horzcat(K @ Sx[i], ca.MX(nu, nU - i * nu))
+            grad[i] = Fe[i] + 2 * (Sm[i] @ sx[i]) + Gam[i].T @ mu
+            mu = gf[X(i)] + Ge[i] + 2 * (Q[i] @ sx[i]) + Phi[i].T @ mu
+            W_ = Q[i] + Phi[i].T @ W_ @ Phi[i]
+        Ls = ca.vertcat(*lower)
+        Huu = Ls + Ls.T + ca.diagcat(*diag)
+        g_u = ca.vertcat(*grad)
         A, b = ca.vertcat(*Arows), ca.vertcat(*brows)  # (N ns) × nU, G_lin = A dU + b
         lb_s = lbg[dc.block_slice("soft_lower")]
         ub_s = ubg[dc.block_slice("soft_upper")]
@@ -161,7 +171,7 @@ class CondensedRti:
             if self.slacks == "point"
             else ca.DM(np.tile(np.eye(ns), (N, 1)))  # row r of every point shares slack r
         )
-        rho_q = rho if self.slacks == "point" else ca.DM(np.tile(np.eye(ns), (N, 1))).T @ rho
+        rho_q = rho if self.slacks == "point" else E.T @ rho
         Hq = ca.blockcat([[Huu, ca.MX(nU, nS)], [ca.MX(nS, nU), self.eps * ca.MX.eye(nS)]])
         Aq = ca.vertcat(ca.horzcat(A, E), ca.horzcat(A, -E))
         inf = ca.DM.inf(N * ns)
@@ -171,29 +181,45 @@ class CondensedRti:
         lbq = ca.vertcat(lbx[o["U"][0] : o["U"][1]] - wu, ca.DM.zeros(nS))
         ubq = ca.vertcat(ubx[o["U"][0] : o["U"][1]] - wu, ca.DM.inf(nS))
         gq = ca.vertcat(g_u, rho_q)
-        # the affine map of the dependent variables: [dX; dXC] = Zd dU + zd
-        Zd = ca.vertcat(*[pad(M) for M in Sx_all], *[pad(M) for M in Sc_all])
-        zd = ca.vertcat(*sx_all, *sc_all)
+        # what the expansion needs: the per-interval affine maps, A and b
+        maps = [ca.horzcat(*M) for M in (Phi, Gam, phi, Pc, Qc, rcol)]
         opts = jit.jit_options({}) if jit_compile and jit.compiler_available() else {}
+        qp_data = [ca.densify(Hq), gq, ca.densify(Aq), lba, uba, lbq, ubq]
         condense = ca.Function(
-            "rti_condense",
-            [w, p, lbx, ubx, lbg, ubg],
-            [ca.densify(Hq), gq, ca.densify(Aq), lba, uba, lbq, ubq, ca.densify(Zd), zd, b],
-            opts,
+            "rti_condense", [w, p, lbx, ubx, lbg, ubg], [*qp_data, sx[0], *maps, A, b], opts
         )
-        # expansion: the new primal from dU (the slacks: the least the linearised rows need)
-        du, Zs, zs = ca.MX.sym("du", nU), ca.MX.sym("Z", Zd.shape), ca.MX.sym("z", zd.shape)
-        As, bs = ca.MX.sym("A", A.shape), ca.MX.sym("b", b.shape)
+        # expansion: the new primal from the QP's solution, forward through the affine maps
+        # (the slacks: the least the linearised rows need), and the QP solution's largest
+        # violation of its rows and bounds (the QP solver's status is not available from
+        # inside a Function: its solution is checked instead, scaled units)
+        xq = ca.MX.sym("xq", nU + nS)
+        sym = [ca.MX.sym(f"m{i}", M.sparsity()) for i, M in enumerate(maps)]
+        qsym = [ca.MX.sym(f"q{i}", M.sparsity()) for i, M in enumerate(qp_data)]
+        x0s, As, bs = ca.MX.sym("x0", nx), ca.MX.sym("A", A.shape), ca.MX.sym("b", b.shape)
+        Phis, Gams, phis, Pcs, Qcs, rcs = (ca.horzsplit(M, M.size2() // N) for M in sym)
+        du = xq[:nU]
+        xs, xcs = [x0s], []
+        for k in range(N):
+            uk = du[k * nu : (k + 1) * nu]
+            xcs.append(Pcs[k] @ xs[k] + Qcs[k] @ uk + rcs[k])
+            xs.append(Phis[k] @ xs[k] + Gams[k] @ uk + phis[k])
         G_lin = As @ du + bs
-        ndX = o["X"][1] - o["X"][0]
-        dXC = Zs @ du + zs
         w_new = ca.vertcat(
-            w[o["X"][0] : o["X"][1]] + dXC[:ndX],
-            w[o["XC"][0] : o["XC"][1]] + dXC[ndX:],
+            w[o["X"][0] : o["X"][1]] + ca.vertcat(*xs),
+            w[o["XC"][0] : o["XC"][1]] + ca.vertcat(*xcs),
             wu + du,
             ca.fmax(0, ca.fmax(lb_s - G_lin, G_lin - ub_s)),
         )
-        expand = ca.Function("rti_expand", [w, lbg, ubg, du, Zs, zs, As, bs], [w_new], opts)
+        ax = qsym[2] @ xq
+        violation = ca.mmax(
+            ca.vertcat(qsym[3] - ax, ax - qsym[4], qsym[5] - xq, xq - qsym[6], ca.DM(0))
+        )
+        expand = ca.Function(
+            "rti_expand",
+            [w, lbg, ubg, xq, x0s, *sym, As, bs, *qsym],
+            [w_new, violation],
+            opts,
+        )
         nq = nU + nS
         qp_opts = {"error_on_fail": False, "print_time": False}
         if self.qpsol == "qpoases":
@@ -208,27 +234,61 @@ class CondensedRti:
         # one Function: condense (compiled), the QP, expand (compiled); the matrices stay in
         # its work vectors, no Python between the three
         lam_x0, lam_a0 = ca.MX.sym("lam_x0", nq), ca.MX.sym("lam_a0", 2 * N * ns)
-        Hn, gn, An, lban, uban, lbqn, ubqn, Zn, zn, bn = condense(w, p, lbx, ubx, lbg, ubg)
+        out = condense(w, p, lbx, ubx, lbg, ubg)
+        qp_n, rest = out[: len(qp_data)], out[len(qp_data) :]
         sol = self.qp(
-            h=Hn, g=gn, a=An, lba=lban, uba=uban, lbx=lbqn, ubx=ubqn, lam_x0=lam_x0, lam_a0=lam_a0
+            h=qp_n[0],
+            g=qp_n[1],
+            a=qp_n[2],
+            lba=qp_n[3],
+            uba=qp_n[4],
+            lbx=qp_n[5],
+            ubx=qp_n[6],
+            lam_x0=lam_x0,
+            lam_a0=lam_a0,
         )
-        An_u = An[: N * ns, :nU]
-        w_next = expand(w, lbg, ubg, sol["x"][:nU], Zn, zn, An_u, bn)
-        # the QP solver's status is not available from inside a Function: its solution is
-        # checked instead (the largest violation of its rows and bounds, scaled units)
-        ax = An @ sol["x"]
-        violation = ca.mmax(
-            ca.vertcat(lban - ax, ax - uban, lbqn - sol["x"], sol["x"] - ubqn, ca.DM(0))
-        )
+        w_next, violation = expand(w, lbg, ubg, sol["x"], *rest, *qp_n)
         self._step = ca.Function(
             "rti_step",
             [w, p, lbx, ubx, lbg, ubg, lam_x0, lam_a0],
             [w_next, sol["lam_x"], sol["lam_a"], violation],
         )
         self._condense, self._expand = condense, expand
-        self._parts = {"in": [w, p], "Zd": Zd, "Huu": Huu, "A": A, "g_u": g_u, "L": L}
         self.n_qp, self.n_rows = nq, 2 * N * ns
         self.n_flows = nU
+
+    @staticmethod
+    def _stage_function(nx: int, nu: int, nc: int, nres: int) -> ca.Function:
+        """Interval k's collocation states eliminated (SX, mapped over the intervals): from
+        the blocks of the defects (Dx, Dc, Du, value d), of the continuity (Ex, Ec, value c),
+        of the residuals' Jacobian (in XC and U) and of the gradient of f (in XC and U),
+
+        dXC_k = Pc dX_k + Qc dU_k + rc,   dX_{k+1} = Φ dX_k + Γ dU_k + φ,
+
+        and the interval's Gauss-Newton terms in (dX_k, dU_k): residual change G dX + F dU +
+        e, as Q = GᵀG, S = FᵀG, R = FᵀF, and the linear terms Pcᵀ∇_XC f + 2 Gᵀe and ∇_U f +
+        Qcᵀ∇_XC f + 2 Fᵀe."""
+        Dx, Dc, Du = ca.SX.sym("Dx", nc, nx), ca.SX.sym("Dc", nc, nc), ca.SX.sym("Du", nc, nu)
+        dd, cc = ca.SX.sym("d", nc), ca.SX.sym("c", nx)
+        Ex, Ec = ca.SX.sym("Ex", nx, nx), ca.SX.sym("Ec", nx, nc)
+        Jc, Ju = ca.SX.sym("JRc", nres, nc), ca.SX.sym("JRu", nres, nu)
+        fc, fu = ca.SX.sym("fc", nc), ca.SX.sym("fu", nu)
+        sol = -ca.solve(Dc, ca.horzcat(Dx, Du, dd))
+        Pc, Qc, rc = sol[:, :nx], sol[:, nx : nx + nu], sol[:, -1]
+        Phi, Gam, phi = -(Ex + Ec @ Pc), -(Ec @ Qc), -(cc + Ec @ rc)
+        G, F, e = Jc @ Pc, Jc @ Qc + Ju, Jc @ rc
+        return ca.Function(
+            "interval_condensing",
+            [Dx, Dc, Du, dd, Ex, Ec, cc, Jc, Ju, fc, fu],
+            [
+                *(ca.densify(M) for M in (Phi, Gam, phi, Pc, Qc, rc)),
+                G.T @ G,
+                F.T @ G,
+                F.T @ F,
+                Pc.T @ fc + 2 * G.T @ e,
+                fu + Qc.T @ fc + 2 * F.T @ e,
+            ],
+        )
 
     # ------------------------------------------------------------------ solve
     def step(
