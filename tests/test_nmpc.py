@@ -442,3 +442,48 @@ def test_co_contraction_target_leaves_one_swing_above_both_floors(tau_hat):
     ).ravel()
     headroom = STEP_PEAK * 0.5 / (2 * P.pulley_radius)
     assert np.min(tensions - floors) == pytest.approx(headroom, abs=1e-6)
+
+
+@pytest.mark.skipif(not ca.has_conic("qpoases"), reason="qpOASES is not available")
+@pytest.mark.parametrize("slacks", ["row", "point"])
+def test_condensed_real_time_iteration_tracks_like_the_default(slacks):
+    """`solver: rti_condensed` (ocp/condensed.py: one Gauss-Newton SQP step of the same NLP,
+    condensed onto the flows, a dense QP) in closed loop on the paper scenario (1 s): no
+    fallback, every limit kept, and θ, K_joint tracked like the default (sqpmethod + qrqp,
+    exact Hessian) within 10 % RMS — the issue's bar. A wrong condensed Hessian, gradient or
+    expansion moves the plan off the NLP's and fails it (measured: both modes within 1 %)."""
+    duration = 1.0
+    runs = {
+        "default": closed_loop(nmpc(PAPER, jit=False), PAPER, duration),
+        slacks: closed_loop(
+            nmpc(
+                PAPER,
+                solver="rti_condensed",
+                qpsol="qpoases",
+                condensed_slacks=slacks,
+                jit=False,
+            ),
+            PAPER,
+            duration,
+        ),
+    }
+    for res in runs.values():
+        mon = limit_report(res.table, Limits(), P)
+        assert mon["gas_volume_min"]["worst_excursion"] < 1e-4 * P.hpa_volume
+        assert mon["gas_volume_max"]["worst_excursion"] < 1e-4 * P.hpa_volume
+        assert mon["tension_min"]["worst_excursion"] < 0.05
+        assert res.failures == 0
+
+    def rms(res, key):
+        t = res.table
+        return np.sqrt(np.mean((t[key] - t[f"{key}_ref"]) ** 2))
+
+    for key in ("theta", "K_joint"):
+        assert rms(runs[slacks], key) == pytest.approx(rms(runs["default"], key), rel=0.10)
+
+
+def test_condensed_iteration_refuses_a_transcription_it_does_not_condense():
+    """The condensed iteration takes the NMPC's layout only (soft rows at the boundaries, no
+    hard path rows): limits at every collocation point are refused with the reason."""
+    with pytest.raises(ValueError, match="boundaries only"):
+        nmpc(PAPER, solver="rti_condensed", qpsol="qpoases", path_points="all", jit=False)

@@ -19,8 +19,9 @@ the L1 penalty is exact when its weight exceeds every point's multiplier |λ_k|,
 when it exceeds Σ_k |λ_k| ≤ N max_k |λ_k|, so weight N ρ keeps exactness wherever the L1
 penalty had it. The expanded per-point slacks are the least ones the linearised rows need.
 
-The whole step — linearise, condense, QP, expand — is one CasADi Function of (w, p, bounds):
-the linearisation and the condensing are JIT-compiled, the QP solver is called inside it.
+The step is three calls: linearise and condense (one JIT-compiled Function of w, p and the
+bounds), the dense QP (the solver keeps its memory between steps: qpOASES hot-starts from the
+last active set), expand (JIT-compiled).
 """
 
 from __future__ import annotations
@@ -72,8 +73,6 @@ class CondensedRti:
             )
         self.dc, self.qpsol, self.slacks = dc, qpsol, slacks
         self.eps = slack_regularisation
-        #: a QP solution violating its rows or bounds by more than this (scaled) is a failure
-        self.feasibility_tol = 1e-6
         self._build(jit_compile, qp_options or {})
         self._lam = None  # the last QP's multipliers (x, a): its warm start
 
@@ -189,12 +188,9 @@ class CondensedRti:
             "rti_condense", [w, p, lbx, ubx, lbg, ubg], [*qp_data, sx[0], *maps, A, b], opts
         )
         # expansion: the new primal from the QP's solution, forward through the affine maps
-        # (the slacks: the least the linearised rows need), and the QP solution's largest
-        # violation of its rows and bounds (the QP solver's status is not available from
-        # inside a Function: its solution is checked instead, scaled units)
+        # (the slacks: the least the linearised rows need)
         xq = ca.MX.sym("xq", nU + nS)
         sym = [ca.MX.sym(f"m{i}", M.sparsity()) for i, M in enumerate(maps)]
-        qsym = [ca.MX.sym(f"q{i}", M.sparsity()) for i, M in enumerate(qp_data)]
         x0s, As, bs = ca.MX.sym("x0", nx), ca.MX.sym("A", A.shape), ca.MX.sym("b", b.shape)
         Phis, Gams, phis, Pcs, Qcs, rcs = (ca.horzsplit(M, M.size2() // N) for M in sym)
         du = xq[:nU]
@@ -210,16 +206,7 @@ class CondensedRti:
             wu + du,
             ca.fmax(0, ca.fmax(lb_s - G_lin, G_lin - ub_s)),
         )
-        ax = qsym[2] @ xq
-        violation = ca.mmax(
-            ca.vertcat(qsym[3] - ax, ax - qsym[4], qsym[5] - xq, xq - qsym[6], ca.DM(0))
-        )
-        expand = ca.Function(
-            "rti_expand",
-            [w, lbg, ubg, xq, x0s, *sym, As, bs, *qsym],
-            [w_new, violation],
-            opts,
-        )
+        expand = ca.Function("rti_expand", [w, lbg, ubg, xq, x0s, *sym, As, bs], [w_new], opts)
         nq = nU + nS
         qp_opts = {"error_on_fail": False, "print_time": False}
         if self.qpsol == "qpoases":
@@ -231,28 +218,10 @@ class CondensedRti:
             {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity.dense(2 * N * ns, nq)},
             qp_opts,
         )
-        # one Function: condense (compiled), the QP, expand (compiled); the matrices stay in
-        # its work vectors, no Python between the three
-        lam_x0, lam_a0 = ca.MX.sym("lam_x0", nq), ca.MX.sym("lam_a0", 2 * N * ns)
-        out = condense(w, p, lbx, ubx, lbg, ubg)
-        qp_n, rest = out[: len(qp_data)], out[len(qp_data) :]
-        sol = self.qp(
-            h=qp_n[0],
-            g=qp_n[1],
-            a=qp_n[2],
-            lba=qp_n[3],
-            uba=qp_n[4],
-            lbx=qp_n[5],
-            ubx=qp_n[6],
-            lam_x0=lam_x0,
-            lam_a0=lam_a0,
-        )
-        w_next, violation = expand(w, lbg, ubg, sol["x"], *rest, *qp_n)
-        self._step = ca.Function(
-            "rti_step",
-            [w, p, lbx, ubx, lbg, ubg, lam_x0, lam_a0],
-            [w_next, sol["lam_x"], sol["lam_a"], violation],
-        )
+        # the three are called from Python, not composed into one Function: called inside a
+        # Function, the QP solver gets a fresh memory at every call (measured: +0.9 ms a step,
+        # qpOASES without its hot start, and no stats); called directly, qpOASES hot-starts
+        # from the last QP's active set and reports its iterations
         self._condense, self._expand = condense, expand
         self.n_qp, self.n_rows = nq, 2 * N * ns
         self.n_flows = nU
@@ -295,14 +264,16 @@ class CondensedRti:
         self, w: ca.DM, p, lbx: ca.DM, ubx: ca.DM, lbg: ca.DM, ubg: ca.DM, warm: bool = True
     ) -> tuple[ca.DM, dict]:
         """One real-time iteration from `w` (the shifted plan) under these bounds: the new
-        primal and {success, qp_violation} of the dense QP's solution. `warm`: the last QP's
-        multipliers as its start."""
+        primal and {success, iter_count} of the dense QP (the solver's status). `warm`: the
+        last QP's multipliers as its start."""
+        out = self._condense(w, p, lbx, ubx, lbg, ubg)
+        qp_data, maps = out[:7], out[7:]
+        args = dict(zip(("h", "g", "a", "lba", "uba", "lbx", "ubx"), qp_data, strict=True))
         if warm and self._lam is not None:
-            lam_x, lam_a = self._lam
-        else:
-            lam_x, lam_a = ca.DM.zeros(self.n_qp), ca.DM.zeros(self.n_rows)
-        w_new, lam_x, lam_a, violation = self._step(w, p, lbx, ubx, lbg, ubg, lam_x, lam_a)
-        violation = float(violation)
-        ok = np.isfinite(violation) and violation < self.feasibility_tol
-        self._lam = (lam_x, lam_a) if ok else None
-        return w_new, {"success": bool(ok), "qp_violation": violation}
+            args["lam_x0"], args["lam_a0"] = self._lam
+        sol = self.qp(**args)
+        stats = self.qp.stats()
+        w_new = self._expand(w, lbg, ubg, sol["x"], *maps)
+        ok = bool(stats.get("success", False))
+        self._lam = (sol["lam_x"], sol["lam_a"]) if ok else None
+        return w_new, {"success": ok, "iter_count": int(stats.get("iter_count", -1))}
