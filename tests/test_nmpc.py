@@ -487,3 +487,21 @@ def test_condensed_iteration_refuses_a_transcription_it_does_not_condense():
     hard path rows): limits at every collocation point are refused with the reason."""
     with pytest.raises(ValueError, match="boundaries only"):
         nmpc(PAPER, solver="rti_condensed", qpsol="qpoases", path_points="all", jit=False)
+
+
+def test_stage_residuals_square_to_the_stage_cost(rng):
+    """The condensed iteration's Gauss-Newton Hessian assumes stage_cost = ‖stage_residuals‖²
+    (ocp/problems.py): checked at random points, weights and references of the NMPC's
+    structure."""
+    ctrl = nmpc(PAPER, solver="ipopt", jit=False)
+    s = ctrl.dc.structure
+    m = ctrl.model
+    for _ in range(5):
+        x = np.asarray(m.state_scale) * (1 + 0.1 * rng.standard_normal(m.nx))
+        u = np.asarray(m.input_scale) * rng.standard_normal(m.nu)
+        d, r = rng.standard_normal(m.nd), np.array([1.5, 60.0])
+        w = np.abs(rng.standard_normal(len(s.weight_names)))
+        p = ctrl._data.params
+        cost = float(s.stage_cost(x, u, d, r, p, w))
+        res = np.array(s.stage_residuals(x, u, d, r, p, w)).ravel()
+        assert cost == pytest.approx(float(res @ res), rel=1e-10)

@@ -9,12 +9,15 @@ volumes, stroke and cable tension are exact-penalty (L1) soft constraints, so th
 disturbance or mismatch never makes a step infeasible; flows are hard bounds.
 
 Solvers: `ipopt` (the reference, interior point, full convergence each step), `fatrop`
-(structure-exploiting interior point on the stage-wise layout of `DirectCollocation`) and
+(structure-exploiting interior point on the stage-wise layout of `DirectCollocation`),
 `sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
 qrqp, the default, or hpipm on the stage-wise layout, osqp, highs … — warm-started from the
-shifted solution; the default). A failed step
-(solver status, a non-finite solution, or a solver that raises) falls back to the shifted
-previous plan's next input, is logged and counted; after `fallback_steps` consecutive
+shifted solution; the default) and `rti_condensed` (the same real-time iteration on the same
+NLP with a Gauss-Newton Hessian, the collocation states and the boundary states eliminated
+interval by interval, so that the QP is dense in the 80 flows and the soft rows' slacks:
+`ocp/condensed.py`, qpsol qpoases or daqp; measured in benchmarks/README.md, issue 12).
+A failed step (solver status, a non-finite solution, or a solver that raises) falls back to
+the shifted previous plan's next input, is logged and counted; after `fallback_steps` consecutive
 failures, or without any plan (a failed first solve), the controller goes to a declared safe
 hold — every valve closed, the oil held, so the joint rests as the passive gas springs —
 logged in the `nmpc_safe_hold` signal, and keeps trying to plan at every sample; the first
@@ -127,7 +130,8 @@ class NmpcSettings:
     soft_weight: float = SOFT_WEIGHT
     solver: str = "sqp_rti"
     #: QP solver of `sqp_rti`: qrqp (active set, sparse QR; the default) or a structure-exploiting
-    #: one on the stage-wise layout (`STRUCTURED_QPSOLS`: hpipm), or any CasADi conic plugin
+    #: one on the stage-wise layout (`STRUCTURED_QPSOLS`: hpipm), or any CasADi conic plugin;
+    #: of `rti_condensed`: a dense one, qpoases or daqp (`ocp.condensed.CONDENSED_QPSOLS`)
     qpsol: str = "qrqp"
     disturbance: str = "estimate"  # or "preview"
     observer_gain: float = 50.0
@@ -153,9 +157,10 @@ class NmpcSettings:
     #: SQP iterations per sample for `sqp_rti` (1: the classic real-time iteration)
     sqp_iterations: int = 1
     qp_max_iter: int = 200
-    #: `rti_condensed` (`ocp/condensed.py`): "point" keeps the NLP's slack per soft row and
-    #: point in the dense QP (L1), "row" one per soft row over the horizon (L∞, N× the weight)
-    condensed_slacks: str = "point"
+    #: `rti_condensed` (`ocp/condensed.py`): "row" one slack per soft row over the horizon in
+    #: the dense QP (L∞, N× the weight: 88 variables), "point" the NLP's slack per soft row and
+    #: point (L1: 240 variables, measured 7× slower with DAQP)
+    condensed_slacks: str = "row"
     #: `rti_condensed`: pass the last QP's multipliers to the dense QP solver as its start
     condensed_warm: bool = True
     #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
