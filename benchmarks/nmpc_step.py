@@ -18,11 +18,12 @@ controller option:
     rti_d1, rti_d3  the default at Radau degree 1 (implicit Euler) and 3
     ipopt_d3        IPOPT, degree 3 (the issue's reference OCP class)
     fatrop_d2       fatrop on the stage-wise layout, degree 2
-    cond_row_qpoases, cond_row_daqp, cond_point_daqp
+    cond_row_qpoases, cond_row_daqp, cond_row_daqp_qpoases, cond_point_daqp
                     the condensed real-time iteration (`solver: rti_condensed`,
                     ocp/condensed.py): one Gauss-Newton SQP step condensed onto the 80 flows,
                     a dense QP with one slack per soft row over the horizon (row: 88
-                    variables) or per row and point (point: 240), by qpOASES or DAQP
+                    variables) or per row and point (point: 240), by qpOASES or DAQP (or
+                    DAQP, and qpOASES for a QP DAQP does not solve)
     paper           the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
@@ -103,6 +104,11 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "fatrop_d2": {"solver": "fatrop", "jit": False},
     "cond_row_qpoases": {"solver": "rti_condensed", "qpsol": "qpoases", "condensed_slacks": "row"},
     "cond_row_daqp": {"solver": "rti_condensed", "qpsol": "daqp", "condensed_slacks": "row"},
+    "cond_row_daqp_qpoases": {
+        "solver": "rti_condensed",
+        "qpsol": "daqp+qpoases",
+        "condensed_slacks": "row",
+    },
     "cond_point_daqp": {"solver": "rti_condensed", "qpsol": "daqp", "condensed_slacks": "point"},
     "paper": None,
 }

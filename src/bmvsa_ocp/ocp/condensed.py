@@ -33,15 +33,17 @@ from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.ocp.collocation import DirectCollocation
 
 #: dense QP solvers the condensed iteration takes (CasADi conic plugins)
-CONDENSED_QPSOLS = ("daqp", "qpoases")
+#: ("daqp+qpoases": DAQP, and qpOASES for the QPs it does not solve)
+CONDENSED_QPSOLS = ("daqp", "qpoases", "daqp+qpoases")
 SLACK_MODES = ("point", "row")
 
 
 class CondensedRti:
     """One condensed SQP real-time iteration on `dc`'s NLP (module docstring).
 
-    `slack_regularisation` is the QP Hessian's entry on every slack (the NLP's is zero: the
-    slacks enter linearly); a dense active-set solver needs a positive definite Hessian."""
+    `qp_options`: per QP solver's name, its conic options. `slack_regularisation` is the QP
+    Hessian's entry on every slack (the NLP's is zero: the slacks enter linearly); a dense
+    active-set solver needs a positive definite Hessian."""
 
     def __init__(
         self,
@@ -208,16 +210,15 @@ class CondensedRti:
         )
         expand = ca.Function("rti_expand", [w, lbg, ubg, xq, x0s, *sym, As, bs], [w_new], opts)
         nq = nU + nS
-        qp_opts = {"error_on_fail": False, "print_time": False}
-        if self.qpsol == "qpoases":
-            qp_opts.update(printLevel="none", sparse=False, schur=False)
-        qp_opts.update(qp_options)
-        self.qp = ca.conic(
-            "rti_qp",
-            self.qpsol,
-            {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity.dense(2 * N * ns, nq)},
-            qp_opts,
-        )
+        self.qps = []
+        for name in self.qpsol.split("+"):
+            qp_opts = {"error_on_fail": False, "print_time": False}
+            if name == "qpoases":
+                qp_opts.update(printLevel="none", sparse=False, schur=False)
+            qp_opts.update(qp_options.get(name, {}))
+            shape = {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity.dense(2 * N * ns, nq)}
+            self.qps.append(ca.conic(f"rti_qp_{name}", name, shape, qp_opts))
+        self.qp = self.qps[0]
         # the three are called from Python, not composed into one Function: called inside a
         # Function, the QP solver gets a fresh memory at every call (measured: +0.9 ms a step,
         # qpOASES without its hot start, and no stats); called directly, qpOASES hot-starts
@@ -264,16 +265,22 @@ class CondensedRti:
         self, w: ca.DM, p, lbx: ca.DM, ubx: ca.DM, lbg: ca.DM, ubg: ca.DM, warm: bool = True
     ) -> tuple[ca.DM, dict]:
         """One real-time iteration from `w` (the shifted plan) under these bounds: the new
-        primal and {success, iter_count} of the dense QP (the solver's status). `warm`: the
+        primal and {success, iter_count, solver} of the dense QP (the solver's status; solver:
+        which of `qpsol`'s solved it). `warm`: the
         last QP's multipliers as its start."""
         out = self._condense(w, p, lbx, ubx, lbg, ubg)
         qp_data, maps = out[:7], out[7:]
         args = dict(zip(("h", "g", "a", "lba", "uba", "lbx", "ubx"), qp_data, strict=True))
         if warm and self._lam is not None:
             args["lam_x0"], args["lam_a0"] = self._lam
-        sol = self.qp(**args)
-        stats = self.qp.stats()
+        for tried, qp in enumerate(self.qps):  # the next solver only for a QP the last failed
+            sol = qp(**args)
+            stats = qp.stats()
+            ok = bool(stats.get("success", False))
+            solver = tried
+            if ok:
+                break
         w_new = self._expand(w, lbg, ubg, sol["x"], *maps)
-        ok = bool(stats.get("success", False))
         self._lam = (sol["lam_x"], sol["lam_a"]) if ok else None
-        return w_new, {"success": ok, "iter_count": int(stats.get("iter_count", -1))}
+        iters = int(stats.get("iter_count", -1))
+        return w_new, {"success": ok, "iter_count": iters, "solver": solver}
