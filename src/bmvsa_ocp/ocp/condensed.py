@@ -273,13 +273,20 @@ class CondensedRti:
         args = dict(zip(("h", "g", "a", "lba", "uba", "lbx", "ubx"), qp_data, strict=True))
         if warm and self._lam is not None:
             args["lam_x0"], args["lam_a0"] = self._lam
+        sol, stats, ok, solver = None, {}, False, -1
         for tried, qp in enumerate(self.qps):  # the next solver only for a QP the last failed
-            sol = qp(**args)
+            try:
+                sol = qp(**args)
+            except RuntimeError:  # qpOASES raises on its failures whatever error_on_fail says
+                continue
             stats = qp.stats()
             ok = bool(stats.get("success", False))
             solver = tried
             if ok:
                 break
+        if sol is None:
+            self._lam = None
+            return w, {"success": False, "iter_count": -1, "solver": -1}
         w_new = self._expand(w, lbg, ubg, sol["x"], *maps)
         self._lam = (sol["lam_x"], sol["lam_a"]) if ok else None
         iters = int(stats.get("iter_count", -1))
