@@ -445,13 +445,17 @@ def test_co_contraction_target_leaves_one_swing_above_both_floors(tau_hat):
 
 
 @pytest.mark.skipif(not ca.has_conic("qpoases"), reason="qpOASES is not available")
-@pytest.mark.parametrize("slacks", ["row", "point"])
-def test_condensed_real_time_iteration_tracks_like_the_default(slacks):
+@pytest.mark.parametrize(
+    ("slacks", "qpsol"), [("row", "qpoases"), ("point", "qpoases"), ("row", "daqp+qpoases")]
+)
+def test_condensed_real_time_iteration_tracks_like_the_default(slacks, qpsol):
     """`solver: rti_condensed` (ocp/condensed.py: one Gauss-Newton SQP step of the same NLP,
     condensed onto the flows, a dense QP) in closed loop on the paper scenario (1 s): no
     fallback, every limit kept, and θ, K_joint tracked like the default (sqpmethod + qrqp,
     exact Hessian) within 10 % RMS — the issue's bar. A wrong condensed Hessian, gradient or
-    expansion moves the plan off the NLP's and fails it (measured: both modes within 1 %)."""
+    expansion moves the plan off the NLP's and fails it (measured: every variant within 1 %;
+    the Gauss-Newton terms of the gradient dropped: θ RMS 6×, the Hessian's state terms ×0.1:
+    45×)."""
     duration = 1.0
     runs = {
         "default": closed_loop(nmpc(PAPER, jit=False), PAPER, duration),
@@ -459,7 +463,7 @@ def test_condensed_real_time_iteration_tracks_like_the_default(slacks):
             nmpc(
                 PAPER,
                 solver="rti_condensed",
-                qpsol="qpoases",
+                qpsol=qpsol,
                 condensed_slacks=slacks,
                 jit=False,
             ),

@@ -33,7 +33,7 @@ from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.ocp.collocation import DirectCollocation
 
 #: dense QP solvers the condensed iteration takes (CasADi conic plugins)
-#: ("daqp+qpoases": DAQP, and qpOASES for the QPs it does not solve)
+#: ("daqp+qpoases": DAQP, and qpOASES for the QPs DAQP does not solve)
 CONDENSED_QPSOLS = ("daqp", "qpoases", "daqp+qpoases")
 SLACK_MODES = ("point", "row")
 
