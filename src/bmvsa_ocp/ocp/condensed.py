@@ -104,30 +104,39 @@ class CondensedRti:
         def pad(M: ca.MX) -> ca.MX:  # columns of the first flows, padded to all nU flows
             return ca.horzcat(M, ca.MX(M.size1(), nU - M.size2())) if M.size2() < nU else M
 
-        stage = self._stage_function(nx, nu, nc, R.numel() // N).map(N)
         w = ca.MX.sym("w", dc.n_var)
         p = ca.MX.sym("p", dc.n_par)
         lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
         lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
         gv, J, gf, JR = lin(w, p)
         nres = R.numel() // N
-
-        def blocks(M, row, col) -> ca.MX:  # interval k's blocks side by side, dense
-            return ca.horzcat(*[ca.densify(M[row(k), col(k)]) for k in range(N)])
-
         rd = lambda k: rows("defect", k, nc)  # noqa: E731
         rc = lambda k: rows("continuity", k, nx)  # noqa: E731
         rr = lambda k: list(range(k * nres, (k + 1) * nres))  # noqa: E731
+        # the blocks of interval k, side by side; the per-interval function takes their
+        # sparsity (the same in every interval), so that its scalar code skips the zeros
+        pairs = [(J, rd, X), (J, rd, C), (J, rd, U), (J, rc, X), (J, rc, C)]
+        patterns, stacked = [], []
+        for M, row, col in [*pairs, (JR, rr, C), (JR, rr, U)]:
+            parts = [M[row(k), col(k)] for k in range(N)]
+            sp = parts[0].sparsity()
+            if any(q.sparsity() != sp for q in parts):
+                sp = ca.Sparsity.dense(*sp.shape)
+                parts = [ca.densify(q) for q in parts]
+            patterns.append(sp)
+            stacked.append(ca.horzcat(*parts))
+        stage = self._stage_function(nx, nu, nc, nres, patterns).map(N)
+        Dx_, Dc_, Du_, Ex_, Ec_, Jc_, Ju_ = stacked
         per_interval = stage(
-            blocks(J, rd, X),
-            blocks(J, rd, C),
-            blocks(J, rd, U),
+            Dx_,
+            Dc_,
+            Du_,
             ca.reshape(gv[dc.block_slice("defect")], nc, N),
-            blocks(J, rc, X),
-            blocks(J, rc, C),
+            Ex_,
+            Ec_,
             ca.reshape(gv[dc.block_slice("continuity")], nx, N),
-            blocks(JR, rr, C),
-            blocks(JR, rr, U),
+            Jc_,
+            Ju_,
             ca.reshape(gf[o["XC"][0] : o["XC"][1]], nc, N),
             ca.reshape(gf[o["U"][0] : o["U"][1]], nu, N),
         )
@@ -228,7 +237,9 @@ class CondensedRti:
         self.n_flows = nU
 
     @staticmethod
-    def _stage_function(nx: int, nu: int, nc: int, nres: int) -> ca.Function:
+    def _stage_function(
+        nx: int, nu: int, nc: int, nres: int, patterns: list[ca.Sparsity]
+    ) -> ca.Function:
         """Interval k's collocation states eliminated (SX, mapped over the intervals): from
         the blocks of the defects (Dx, Dc, Du, value d), of the continuity (Ex, Ec, value c),
         of the residuals' Jacobian (in XC and U) and of the gradient of f (in XC and U),
@@ -237,11 +248,12 @@ class CondensedRti:
 
         and the interval's Gauss-Newton terms in (dX_k, dU_k): residual change G dX + F dU +
         e, as Q = GᵀG, S = FᵀG, R = FᵀF, and the linear terms Pcᵀ∇_XC f + 2 Gᵀe and ∇_U f +
-        Qcᵀ∇_XC f + 2 Fᵀe."""
-        Dx, Dc, Du = ca.SX.sym("Dx", nc, nx), ca.SX.sym("Dc", nc, nc), ca.SX.sym("Du", nc, nu)
+        Qcᵀ∇_XC f + 2 Fᵀe. `patterns`: the sparsity of Dx, Dc, Du, Ex, Ec, JRc, JRu."""
+        names = ("Dx", "Dc", "Du", "Ex", "Ec", "JRc", "JRu")
+        Dx, Dc, Du, Ex, Ec, Jc, Ju = (
+            ca.SX.sym(n, sp) for n, sp in zip(names, patterns, strict=True)
+        )
         dd, cc = ca.SX.sym("d", nc), ca.SX.sym("c", nx)
-        Ex, Ec = ca.SX.sym("Ex", nx, nx), ca.SX.sym("Ec", nx, nc)
-        Jc, Ju = ca.SX.sym("JRc", nres, nc), ca.SX.sym("JRu", nres, nu)
         fc, fu = ca.SX.sym("fc", nc), ca.SX.sym("fu", nu)
         sol = -ca.solve(Dc, ca.horzcat(Dx, Du, dd))
         Pc, Qc, rc = sol[:, :nx], sol[:, nx : nx + nu], sol[:, -1]
