@@ -49,7 +49,7 @@ class CondensedRti:
         self,
         dc: DirectCollocation,
         qpsol: str = "daqp",
-        slacks: str = "point",
+        slacks: str = "row",
         jit_compile: bool = True,
         qp_options: dict | None = None,
         slack_regularisation: float = 1e-6,
