@@ -1,0 +1,305 @@
+"""Condensed real-time iteration: one SQP step of `DirectCollocation`'s NLP as a dense QP.
+
+The NLP is the transcription's own (`DirectCollocation.nlp`: W, P, f, g), not a second one.
+At the current primal w it is linearised once (Jacobian of g, gradient of f, and the
+Gauss-Newton Hessian 2 J_Rᵀ J_R of the least-squares running cost, `DirectCollocation.
+residuals`; the constraints' curvature is dropped, so that no convexification is needed).
+The equality rows — the initial state, the collocation defects and the continuity — define
+the states X and the collocation states XC from the flows U, interval after interval: the
+defects of interval k are solved for dXC_k (an nx·d square block), the continuity gives
+dX_{k+1}, so that dw_dep = M dU + m with M block lower triangular (condensing). What is left
+is a dense QP in the N·nu flows and the slacks of the soft path rows, solved by a dense
+active-set solver (DAQP, or qpOASES) through CasADi's `conic`; its solution is expanded back
+(the full step, as the default real-time iteration takes it: no line search).
+
+Slacks (`slacks`): "point" keeps the NLP's one slack per soft row and point (its L1 exact
+penalty, 240 QP variables at N = 20, 8 soft rows, 4 flows); "row" shares one slack per soft
+row over the horizon (an L∞ penalty, 88 variables), weighed N times the per-point weight:
+the L1 penalty is exact when its weight exceeds every point's multiplier |λ_k|, the L∞ one
+when it exceeds Σ_k |λ_k| ≤ N max_k |λ_k|, so weight N ρ keeps exactness wherever the L1
+penalty had it. The expanded per-point slacks are the least ones the linearised rows need.
+
+The step is three calls: linearise and condense (one JIT-compiled Function of w, p and the
+bounds), the dense QP (the solver keeps its memory between steps: qpOASES hot-starts from the
+last active set), expand (JIT-compiled).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.ocp import jit
+from bmvsa_ocp.ocp.collocation import DirectCollocation
+
+#: dense QP solvers the condensed iteration takes (CasADi conic plugins)
+#: ("daqp+qpoases": DAQP, and qpOASES for the QPs DAQP does not solve)
+CONDENSED_QPSOLS = ("daqp", "qpoases", "daqp+qpoases")
+SLACK_MODES = ("point", "row")
+
+
+class CondensedRti:
+    """One condensed SQP real-time iteration on `dc`'s NLP (module docstring).
+
+    `qp_options`: per QP solver's name, its conic options. `slack_regularisation` is the QP
+    Hessian's entry on every slack (the NLP's is zero: the slacks enter linearly); a dense
+    active-set solver needs a positive definite Hessian."""
+
+    def __init__(
+        self,
+        dc: DirectCollocation,
+        qpsol: str = "daqp",
+        slacks: str = "row",
+        jit_compile: bool = True,
+        qp_options: dict | None = None,
+        slack_regularisation: float = 1e-6,
+    ) -> None:
+        if qpsol not in CONDENSED_QPSOLS:
+            raise ValueError(f"condensed QP solver: one of {CONDENSED_QPSOLS}, not {qpsol!r}")
+        if slacks not in SLACK_MODES:
+            raise ValueError(f"slacks must be one of {SLACK_MODES}, got {slacks!r}")
+        if dc.residuals is None:
+            raise ValueError("the condensed iteration needs a least-squares cost (stage_residuals)")
+        names = [b.name for b in dc.constraint_layout()]
+        if (
+            names != ["initial", "defect", "continuity", "path", "soft_lower", "soft_upper"]
+            or dc.n_hard
+            or dc.n_int
+            or dc.free_initial
+            or dc.stagewise
+            or dc.structure.free_time
+        ):
+            raise ValueError(
+                "the condensed iteration takes a fixed-horizon transcription with soft path rows "
+                f"at the boundaries only and no other rows (this one has {names})"
+            )
+        self.dc, self.qpsol, self.slacks = dc, qpsol, slacks
+        self.eps = slack_regularisation
+        self._build(jit_compile, qp_options or {})
+        self._lam = None  # the last QP's multipliers (x, a): its warm start
+
+    # ------------------------------------------------------------------ build
+    def _build(self, jit_compile: bool, qp_options: dict) -> None:
+        dc = self.dc
+        N, nx, nu, d, ns = dc.N, dc.nx, dc.nu, dc.scheme.degree, dc.n_soft
+        nc = nx * d
+        W, P, f, g, R = dc.nlp["x"], dc.nlp["p"], dc.nlp["f"], dc.nlp["g"], dc.residuals
+        lin = ca.Function(
+            "rti_linearise",
+            [W, P],
+            [g, ca.jacobian(g, W), ca.gradient(f, W), ca.jacobian(R, W)],
+        ).expand()
+        o = dc._offsets
+        X = lambda k: list(range(o["X"][0] + k * nx, o["X"][0] + (k + 1) * nx))  # noqa: E731
+        C = lambda k: list(range(o["XC"][0] + k * nc, o["XC"][0] + (k + 1) * nc))  # noqa: E731
+        U = lambda k: list(range(o["U"][0] + k * nu, o["U"][0] + (k + 1) * nu))  # noqa: E731
+        S = lambda k: list(range(o["SL"][0] + k * ns, o["SL"][0] + (k + 1) * ns))  # noqa: E731
+
+        def rows(block: str, k: int, n: int) -> list[int]:
+            start = dc.block_slice(block).start
+            return list(range(start + k * n, start + (k + 1) * n))
+
+        nU = N * nu
+
+        def pad(M: ca.MX) -> ca.MX:  # columns of the first flows, padded to all nU flows
+            return ca.horzcat(M, ca.MX(M.size1(), nU - M.size2())) if M.size2() < nU else M
+
+        w = ca.MX.sym("w", dc.n_var)
+        p = ca.MX.sym("p", dc.n_par)
+        lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
+        lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
+        gv, J, gf, JR = lin(w, p)
+        nres = R.numel() // N
+        rd = lambda k: rows("defect", k, nc)  # noqa: E731
+        rc = lambda k: rows("continuity", k, nx)  # noqa: E731
+        rr = lambda k: list(range(k * nres, (k + 1) * nres))  # noqa: E731
+        # the blocks of interval k, side by side; the per-interval function takes their
+        # sparsity (the same in every interval), so that its scalar code skips the zeros
+        pairs = [(J, rd, X), (J, rd, C), (J, rd, U), (J, rc, X), (J, rc, C)]
+        patterns, stacked = [], []
+        for M, row, col in [*pairs, (JR, rr, C), (JR, rr, U)]:
+            parts = [M[row(k), col(k)] for k in range(N)]
+            sp = parts[0].sparsity()
+            if any(q.sparsity() != sp for q in parts):
+                sp = ca.Sparsity.dense(*sp.shape)
+                parts = [ca.densify(q) for q in parts]
+            patterns.append(sp)
+            stacked.append(ca.horzcat(*parts))
+        stage = self._stage_function(nx, nu, nc, nres, patterns).map(N)
+        Dx_, Dc_, Du_, Ex_, Ec_, Jc_, Ju_ = stacked
+        per_interval = stage(
+            Dx_,
+            Dc_,
+            Du_,
+            ca.reshape(gv[dc.block_slice("defect")], nc, N),
+            Ex_,
+            Ec_,
+            ca.reshape(gv[dc.block_slice("continuity")], nx, N),
+            Jc_,
+            Ju_,
+            ca.reshape(gf[o["XC"][0] : o["XC"][1]], nc, N),
+            ca.reshape(gf[o["U"][0] : o["U"][1]], nu, N),
+        )
+        Phi, Gam, phi, Pc, Qc, rcol, Q, Sm, Rm, Ge, Fe = (
+            ca.horzsplit(M, M.size2() // N) for M in per_interval
+        )
+        # x(0): J_init dX_0 = −g_init (no flow dependence)
+        r0 = rows("initial", 0, dc.n_init)
+        sx = [-ca.solve(ca.densify(J[r0, X(0)]), gv[r0])]
+        Sx = [ca.MX(nx, 0)]
+        Arows, brows = [], []
+        for k in range(N):  # forward: dX_{k+1} = Φ_k dX_k + Γ_k dU_k + φ_k
+            Sx.append(ca.horzcat(Phi[k] @ Sx[k], Gam[k]))
+            sx.append(Phi[k] @ sx[k] + phi[k])
+            # the soft rows at X_{k+1} (with U_k): G(w) + dG = A_k dU + b_k + the slack
+            rs = rows("soft_lower", k, ns)
+            Gu = ca.horzcat(ca.MX(ns, k * nu), ca.densify(J[rs, U(k)]))
+            Arows.append(pad(J[rs, X(k + 1)] @ Sx[k + 1] + Gu))
+            brows.append(gv[rs] - w[S(k)] + J[rs, X(k + 1)] @ sx[k + 1])
+        # backward: the condensed Gauss-Newton Hessian 2 LᵀL, block row by block row, from
+        # the cost-to-go W_k = Q_k + Φ_kᵀ W_{k+1} Φ_k, and the gradient by the adjoint μ
+        W_ = ca.MX(nx, nx)
+        mu = gf[X(N)]
+        lower, diag, grad = [None] * N, [None] * N, [None] * N
+        for i in reversed(range(N)):
+            diag[i] = 2 * (Rm[i] + Gam[i].T @ W_ @ Gam[i])
+            K = 2 * (Sm[i] + Gam[i].T @ W_ @ Phi[i])
+            lower[i] = ca.horzcat(K @ Sx[i], ca.MX(nu, nU - i * nu))
+            grad[i] = Fe[i] + 2 * (Sm[i] @ sx[i]) + Gam[i].T @ mu
+            mu = gf[X(i)] + Ge[i] + 2 * (Q[i] @ sx[i]) + Phi[i].T @ mu
+            W_ = Q[i] + Phi[i].T @ W_ @ Phi[i]
+        Ls = ca.vertcat(*lower)
+        Huu = Ls + Ls.T + ca.diagcat(*diag)
+        g_u = ca.vertcat(*grad)
+        A, b = ca.vertcat(*Arows), ca.vertcat(*brows)  # (N ns) × nU, G_lin = A dU + b
+        lb_s = lbg[dc.block_slice("soft_lower")]
+        ub_s = ubg[dc.block_slice("soft_upper")]
+        rho = gf[o["SL"][0] : o["SL"][1]]  # the slacks' penalty per point (exact)
+        nS = N * ns if self.slacks == "point" else ns
+        E = (
+            ca.DM.eye(N * ns)
+            if self.slacks == "point"
+            else ca.DM(np.tile(np.eye(ns), (N, 1)))  # row r of every point shares slack r
+        )
+        rho_q = rho if self.slacks == "point" else E.T @ rho
+        Hq = ca.blockcat([[Huu, ca.MX(nU, nS)], [ca.MX(nS, nU), self.eps * ca.MX.eye(nS)]])
+        Aq = ca.vertcat(ca.horzcat(A, E), ca.horzcat(A, -E))
+        inf = ca.DM.inf(N * ns)
+        lba = ca.vertcat(lb_s - b, -inf)
+        uba = ca.vertcat(inf, ub_s - b)
+        wu = w[o["U"][0] : o["U"][1]]
+        lbq = ca.vertcat(lbx[o["U"][0] : o["U"][1]] - wu, ca.DM.zeros(nS))
+        ubq = ca.vertcat(ubx[o["U"][0] : o["U"][1]] - wu, ca.DM.inf(nS))
+        gq = ca.vertcat(g_u, rho_q)
+        # what the expansion needs: the per-interval affine maps, A and b
+        maps = [ca.horzcat(*M) for M in (Phi, Gam, phi, Pc, Qc, rcol)]
+        opts = jit.jit_options({}) if jit_compile and jit.compiler_available() else {}
+        qp_data = [ca.densify(Hq), gq, ca.densify(Aq), lba, uba, lbq, ubq]
+        condense = ca.Function(
+            "rti_condense", [w, p, lbx, ubx, lbg, ubg], [*qp_data, sx[0], *maps, A, b], opts
+        )
+        # expansion: the new primal from the QP's solution, forward through the affine maps
+        # (the slacks: the least the linearised rows need)
+        xq = ca.MX.sym("xq", nU + nS)
+        sym = [ca.MX.sym(f"m{i}", M.sparsity()) for i, M in enumerate(maps)]
+        x0s, As, bs = ca.MX.sym("x0", nx), ca.MX.sym("A", A.shape), ca.MX.sym("b", b.shape)
+        Phis, Gams, phis, Pcs, Qcs, rcs = (ca.horzsplit(M, M.size2() // N) for M in sym)
+        du = xq[:nU]
+        xs, xcs = [x0s], []
+        for k in range(N):
+            uk = du[k * nu : (k + 1) * nu]
+            xcs.append(Pcs[k] @ xs[k] + Qcs[k] @ uk + rcs[k])
+            xs.append(Phis[k] @ xs[k] + Gams[k] @ uk + phis[k])
+        G_lin = As @ du + bs
+        w_new = ca.vertcat(
+            w[o["X"][0] : o["X"][1]] + ca.vertcat(*xs),
+            w[o["XC"][0] : o["XC"][1]] + ca.vertcat(*xcs),
+            wu + du,
+            ca.fmax(0, ca.fmax(lb_s - G_lin, G_lin - ub_s)),
+        )
+        expand = ca.Function("rti_expand", [w, lbg, ubg, xq, x0s, *sym, As, bs], [w_new], opts)
+        nq = nU + nS
+        self.qps = []
+        for name in self.qpsol.split("+"):
+            qp_opts = {"error_on_fail": False, "print_time": False}
+            if name == "qpoases":
+                qp_opts.update(printLevel="none", sparse=False, schur=False)
+            qp_opts.update(qp_options.get(name, {}))
+            shape = {"h": ca.Sparsity.dense(nq, nq), "a": ca.Sparsity.dense(2 * N * ns, nq)}
+            self.qps.append(ca.conic(f"rti_qp_{name}", name, shape, qp_opts))
+        self.qp = self.qps[0]
+        # the three are called from Python, not composed into one Function: called inside a
+        # Function, the QP solver gets a fresh memory at every call (measured: +0.9 ms a step,
+        # qpOASES without its hot start, and no stats); called directly, qpOASES hot-starts
+        # from the last QP's active set and reports its iterations
+        self._condense, self._expand = condense, expand
+        self.n_qp, self.n_rows = nq, 2 * N * ns
+        self.n_flows = nU
+
+    @staticmethod
+    def _stage_function(
+        nx: int, nu: int, nc: int, nres: int, patterns: list[ca.Sparsity]
+    ) -> ca.Function:
+        """Interval k's collocation states eliminated (SX, mapped over the intervals): from
+        the blocks of the defects (Dx, Dc, Du, value d), of the continuity (Ex, Ec, value c),
+        of the residuals' Jacobian (in XC and U) and of the gradient of f (in XC and U),
+
+        dXC_k = Pc dX_k + Qc dU_k + rc,   dX_{k+1} = Φ dX_k + Γ dU_k + φ,
+
+        and the interval's Gauss-Newton terms in (dX_k, dU_k): residual change G dX + F dU +
+        e, as Q = GᵀG, S = FᵀG, R = FᵀF, and the linear terms Pcᵀ∇_XC f + 2 Gᵀe and ∇_U f +
+        Qcᵀ∇_XC f + 2 Fᵀe. `patterns`: the sparsity of Dx, Dc, Du, Ex, Ec, JRc, JRu."""
+        names = ("Dx", "Dc", "Du", "Ex", "Ec", "JRc", "JRu")
+        Dx, Dc, Du, Ex, Ec, Jc, Ju = (
+            ca.SX.sym(n, sp) for n, sp in zip(names, patterns, strict=True)
+        )
+        dd, cc = ca.SX.sym("d", nc), ca.SX.sym("c", nx)
+        fc, fu = ca.SX.sym("fc", nc), ca.SX.sym("fu", nu)
+        sol = -ca.solve(Dc, ca.horzcat(Dx, Du, dd))
+        Pc, Qc, rc = sol[:, :nx], sol[:, nx : nx + nu], sol[:, -1]
+        Phi, Gam, phi = -(Ex + Ec @ Pc), -(Ec @ Qc), -(cc + Ec @ rc)
+        G, F, e = Jc @ Pc, Jc @ Qc + Ju, Jc @ rc
+        return ca.Function(
+            "interval_condensing",
+            [Dx, Dc, Du, dd, Ex, Ec, cc, Jc, Ju, fc, fu],
+            [
+                *(ca.densify(M) for M in (Phi, Gam, phi, Pc, Qc, rc)),
+                G.T @ G,
+                F.T @ G,
+                F.T @ F,
+                Pc.T @ fc + 2 * G.T @ e,
+                fu + Qc.T @ fc + 2 * F.T @ e,
+            ],
+        )
+
+    # ------------------------------------------------------------------ solve
+    def step(
+        self, w: ca.DM, p, lbx: ca.DM, ubx: ca.DM, lbg: ca.DM, ubg: ca.DM, warm: bool = True
+    ) -> tuple[ca.DM, dict]:
+        """One real-time iteration from `w` (the shifted plan) under these bounds: the new
+        primal and {success, iter_count, solver} of the dense QP (the solver's status; solver:
+        which of `qpsol`'s solved it). `warm`: the
+        last QP's multipliers as its start."""
+        out = self._condense(w, p, lbx, ubx, lbg, ubg)
+        qp_data, maps = out[:7], out[7:]
+        args = dict(zip(("h", "g", "a", "lba", "uba", "lbx", "ubx"), qp_data, strict=True))
+        if warm and self._lam is not None:
+            args["lam_x0"], args["lam_a0"] = self._lam
+        sol, stats, ok, solver = None, {}, False, -1
+        for tried, qp in enumerate(self.qps):  # the next solver only for a QP the last failed
+            try:
+                sol = qp(**args)
+            except RuntimeError:  # qpOASES raises on its failures whatever error_on_fail says
+                continue
+            stats = qp.stats()
+            ok = bool(stats.get("success", False))
+            solver = tried
+            if ok:
+                break
+        if sol is None:
+            self._lam = None
+            return w, {"success": False, "iter_count": -1, "solver": -1}
+        w_new = self._expand(w, lbg, ubg, sol["x"], *maps)
+        self._lam = (sol["lam_x"], sol["lam_a"]) if ok else None
+        iters = int(stats.get("iter_count", -1))
+        return w_new, {"success": ok, "iter_count": iters, "solver": solver}
