@@ -165,6 +165,8 @@ def shrink(path: Path) -> None:
         batch["cases"] = batch["cases"][:1]
     if "scenario" in doc:
         doc["scenario"]["duration"] = 0.05
+        if doc.get("cases"):  # one case (a later one may inject a fault after 0.05 s)
+            doc["cases"] = doc["cases"][:1]
         for case in doc.get("cases", []):
             if "scenario.duration" in case.get("set", {}):
                 case["set"]["scenario.duration"] = 0.05
