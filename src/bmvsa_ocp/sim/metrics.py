@@ -133,14 +133,38 @@ def governor_clipped_time(table: dict) -> float | None:
     return float(np.sum(h[held]))
 
 
+def _held(values: np.ndarray) -> np.ndarray:
+    """A signal the controller writes at its samples (NaN between them) held until the next
+    sample, 0 before the first."""
+    sampled = np.isfinite(values)
+    index = np.maximum.accumulate(np.where(sampled, np.arange(values.size), 0))
+    return np.where(sampled[index], values[index], 0.0)
+
+
+def governed_references(table: dict) -> tuple[np.ndarray, np.ndarray]:
+    """θ_ref and K_ref as the controller was given them: the requested ones plus what its
+    reference governor clipped (each sample's held to the next); the requested ones for a
+    controller without a governor."""
+    theta, stiffness = (np.asarray(table[c], dtype=float) for c in ("theta_ref", "K_joint_ref"))
+    if "governor_stiffness_clip" not in table:
+        return theta, stiffness
+    return (
+        theta + _held(np.asarray(table["governor_theta_clip"], dtype=float)),
+        stiffness + _held(np.asarray(table["governor_stiffness_clip"], dtype=float)),
+    )
+
+
 def felt_stiffness(table: dict, scenario_moment: np.ndarray) -> dict:
     """The quasi-static felt stiffness of a log (`sim.stiffness.quasi_static_stiffness`), fitted
-    against the scenario's own moment (a stiffness probe's fast part left out)."""
+    against the scenario's own moment (a stiffness probe's fast part left out): the deflection
+    from, and K_d as, the references the controller was given after its governor (a step of
+    θ_ref governed into a ramp is no deflection by the moment)."""
+    theta_ref, stiffness_ref = governed_references(table)
     return quasi_static_stiffness(
         table["t"],
         table["theta"],
-        table["theta_ref"],
+        theta_ref,
         np.asarray(scenario_moment, dtype=float),
-        table["K_joint_ref"],
+        stiffness_ref,
         table["K_joint"],
     )
