@@ -158,7 +158,8 @@ def felt_stiffness(table: dict, scenario_moment: np.ndarray) -> dict:
     """The quasi-static felt stiffness of a log (`sim.stiffness.quasi_static_stiffness`), fitted
     against the scenario's own moment (a stiffness probe's fast part left out): the deflection
     from, and K_d as, the references the controller was given after its governor (a step of
-    θ_ref governed into a ramp is no deflection by the moment)."""
+    θ_ref governed into a ramp is no deflection by the moment), the second after each step of
+    a requested reference left out (the joint's transient there is not quasi-static)."""
     theta_ref, stiffness_ref = governed_references(table)
     return quasi_static_stiffness(
         table["t"],
@@ -167,4 +168,5 @@ def felt_stiffness(table: dict, scenario_moment: np.ndarray) -> dict:
         np.asarray(scenario_moment, dtype=float),
         stiffness_ref,
         table["K_joint"],
+        steps=(table["theta_ref"], table["K_joint_ref"]),
     )

@@ -117,12 +117,17 @@ def quasi_static_stiffness(
     stiffness_ref: np.ndarray,
     k_joint: np.ndarray,
     settle: float = QUASI_STATIC_SETTLE,
+    steps: tuple[np.ndarray, ...] = (),
 ) -> dict[str, float | None]:
     """K_apparent [N m/rad], K_apparent/K_d, and the passive K_joint and K_d averaged over the
-    fit's samples (module docstring); None where the moment does not vary on those samples."""
+    fit's samples (module docstring); None where the moment does not vary on those samples.
+    The `settle` seconds after a jump of the moment are left out, and after a jump of any of
+    `steps` (the requested references: a step of θ_ref or K_ref, which the joint follows with
+    a transient of its own)."""
     keep = np.ones(t.size, dtype=bool)
-    for i in moment_jumps(tau_ext):
-        keep &= ~((t >= t[i]) & (t < t[i] + settle))
+    for signal in (tau_ext, *(np.asarray(s, dtype=float) for s in steps)):
+        for i in moment_jumps(signal):
+            keep &= ~((t >= t[i]) & (t < t[i] + settle))
     none = dict.fromkeys(("K_apparent", "K_apparent_ratio", "K_joint_mean", "K_d_mean"), None) | {
         "K_apparent_samples": int(keep.sum())
     }
