@@ -788,3 +788,43 @@ def test_random_mutations_never_raise(capsys, doc):
     if code == 2:
         assert "error:" in err and "mutated.yaml" in err
         assert "Traceback" not in err
+
+
+def _nmpc_file(tmp_path, nmpc: dict):
+    doc = {
+        "model": {"parameters": "lugo2019"},
+        "scenario": {"duration": 0.1, "theta_ref": 1.5707963, "stiffness_ref": 50.0},
+        "controllers": [{"name": "n", "type": "nmpc", "sample_time": 0.005, "nmpc": nmpc}],
+    }
+    path = tmp_path / "nmpc.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("nmpc", "message"),
+    [
+        ({"solver": "rti_condensed"}, "solver rti_condensed solves a dense QP"),
+        ({"qpsol": "daqp+qpoases"}, "qpsol daqp+qpoases is rti_condensed's"),
+        ({"solver": "rti_condensed", "qpsol": "qpoases", "condensed_slacks": "all"}, "row"),
+    ],
+)
+def test_the_condensed_iterations_settings_are_checked(tmp_path, capsys, nmpc, message):
+    path = _nmpc_file(tmp_path, nmpc)
+    assert cli.main(["validate", str(path)]) == cli.EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert str(path) in err and "controllers[0].nmpc" in err and message in err
+
+
+def test_a_simulation_file_runs_the_condensed_iteration(tmp_path):
+    """`nmpc: {solver: rti_condensed, qpsol: qpoases}` reaches the controller's settings."""
+    from bmvsa_ocp.sim.scenario import load_simulations
+
+    path = _nmpc_file(tmp_path, {"solver": "rti_condensed", "qpsol": "qpoases"})
+    (sim,) = load_simulations(path)
+    settings = sim.spec.controllers[0].nmpc.settings(0.005, "equilibrium")
+    assert (settings.solver, settings.qpsol, settings.condensed_slacks) == (
+        "rti_condensed",
+        "qpoases",
+        "row",
+    )

@@ -30,6 +30,7 @@ from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.components import COMPONENT_PARAMETERS, ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model, least_preload
 from bmvsa_ocp.models.leak import with_clock
+from bmvsa_ocp.ocp.condensed import CONDENSED_QPSOLS
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
@@ -192,8 +193,24 @@ class NmpcSpec(BaseModel):
     soft_weight: float = Field(
         _NMPC.soft_weight, gt=0, description="exact-penalty weight on slacks"
     )
-    solver: Literal["ipopt", "fatrop", "sqp_rti"] = _NMPC.solver
-    qpsol: Literal["qrqp", "hpipm", "osqp", "highs", "qpoases", "proxqp", "daqp"] = _NMPC.qpsol
+    solver: Literal["ipopt", "fatrop", "sqp_rti", "rti_condensed"] = Field(
+        _NMPC.solver,
+        description="`sqp_rti` (one SQP iteration a sample, sparse QP), `rti_condensed` (one "
+        "Gauss-Newton iteration condensed onto the flows, dense QP: ocp/condensed.py), or "
+        "`ipopt`/`fatrop` to convergence",
+    )
+    qpsol: Literal[
+        "qrqp", "hpipm", "osqp", "highs", "qpoases", "proxqp", "daqp", "daqp+qpoases"
+    ] = Field(
+        _NMPC.qpsol,
+        description="QP solver of sqp_rti (sparse) or rti_condensed (qpoases, daqp, "
+        "daqp+qpoases: dense)",
+    )
+    condensed_slacks: Literal["row", "point"] = Field(
+        _NMPC.condensed_slacks,
+        description="rti_condensed: one slack per soft row over the horizon (`row`, an L∞ "
+        "exact penalty) or per row and point (`point`, as the NLP)",
+    )
     sqp_iterations: int = Field(
         _NMPC.sqp_iterations, ge=1, le=50, description="SQP iterations per sample (sqp_rti)"
     )
@@ -259,6 +276,17 @@ class NmpcSpec(BaseModel):
         description="fixed back-off off both gas-volume limits, fraction of v0, on top of "
         "the measured one",
     )
+
+    @model_validator(mode="after")
+    def _qp_solver_fits(self):
+        dense = self.qpsol in CONDENSED_QPSOLS
+        if self.solver == "rti_condensed" and not dense:
+            raise ValueError(
+                f"solver rti_condensed solves a dense QP: qpsol one of {list(CONDENSED_QPSOLS)}"
+            )
+        if self.solver != "rti_condensed" and self.qpsol == "daqp+qpoases":
+            raise ValueError("qpsol daqp+qpoases is rti_condensed's (solver: rti_condensed)")
+        return self
 
     def settings(self, sample_time: float, objective: str) -> NmpcSettings:
         """These fields as the controller's `NmpcSettings`, for `objective`."""
