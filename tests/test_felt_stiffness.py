@@ -195,6 +195,38 @@ def test_quasi_static_fit_recovers_a_known_compliance(rng):
     assert none["K_apparent"] is None
 
 
+def test_felt_stiffness_is_fitted_against_the_governed_references():
+    """A θ_ref step the governor turns into a ramp (the log's governor_theta_clip at the 5 ms
+    samples, NaN between them) and a K_d beyond reach clipped to 80 N m/rad: the joint sits
+    on the governed reference, deflected by τ/K_gov. Against the governed references the fit
+    reads K_app/K_d = 1; against the requested ones the ramp's lag would count as
+    deflection. The second after the requested step is left out."""
+    from bmvsa_ocp.sim.metrics import felt_stiffness, governed_references
+
+    t = np.arange(0.0, 6.0, 1e-3)
+    theta_req = np.where(t >= 2.0, 1.9, 1.5)
+    theta_gov = 1.5 + np.clip((t - 2.0) * 1.0, 0.0, 0.4)  # the governed ramp at 1 rad/s
+    k_req, k_gov = np.full(t.size, 100.0), np.full(t.size, 80.0)
+    tau = 0.4 * t / 6.0 - 0.2  # a slow moment ramp
+    sampled = np.arange(t.size) % 5 == 0
+    table = {
+        "t": t,
+        "theta": theta_gov + tau / k_gov,
+        "theta_ref": theta_req,
+        "K_joint_ref": k_req,
+        "K_joint": k_gov,
+        "governor_theta_clip": np.where(sampled, theta_gov - theta_req, np.nan),
+        "governor_stiffness_clip": np.where(sampled, k_gov - k_req, np.nan),
+    }
+    th, k = governed_references(table)
+    np.testing.assert_allclose(k, 80.0)
+    assert np.max(np.abs(th - theta_gov)) < 1.0 * 5e-3 + 1e-12  # held for one sample at most
+    out = felt_stiffness(table, tau)
+    assert out["K_apparent_ratio"] == pytest.approx(1.0, rel=1e-2)
+    assert out["K_d_mean"] == pytest.approx(80.0)
+    assert out["K_apparent_samples"] == t.size - 1000  # [2 s, 3 s) after the step left out
+
+
 def test_probe_frequencies_and_checks():
     probe = StiffnessProbe(amplitude=0.01, frequency_min=0.1, frequency_max=30.0, count=16)
     f = probe.frequencies

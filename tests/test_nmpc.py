@@ -249,17 +249,10 @@ def test_stagewise_layout_with_sqpmethod_takes_the_same_steps():
     np.testing.assert_allclose(b.states[0], a.states[0], atol=1e-5)
 
 
-@pytest.mark.skipif(not ca.has_conic("hpipm"), reason="hpipm is not available")
-def test_hpipm_real_time_iteration_keeps_the_limits_and_tracks_like_qrqp():
-    """`qpsol: hpipm` (the stage-wise layout, Riccati QP) in closed loop on the stress
-    scenario through its first moment step (2 s): every limit kept as with qrqp, no fallback,
-    and θ, K_joint tracked like qrqp's within 5 % RMS."""
-    duration = 2.5
-    runs = {
-        q: closed_loop(nmpc(STRESS, qpsol=q, jit=False), STRESS, duration)
-        for q in ("qrqp", "hpipm")
-    }
-    for res in runs.values():
+def assert_keeps_limits_and_tracks_like(candidate, reference, rel: float) -> None:
+    """Both closed loops keep the gas volumes and the cables' floor and never fall back, and
+    the candidate tracks θ and K_joint like the reference within `rel` RMS."""
+    for res in (candidate, reference):
         mon = limit_report(res.table, Limits(), P)
         assert mon["gas_volume_min"]["worst_excursion"] < 1e-4 * P.hpa_volume
         assert mon["gas_volume_max"]["worst_excursion"] < 1e-4 * P.hpa_volume
@@ -271,7 +264,20 @@ def test_hpipm_real_time_iteration_keeps_the_limits_and_tracks_like_qrqp():
         return np.sqrt(np.mean((t[key] - t[f"{key}_ref"]) ** 2))
 
     for key in ("theta", "K_joint"):
-        assert rms(runs["hpipm"], key) == pytest.approx(rms(runs["qrqp"], key), rel=0.05)
+        assert rms(candidate, key) == pytest.approx(rms(reference, key), rel=rel)
+
+
+@pytest.mark.skipif(not ca.has_conic("hpipm"), reason="hpipm is not available")
+def test_hpipm_real_time_iteration_keeps_the_limits_and_tracks_like_qrqp():
+    """`qpsol: hpipm` (the stage-wise layout, Riccati QP) in closed loop on the stress
+    scenario through its first moment step (2 s): every limit kept as with qrqp, no fallback,
+    and θ, K_joint tracked like qrqp's within 5 % RMS."""
+    duration = 2.5
+    runs = {
+        q: closed_loop(nmpc(STRESS, qpsol=q, jit=False), STRESS, duration)
+        for q in ("qrqp", "hpipm")
+    }
+    assert_keeps_limits_and_tracks_like(runs["hpipm"], runs["qrqp"], rel=0.05)
 
 
 def test_momentum_observer_recovers_the_external_moment():
@@ -471,19 +477,7 @@ def test_condensed_real_time_iteration_tracks_like_the_default(slacks, qpsol):
             duration,
         ),
     }
-    for res in runs.values():
-        mon = limit_report(res.table, Limits(), P)
-        assert mon["gas_volume_min"]["worst_excursion"] < 1e-4 * P.hpa_volume
-        assert mon["gas_volume_max"]["worst_excursion"] < 1e-4 * P.hpa_volume
-        assert mon["tension_min"]["worst_excursion"] < 0.05
-        assert res.failures == 0
-
-    def rms(res, key):
-        t = res.table
-        return np.sqrt(np.mean((t[key] - t[f"{key}_ref"]) ** 2))
-
-    for key in ("theta", "K_joint"):
-        assert rms(runs[slacks], key) == pytest.approx(rms(runs["default"], key), rel=0.10)
+    assert_keeps_limits_and_tracks_like(runs[slacks], runs["default"], rel=0.10)
 
 
 def test_condensed_iteration_refuses_a_transcription_it_does_not_condense():

@@ -54,7 +54,7 @@ THETA_POINTS, STIFFNESS_POINTS, BISECTION_STEPS = 41, 48, 12
 #: The angle then still had the full q_max: a step of θ_ref was governed into a ramp at full
 #: flow, which the plan could follow only with every valve on its bound, and the QP's active
 #: set changed at every sample (a 0.7 rad step on a 60 mm pulley: 168 of 1200 steps over dt,
-#: p99 15 ms); with the angle inside the share, none
+#: p99 15 ms); with the angle inside the share, 1 (p99 4.5 ms)
 REFERENCE_FLOW_SHARE = 0.8
 #: the quantities checked at each (θ_d, K, τ): gas volumes, pressures, tensions, strokes
 _CHECKED = ("v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22", "T1", "T2", "x1", "x2")

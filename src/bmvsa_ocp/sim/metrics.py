@@ -126,9 +126,7 @@ def governor_clipped_time(table: dict) -> float | None:
         return 0.0
     scale = np.abs(np.asarray(table["K_joint_ref"], dtype=float)) + 1.0
     clipped = (np.abs(clip_k) > 1e-9 * scale) | (np.abs(clip_th) > 1e-9)
-    # hold each sample's verdict until the next sample
-    index = np.maximum.accumulate(np.where(sampled, np.arange(t.size), 0))
-    held = clipped[index] & sampled[index]
+    held = _held(np.where(sampled, clipped, np.nan)) > 0  # each verdict until the next sample
     h = np.append(np.diff(t), 0.0)
     return float(np.sum(h[held]))
 

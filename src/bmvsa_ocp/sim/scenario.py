@@ -30,7 +30,7 @@ from bmvsa_ocp.control.passive import PassiveController
 from bmvsa_ocp.models.components import COMPONENT_PARAMETERS, ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model, least_preload
 from bmvsa_ocp.models.leak import with_clock
-from bmvsa_ocp.ocp.condensed import CONDENSED_QPSOLS
+from bmvsa_ocp.ocp.condensed import CONDENSED_QPSOLS, SLACK_MODES
 from bmvsa_ocp.ocp.kinds import InitialState, Objective
 from bmvsa_ocp.params import PARAMETER_NAMES, JointParameters, Limits, PaperGains
 from bmvsa_ocp.signals import Signal
@@ -206,7 +206,7 @@ class NmpcSpec(BaseModel):
         description="QP solver of sqp_rti (sparse) or rti_condensed (qpoases, daqp, "
         "daqp+qpoases: dense)",
     )
-    condensed_slacks: Literal["row", "point"] = Field(
+    condensed_slacks: Literal[SLACK_MODES] = Field(
         _NMPC.condensed_slacks,
         description="rti_condensed: one slack per soft row over the horizon (`row`, an L∞ "
         "exact penalty) or per row and point (`point`, as the NLP)",

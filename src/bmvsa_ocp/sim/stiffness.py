@@ -97,8 +97,9 @@ class StiffnessProbe(BaseModel):
 
 
 def moment_jumps(tau: np.ndarray, fraction: float = JUMP_FRACTION) -> np.ndarray:
-    """Rows where the moment jumps: a sample-to-sample change above `fraction` of its range
-    (and above 1e-9 N m). With `fraction` 0, every change of a piecewise-constant signal."""
+    """Rows where a signal (the moment, or a reference) jumps: a sample-to-sample change
+    above `fraction` of its range (and above 1e-9 of its unit). With `fraction` 0, every
+    change of a piecewise-constant signal."""
     span = float(np.ptp(tau)) if np.size(tau) else 0.0
     return np.flatnonzero(np.abs(np.diff(tau)) > max(fraction * span, 1e-9)) + 1
 
