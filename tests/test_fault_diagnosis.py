@@ -237,3 +237,74 @@ def test_a_stuck_valve_is_not_taken_for_a_leak_afterwards(valve, flow):
     assert np.nanmax(case.result.table["nmpc_safe_hold"]) == 0.0
     outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
     assert max(outside.values(), default=0.0) <= 0.05, outside
+
+
+def test_a_slow_leak_is_told_from_a_stuck_valve_by_what_the_commands_did():
+    """0.2 /s on accumulator 11 of the top design: its apparent flow (0.8 q_max) a valve could
+    deliver, but the line's implied oil does not run straight while the commands vary (a
+    stuck valve's would); y − ∫q_cmd does. Declared a leak at once, with its rate (before: a
+    stuck q11 at 85 ms, a false alarm, and the leak 80 ms later)."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "11", "rate": 0.2}, duration=1.3)
+    (record,) = case.result.faults
+    assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "11")
+    assert first["estimate"] == pytest.approx(0.2, rel=0.1)
+
+
+def _line_history(kind: str, commands: str) -> list:
+    """The diagnosis fed a synthetic line 11 at rest (θ = π/2) for 0.6 s: commanded flows
+    `commands` ("steady": 0.2 q_max; "varying": 0.2 q_max ± 0.5 q_max at 3 Hz), and from
+    0.2 s a valve stuck at −0.4 q_max (`kind` "stuck"; once found, commanded at its estimate,
+    as the NMPC's plan does) or a leak draining the implied oil at 0.6 q_max ("leak": rate
+    λ = 0.6 q_max / V_gas; the implied oil falls by V_gas (e^{λ t} − 1) on top of the
+    commanded oil). Returns the events (type, target, estimate) and λ."""
+    from bmvsa_ocp.control.base import Measurement
+    from bmvsa_ocp.control.diagnosis import FaultDiagnosis
+    from bmvsa_ocp.params import JointParameters
+
+    params = JointParameters()
+    dt, q_max = 0.005, 3e-5
+    diag = FaultDiagnosis(params, dt, q_max)
+    theta, oil = math.pi / 2, 0.0
+    gas0 = diag._volume(0, theta, oil)
+    rate = 0.6 * q_max / gas0
+    for k in range(121):
+        t = k * dt
+        wave = 0.5 * math.sin(2 * math.pi * 3 * t) if commands == "varying" else 0.0
+        flows = np.array([(0.2 + wave) * q_max, 0.0, 0.0, 0.0])
+        if 0 in diag.stuck:
+            flows[0] = diag.stuck[0]
+        delivered = -0.4 * q_max if kind == "stuck" and t > 0.2 else flows[0]
+        oil += dt * delivered
+        implied = oil
+        if kind == "leak" and t > 0.2:
+            implied = oil - gas0 * (math.exp(rate * (t - 0.2)) - 1.0)
+        volumes = [diag._volume(i, theta, implied if i == 0 else 0.0) for i in range(4)]
+        pressures = params.gas_constant / np.array(volumes)
+        diag.oil_residuals(
+            Measurement(t, theta, 0.0, pressures), np.array([implied, 0, 0, 0]), flows
+        )
+    return [(e.type, e.target, e.estimate) for e in diag.events], rate
+
+
+@pytest.mark.parametrize("commands", ["steady", "varying"])
+def test_a_stuck_valve_is_a_stuck_valve_whatever_the_commands(commands):
+    ((kind, target, flow),), _ = _line_history("stuck", commands)
+    assert (kind, target) == ("valve_stuck", "q11")
+    assert flow == pytest.approx(-0.4 * 3e-5, rel=0.05)
+
+
+def test_a_leak_under_varying_commands_is_declared_with_its_rate():
+    ((kind, target, estimate),), rate = _line_history("leak", "varying")
+    assert (kind, target) == ("gas_leak", "11")
+    assert estimate == pytest.approx(rate, rel=0.1)
+
+
+def test_a_leak_under_steady_commands_is_first_taken_for_a_stuck_valve():
+    """Steady commands: both hypotheses run straight, the data cannot tell them apart. The
+    stuck valve is taken first (a re-plan, not a hold); the fixed flow does not explain what
+    follows, and the leak is declared then."""
+    kinds = [e[0] for e in _line_history("leak", "steady")[0]]
+    assert kinds == ["valve_stuck", "gas_leak"]

@@ -83,6 +83,17 @@ RECENT = 2
 ONSET_SAMPLES = 2
 #: an apparent flow beyond this multiple of q_max is not a valve's: the gas constant falls
 LEAK_FLOW = 1.05
+#: below it, the line's history since the change point tells the two apart where the commands
+#: varied: a stuck valve delivers one flow whatever is commanded (the implied oil y is a line
+#: in time), a leak drains the line on top of what its working valve delivers (y − ∫q_cmd is
+#: a line, falling). The hypothesis whose least-squares line leaves `DECISIVE` times less
+#: residual than the other's, over at least `FIT_SAMPLES` samples, is taken; a tie (steady
+#: commands, or noise larger than what the commands did) keeps the stuck valve, re-tested
+FIT_SAMPLES = 5
+DECISIVE = 4.0
+#: samples of the history kept for that fit (the change point lies within them or the fit
+#: takes the latest ones)
+HISTORY = 24
 
 
 @dataclass
@@ -129,6 +140,8 @@ class FaultDiagnosis:
         self._cusum = np.zeros(4)  # [m³]
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
+        self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
+        self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
 
     # ------------------------------------------------------------- screening
     def screen(self, m: Measurement, predicted: np.ndarray | None) -> Measurement:
@@ -194,9 +207,12 @@ class FaultDiagnosis:
         dt = self.sample_time
         oil = np.asarray(oil, dtype=float).copy()
         flows = np.asarray(flows, dtype=float)
+        self._last_theta = m.theta  # the gas volumes of this sample's leak test
         if self._drift is None:
             self._drift = oil.copy()
+            self._history.append((m.t, oil.copy(), self._commanded.copy()))
             return oil
+        self._commanded = self._commanded + dt * flows
         predicted = self._drift + dt * flows
         jump = oil - predicted
         for i in np.flatnonzero(self._pressure_jump(jump, m) > 1.0):
@@ -213,6 +229,7 @@ class FaultDiagnosis:
         innovation = oil - predicted
         self._drift = predicted + gain * dt * innovation
         self._residuals.append(gain * innovation)
+        self._history.append((m.t, oil.copy(), self._commanded.copy()))
         if len(self._residuals) == self._residuals.maxlen:
             allowance = FLOW_RESIDUAL * self.flow_max
             self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance, oil)
@@ -275,12 +292,40 @@ class FaultDiagnosis:
             elif abs(apparent) > LEAK_FLOW * self.flow_max:
                 self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
                 self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", apparent)
+            elif (rate := self._leak_rate(i)) is not None:
+                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
+                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", rate)
             else:
                 self.stuck[i] = apparent
                 self._stuck_at[i] = t
                 self._restart_evidence(i, oil)
                 action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
                 self._event("valve_stuck", VALVES[i], t, action, apparent)
+
+    def _leak_rate(self, i: int) -> float | None:
+        """Line i's leak rate [1/s] if its history since the change point says leak rather
+        than stuck valve (`DECISIVE`), else None. Both hypotheses are straight lines fitted by
+        least squares: stuck, the implied oil y = a + b t; leak, y − ∫q_cmd = a + b t with
+        b < 0 (a leak only lowers the pressure, so the implied oil falls). A leak of rate λ
+        (C' = −λ C) drains the implied oil at λ times the gas volume: λ = −b / V_gas."""
+        t0 = self._onset[0][i]
+        rows = [h for h in self._history if h[0] >= t0 - 1e-12]
+        if len(rows) < FIT_SAMPLES:
+            rows = list(self._history)[-FIT_SAMPLES:]
+        if len(rows) < FIT_SAMPLES:
+            return None
+        t = np.array([h[0] for h in rows])
+        y = np.array([h[1][i] for h in rows])
+        u = np.array([h[2][i] for h in rows])
+        basis = np.column_stack([np.ones_like(t), t - t[0]])
+        stuck = np.linalg.lstsq(basis, y, rcond=None)
+        leak = np.linalg.lstsq(basis, y - u, rcond=None)
+        rss_stuck = float(np.sum((basis @ stuck[0] - y) ** 2))
+        rss_leak = float(np.sum((basis @ leak[0] - (y - u)) ** 2))
+        slope = float(leak[0][1])
+        if slope >= 0.0 or rss_stuck <= DECISIVE * rss_leak:
+            return None
+        return -slope / self._volume(i, self._last_theta, float(y[-1]))
 
     def _event(self, kind: str, target: str, t: float, action: str, estimate=None) -> None:
         value = None if estimate is None else float(estimate)
