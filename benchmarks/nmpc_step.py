@@ -110,6 +110,9 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
         "condensed_slacks": "row",
     },
     "cond_point_daqp": {"solver": "rti_condensed", "qpsol": "daqp", "condensed_slacks": "point"},
+    # 1 kHz: a uniform horizon of 20 samples (20 ms), and 20 intervals growing to 100 ms
+    "khz_20ms": {"sample_time": 1e-3},
+    "khz_100ms": {"sample_time": 1e-3, "horizon_duration": 0.1},
     "paper": None,
 }
 QUICK_OPTIONS = ("ipopt_d2", "default", "rti_d1", "paper")
@@ -142,9 +145,8 @@ class Scenario:
 
 
 def nmpc_settings(fields: dict[str, Any]) -> NmpcSettings:
-    return NmpcSettings(
-        sample_time=NMPC_SAMPLE_TIME, horizon=HORIZON, disturbance="estimate", **fields
-    )
+    base = {"sample_time": NMPC_SAMPLE_TIME, "horizon": HORIZON, "disturbance": "estimate"}
+    return NmpcSettings(**{**base, **fields})
 
 
 def build_controller(name: str, scenario: Scenario) -> NmpcController | PaperController:

@@ -127,6 +127,8 @@ def check_supported(c: NmpcController) -> None:
         problems.append("the stage-wise layout")
     if s.fault_diagnosis:
         problems.append("fault diagnosis (its screening of the measurement is Python's)")
+    if c.dc.variable_mesh:
+        problems.append("a horizon of growing intervals (horizon_duration)")
     if problems:
         raise ValueError(f"{c.name}: no C step for " + "; ".join(problems))
 

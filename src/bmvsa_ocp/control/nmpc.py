@@ -123,6 +123,10 @@ class NmpcSettings:
     #: rejects the moment, whatever K_joint is) — `ocp.problems.angle_and_stiffness_errors`
     objective: str = "equilibrium"
     horizon: int = 20
+    #: the horizon's length [s]; None: horizon × sample_time (uniform intervals). Longer: the
+    #: intervals grow geometrically from one sample time, h_k = dt g^k (`horizon_intervals`),
+    #: so that a fast sample (1 kHz) still looks 100 ms ahead with N = 20
+    horizon_duration: float | None = None
     degree: int = 2
     points: str = "radau"
     #: (theta, stiffness, flow, rate, co_contraction); None: `DEFAULT_WEIGHTS` of the objective
@@ -250,6 +254,30 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
     )
 
 
+def horizon_intervals(sample_time: float, intervals: int, duration: float | None) -> np.ndarray:
+    """The N interval lengths [s] of the NMPC's horizon: all `sample_time` when `duration` is
+    None (or N dt), else growing geometrically from one sample time, h_k = dt g^k, with the
+    growth g > 1 that makes them sum to `duration` (the first interval is the sample the
+    command is applied over; the late ones see the slow modes and the limits ahead)."""
+    dt, N = float(sample_time), int(intervals)
+    if duration is None or abs(duration - N * dt) <= 1e-12 * N * dt:
+        return np.full(N, dt)
+    if duration < N * dt:
+        raise ValueError(
+            f"horizon_duration {duration:g} s is shorter than horizon × sample_time "
+            f"({N} × {dt:g} s): the intervals would be shorter than a sample"
+        )
+    lo, hi = 1.0, 2.0
+    while dt * np.sum(hi ** np.arange(N)) < duration:
+        hi *= 2.0
+    for _ in range(200):  # bisection on the growth, to machine precision
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if dt * np.sum(mid ** np.arange(N)) < duration else (lo, mid)
+    lengths = dt * hi ** np.arange(N)
+    lengths[0] = dt
+    return lengths
+
+
 class NmpcController:
     """Receding-horizon tracking of θ_ref and K_joint_ref with every limit as a constraint.
 
@@ -312,7 +340,24 @@ class NmpcController:
         stagewise = self.s.solver == "fatrop" or (
             self.s.solver == "sqp_rti" and self.s.qpsol in STRUCTURED_QPSOLS
         )
-        layout = {"path_points": self.s.path_points, "stagewise": stagewise}
+        # the horizon's intervals: uniform (one sample each), or growing (`horizon_duration`)
+        lengths = horizon_intervals(self.sample_time, self.s.horizon, self.s.horizon_duration)
+        uniform = bool(np.all(lengths == self.sample_time))
+        if not uniform and self.s.solver == "rti_condensed":
+            raise ValueError("horizon_duration: the condensed iteration takes uniform intervals")
+        duration = float(lengths.sum()) if not uniform else self.s.horizon * self.sample_time
+        fractions = None if uniform else lengths / lengths.sum()
+        #: the horizon's node times after the sample's [s]
+        self._node_offsets = (
+            self.sample_time * np.arange(self.s.horizon + 1)
+            if uniform
+            else np.concatenate([[0.0], np.cumsum(lengths)])
+        )
+        layout = {
+            "path_points": self.s.path_points,
+            "stagewise": stagewise,
+            "mesh": "uniform" if uniform else "variable",
+        }
         self.dc = DirectCollocation(structure, self.s.horizon, scheme, solver, opts, **layout)
         # the first step (and any step without a previous plan) is solved to convergence by
         # IPOPT on the same transcription (not timed, not JIT-compiled)
@@ -322,6 +367,9 @@ class NmpcController:
             if solver in ("ipopt", "fatrop")
             else DirectCollocation(structure, self.s.horizon, scheme, *init_setup, **layout)
         )
+        if not uniform:  # a sample ahead is part of an interval late in the horizon
+            for dc in {id(self.dc): self.dc, id(self._init): self._init}.values():
+                dc.set_shift(self.sample_time, duration, fractions)
         # the condensed real-time iteration reads the same NLP (ocp/condensed.py)
         self._rti = (
             CondensedRti(self.dc, self.s.qpsol, self.s.condensed_slacks, self.s.jit)
@@ -381,7 +429,8 @@ class NmpcController:
             x_init=np.zeros(self.model.nx),
             params=self.params.vector(),
             weights=np.array([*self.s.cost_weights, 0.0]),  # + the co-contraction target
-            duration=self.s.horizon * self.sample_time,
+            duration=duration,
+            interval_fractions=fractions,
             disturbance=None,
             reference=None,
             path_lb=lb,
@@ -484,10 +533,10 @@ class NmpcController:
         return np.vstack(self.feasible.govern(theta, stiffness))
 
     def _govern(self, t0: float) -> np.ndarray:
-        """The governed references at the horizon's nodes t0 + k dt: clipped into the
+        """The governed references at the horizon's nodes t0 + t_k: clipped into the
         feasible set and rate-limited to what the valves can follow (`RateLimits`), from the
         governor's value at the previous sample (its state)."""
-        nodes = t0 + self.sample_time * np.arange(self.dc.N + 1)
+        nodes = t0 + self._node_offsets
         target = self._static(nodes)
         if self.feasible is None:
             return target
@@ -505,7 +554,7 @@ class NmpcController:
 
     def _reference(self, t0: float):
         """The governed references as a signal of the horizon's own time (0 at t0)."""
-        nodes = t0 + self.sample_time * np.arange(self.dc.N + 1)
+        nodes = t0 + self._node_offsets
         governed = self._govern(t0)
         return lambda t: np.vstack([np.interp(t0 + np.asarray(t), nodes, row) for row in governed])
 
@@ -625,7 +674,7 @@ class NmpcController:
         """The last plan's state at this sample (for what no sensor measures), if any."""
         if self.components.ideal or self._plan is None:
             return None
-        return self._plan.states[:, min(self._plan_age + 1, self.dc.N)]
+        return self._plan.states[:, self._plan_node(self._plan_age + 1)]
 
     def step(self, m: Measurement) -> ControlOutput:
         """One NMPC sample: update the moment estimate, solve the horizon warm-started from the
@@ -729,9 +778,22 @@ class NmpcController:
         the safe hold, every valve closed (the oil held)."""
         usable = (
             self._plan is not None
-            and self._plan_age < self.dc.N
+            and self._plan_age * self.sample_time < self._node_offsets[-1] * (1 - 1e-9)
             and self._consecutive <= self.s.fallback_steps
         )
         if not usable:
             return np.zeros(self.model.nu), True
-        return self._plan.inputs[:, self._plan_age], False
+        return self._plan.inputs[:, self._plan_interval(self._plan_age)], False
+
+    def _plan_node(self, samples: int) -> int:
+        """The last plan's node nearest to `samples` sample times after it was made."""
+        if samples <= self.dc.N and self._node_offsets[samples] == samples * self.sample_time:
+            return samples  # uniform intervals: node k is k samples on
+        return int(np.abs(self._node_offsets - samples * self.sample_time).argmin())
+
+    def _plan_interval(self, samples: int) -> int:
+        """The last plan's interval that holds the sample `samples` sample times after it."""
+        if samples < self.dc.N and self._node_offsets[samples] == samples * self.sample_time:
+            return samples
+        at = samples * self.sample_time * (1 + 1e-9)
+        return int(min(np.searchsorted(self._node_offsets, at, side="right") - 1, self.dc.N - 1))

@@ -395,6 +395,7 @@ class DirectCollocation:
         # interval lengths: h = T/N, or T f_k with the fractions f_k given at call time
         # (`OcpData.interval_fractions`; a refined mesh, `ocp/refine.py`)
         self.variable_mesh = mesh == "variable"
+        self._sources: tuple[np.ndarray, np.ndarray] | None = None  # the shift (`set_shift`)
         self.structure = structure
         self.model = structure.model
         self.N = intervals
@@ -841,9 +842,11 @@ class DirectCollocation:
                 qp["structure_detection"] = "manual"
         return qp
 
-    def _build_shift(self) -> None:
-        """The one-interval shift of primal and dual vectors as an index map (it only moves
-        and repeats entries), applied in the solver's order by one CasADi Function."""
+    def _build_shift(self, sources: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """The receding-horizon shift of primal and dual vectors as an index map (it only
+        moves and repeats entries), applied in the solver's order by one CasADi Function.
+        `sources`: (node, interval) maps of `shift_sources`; None: one interval ahead."""
+        self._sources = sources
         idx_x = self.shift_primal(np.arange(self.n_var, dtype=float)).astype(int)
         idx_g = self.shift_dual(np.arange(self._n_g, dtype=float)).astype(int)
         if self.stagewise:  # conjugate with the permutations: solver order in and out
@@ -1105,25 +1108,55 @@ class DirectCollocation:
         return V
 
     # ------------------------------------------------------- receding horizon
-    @staticmethod
-    def _shift(block: np.ndarray, rows: int, groups: int, N: int) -> np.ndarray:
-        """Columns of `groups` interval-indexed (rows × N) blocks moved one interval earlier;
-        the last interval keeps its values (stored column-major, groups side by side)."""
+    def shift_sources(
+        self, advance: float, duration: float, fractions=None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the horizon moved `advance` seconds ahead takes its warm start from, on the
+        grid of `duration` and `fractions`: for each node j the old node nearest to t_j +
+        advance, for each interval j the old interval holding the midpoint of [t_j, t_j+1] +
+        advance (clamped to the horizon). On the uniform grid with advance = T/N this is the
+        one-interval shift (j + 1, the last kept); on a grid whose intervals grow, the late
+        nodes take their own old values (the sample is short against their interval)."""
+        tb = self.times(duration, fractions)[0]
+        moved = tb + advance
+        nodes = np.abs(moved[:, None] - tb[None, :]).argmin(axis=1)
+        mid = 0.5 * (tb[:-1] + tb[1:]) + advance
+        intervals = np.clip(np.searchsorted(tb, mid, side="right") - 1, 0, self.N - 1)
+        return nodes, intervals
+
+    def set_shift(self, advance: float, duration: float, fractions=None) -> None:
+        """Make `shift` move the horizon by `advance` seconds on this grid (`shift_sources`);
+        the default, built with the solver, is one interval."""
+        if self.free_initial:
+            raise ValueError("the receding-horizon shift assumes a fixed initial state")
+        self._build_shift(self.shift_sources(advance, duration, fractions))
+
+    def _interval_source(self) -> np.ndarray:
+        """The old interval each interval takes its warm start from (one interval ahead by
+        default)."""
+        if self._sources is not None:
+            return self._sources[1]
+        return np.minimum(np.arange(self.N) + 1, self.N - 1)
+
+    def _shift(self, block: np.ndarray, rows: int, groups: int, N: int) -> np.ndarray:
+        """Columns of `groups` interval-indexed (rows × N) blocks taken from their source
+        intervals (`_interval_source`: one interval earlier by default, the last keeping its
+        values), stored column-major, groups side by side."""
         if block.size == 0:
             return block
-        arr = block.reshape(groups, N, rows).copy()  # column-major: [group, interval, row]
-        arr[:, :-1, :] = arr[:, 1:, :]
-        return arr.ravel()
+        arr = block.reshape(groups, N, rows)  # column-major: [group, interval, row]
+        return arr[:, self._interval_source(), :].ravel()
 
     def shift_primal(self, V: np.ndarray) -> np.ndarray:
-        """A primal (or lam_x) vector moved one interval ahead: the warm start of the next
-        receding-horizon step."""
+        """A primal (or lam_x) vector moved one sample ahead (one interval by default,
+        `set_shift`): the warm start of the next receding-horizon step."""
         N, d = self.N, self.scheme.degree
         out = np.array(V, dtype=float).copy()
         a, b = self._offsets["X"]
         X = out[a:b].reshape(N + 1, self.nx)
-        X[:-1] = X[1:].copy()
-        out[a:b] = X.ravel()
+        default = np.minimum(np.arange(N + 1) + 1, N)
+        nodes = self._sources[0] if self._sources is not None else default
+        out[a:b] = X[nodes].ravel()
         for key, rows, groups in (
             ("XC", self.nx * d, 1),
             ("U", self.nu, 1),

@@ -184,6 +184,13 @@ class NmpcSpec(BaseModel):
 
     model_config = _STRICT
     horizon: int = Field(_NMPC.horizon, ge=2, le=400)
+    horizon_duration: float | None = Field(
+        _NMPC.horizon_duration,
+        gt=0,
+        description="the horizon's length [s] (null: horizon × sample_time); longer: the "
+        "intervals grow geometrically from one sample time, so that a 1 kHz NMPC looks "
+        "100 ms ahead with 20 intervals",
+    )
     degree: int = Field(_NMPC.degree, ge=1, le=5)
     points: Literal["radau", "legendre"] = _NMPC.points
     path_points: Literal["all", "boundaries"] = Field(
@@ -323,6 +330,16 @@ class ControllerSpec(BaseModel):
     def _passive_rests(self):
         if self.type == "passive" and self.objective == "position":
             raise ValueError("a passive joint (valves closed) cannot hold a position")
+        return self
+
+    @model_validator(mode="after")
+    def _horizon_spans_its_intervals(self):
+        length = self.nmpc.horizon_duration
+        if self.type == "nmpc" and length is not None and length < self.nmpc.horizon * self.dt:
+            raise ValueError(
+                f"nmpc.horizon_duration {length:g} s is shorter than nmpc.horizon × sample_time "
+                f"({self.nmpc.horizon} × {self.dt:g} s): intervals shorter than a sample"
+            )
         return self
 
     @property
