@@ -126,3 +126,15 @@ def test_a_horizon_shorter_than_its_intervals_is_refused_in_a_file(tmp_path, cap
     assert cli.main(["validate", str(path)]) == cli.EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert str(path) in err and "controllers[0]" in err and "nmpc.horizon_duration" in err
+
+
+def test_a_faster_sample_keeps_the_governors_gas_margin():
+    """The governor's gas margin is q_max times the sample time but at least 5 ms of it: the
+    1 kHz NMPC governs into the 5 ms NMPC's set (with one 1 ms sample of margin the stress
+    scenario's plan sat on v_min and P_max and left both, benchmarks/README.md)."""
+    sets = [
+        NmpcController(_Reference(), settings=NmpcSettings(jit=False, sample_time=dt)).feasible
+        for dt in (5e-3, 1e-3)
+    ]
+    np.testing.assert_array_equal(sets[0].stiffness_max, sets[1].stiffness_max)
+    np.testing.assert_array_equal(sets[0].stiffness_min, sets[1].stiffness_min)

@@ -14,7 +14,9 @@ deflection: the joint's ζ ≈ 0.005, and the first swing lasts a quarter period
 samples). (θ_d, K) is feasible when, at rest and at both deflections:
 
 * every gas volume v satisfies v_min + m_v ≤ v ≤ v_max − m_v, with m_v = q_max · dt: the oil
-  the valves move in one sample, the most the plant can drift before the next correction;
+  the valves move in one sample, the most the plant can drift before the next correction (the
+  NMPC passes its sample time but at least `MARGIN_TIME`: what the margin absorbs, the
+  real-time iteration's linearisation and prediction errors, does not shrink with the sample);
 * every pressure, evaluated at v − m_v, stays ≤ P_max (the pressure distance that m_v makes:
   steepest at small volumes, so it is a pressure margin from the design, not a fixed fraction);
 * both cables keep T ≥ T_min; both pistons stay inside the stroke.
@@ -56,6 +58,12 @@ THETA_POINTS, STIFFNESS_POINTS, BISECTION_STEPS = 41, 48, 12
 #: set changed at every sample (a 0.7 rad step on a 60 mm pulley: 168 of 1200 steps over dt,
 #: p99 15 ms); with the angle inside the share, 1 (p99 4.5 ms)
 REFERENCE_FLOW_SHARE = 0.8
+#: the least time of full flow the NMPC's gas margin m_v stands for [s]. Measured: with one
+#: sample of it at 1 kHz (m_v a fifth of the 5 ms NMPC's) the stress scenario of
+#: problems/nmpc_vs_paper.yaml governed K up to 274.5 N m/rad instead of 272.6, the plan sat
+#: on v_min and P_max for 0.6 s, the real-time QP churned (p99 100 ms CPU) and the plant left
+#: both limits for 82 ms; at 5 ms (the default NMPC's sample: its figures are unchanged)
+MARGIN_TIME = 5e-3
 #: the quantities checked at each (θ_d, K, τ): gas volumes, pressures, tensions, strokes
 _CHECKED = ("v11", "v12", "v21", "v22", "P11", "P12", "P21", "P22", "T1", "T2", "x1", "x2")
 
@@ -218,8 +226,9 @@ def feasible_references(
     components: ModelComponents | str = "isothermal",
 ) -> FeasibleReferences:
     """The governor's feasible set for this design, its limits and a load of ±`moment_bound`
-    [N m], with the gas margin of one sample (`sample_time` [s]) of full flow (module
-    docstring). Computed on a grid, each stiffness bound refined by bisection."""
+    [N m], with the gas margin of `sample_time` [s] of full flow (module docstring; the NMPC
+    passes its sample time, at least `MARGIN_TIME`). Computed on a grid, each stiffness bound
+    refined by bisection."""
     c = as_components(components)
     lim = limits.resolved(params, c)
     if params.polytropic_exponent != 1.0:

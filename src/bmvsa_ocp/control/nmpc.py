@@ -36,6 +36,7 @@ from bmvsa_ocp.control.base import ControlOutput, Measurement
 from bmvsa_ocp.control.diagnosis import FaultDiagnosis
 from bmvsa_ocp.control.ekf import EkfNoise, ExtendedKalmanFilter
 from bmvsa_ocp.control.governor import (
+    MARGIN_TIME,
     STEP_PEAK,
     FeasibleReferences,
     RateLimits,
@@ -513,8 +514,9 @@ class NmpcController:
     def _feasible_set(self) -> FeasibleReferences:
         """The governor's set for this design and load; a design that holds no reference
         under it is refused with what to change."""
+        margin_time = max(self.sample_time, MARGIN_TIME)  # a faster sample: the same margin
         feasible = feasible_references(
-            self.params, self.limits, self.moment_bound, self.sample_time, self.components
+            self.params, self.limits, self.moment_bound, margin_time, self.components
         )
         if feasible.empty:
             raise ValueError(
