@@ -239,18 +239,44 @@ def test_a_stuck_valve_is_not_taken_for_a_leak_afterwards(valve, flow):
     assert max(outside.values(), default=0.0) <= 0.05, outside
 
 
-def test_a_slow_leak_is_told_from_a_stuck_valve_by_what_the_commands_did():
+def test_a_slow_leak_is_told_from_a_stuck_valve_and_accommodated():
     """0.2 /s on accumulator 11 of the top design: its apparent flow (0.8 q_max) a valve could
     deliver, but the line's implied oil does not run straight while the commands vary (a
     stuck valve's would); y − ∫q_cmd does. Declared a leak at once, with its rate (before: a
-    stuck q11 at 85 ms, a false alarm, and the leak 80 ms later)."""
-    sim, case = run_on_top({"type": "gas_leak", "accumulator": "11", "rate": 0.2}, duration=1.3)
+    stuck q11 at 85 ms, a false alarm, and the leak 80 ms later). Its drain is within what
+    valve q11 refills: the NMPC keeps controlling (no hold) with the drain in its oil estimate
+    and the leaking gas's true volume on v_min, and for the 1 s that follows keeps every
+    limit and both cables taut (the hold let the joint sag: θ RMS 0.56 rad)."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "11", "rate": 0.2}, duration=2.0)
     (record,) = case.result.faults
     assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
     assert false_alarms(sim.faults, case.result.detections) == []
     (first,) = case.result.detections
     assert (first["type"], first["target"]) == ("gas_leak", "11")
     assert first["estimate"] == pytest.approx(0.2, rel=0.1)
+    assert "accommodated" in first["action"]
+    tab = case.result.table
+    assert tab["t"][-1] == pytest.approx(2.0) and case.verified
+    assert np.nanmax(tab["nmpc_safe_hold"]) == 0.0
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
+    assert case.metrics["theta_rms_error"] < 0.02
+
+
+def test_a_fast_leak_is_no_bias_and_its_hold_keeps_the_limits():
+    """1 /s on accumulator 21: the gauge's reading falls 0.5 % a sample. Against the drift
+    observer, which lags a ramp by drain / L, that read as a bias every few samples (36 false
+    biases in 1.5 s); against the last reading it is a leak, found in 30 ms, whose drain (2×
+    q_max) no valve refills: the declared hold, and with the oil held no limit is left."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "21", "rate": 1.0}, duration=1.5)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "21")
+    assert first["detected_at"] - 1.0 <= 0.1 + 1e-9
+    assert first["action"].startswith("safe hold")
+    assert first["estimate"] == pytest.approx(1.0, rel=0.1)
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
 
 
 def _line_history(kind: str, commands: str) -> list:

@@ -13,8 +13,9 @@ mark on the residuals between them:
   consistent: another large error within `GLITCH_CONFIRM` samples revokes it (the prediction
   was off — a plan against a limit, a saturated valve — not the encoder), and none is looked
   for during `GLITCH_QUIET`.
-- **gauge bias**: a gauge's reading jumps in one sample by more than the oil the commands do
-  not explain could move it. The test is on the pressure the jump amounts to, C Δv / v²
+- **gauge bias**: a gauge's reading jumps in one sample (against its last reading moved by
+  the sample's commands) by more than the oil the commands do not explain could move it.
+  The test is on the pressure the jump amounts to, C Δv / v²
   (a fixed oil threshold would miss at high pressure what it finds at the precharge, since
   the same offset moves the implied oil by C ΔP / P²): beyond `BIAS_JUMP` of P0, and beyond
   `BIAS_MARGIN` times what the largest unexplained flow (a valve stuck against its command,
@@ -30,8 +31,16 @@ mark on the residuals between them:
   afresh (its CUSUM at zero, its drift observer on the reading): if it again sums to
   `CUSUM_VOLUME` of oil the fixed flow does not explain, the hypothesis was wrong (a fixed
   flow explains a stuck valve; a leaking accumulator's valve, commanded at that flow, drains
-  the line on top of the leak): it is a leak. A leak changes the model itself: the
-  controller declares a safe hold (valves closed) and says so.
+  the line on top of the leak): it is a leak. Where the commands varied since the change
+  point, the history tells the two apart at once (`_leak_fit`: a stuck valve's implied oil
+  runs straight in time, a leaking line's y − ∫q_cmd does).
+- **gas leak, accommodated**: the drain of the line's implied oil (what the model's gas law
+  reads as oil leaving, λ V_gas) is re-fitted every sample and taken as a known outflow by
+  the drift observer and the NMPC's oil estimate; the gas left f = C/C0 decays with it, and
+  the NMPC keeps the leaking gas's true volume f v_model above v_min (its lower bound / f).
+  The valve refills the drain as long as it can: a drain beyond `LEAK_HOLD_FLOW` q_max, or
+  a gas left below v_min / v_max (no volume then keeps the true one above v_min), is a
+  declared safe hold (valves closed), and the controller says so.
 
 Every detection is an event (type, target, time, action, estimate); `sim/runner.py` matches
 them with the injected faults for metadata.json, and lists events that match none as false
@@ -94,6 +103,12 @@ DECISIVE = 4.0
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
+#: a leak whose drain of the line's implied oil stays within this multiple of q_max is
+#: accommodated (the valve refills what the gas loses, the plan re-made with the drain and the
+#: leaking gas's bound); beyond it the valve cannot keep up with the drain: a declared safe
+#: hold. So is a gas left so small that its true volume, f v_model, cannot be kept above
+#: v_min anywhere below v_max (f ≤ v_min / v_max): no plan within the limits exists
+LEAK_HOLD_FLOW = 1.0
 
 
 @dataclass
@@ -119,6 +134,8 @@ class FaultDiagnosis:
     sample_time: float
     flow_max: float
     moment_bound: float = 0.0
+    #: v_min / v_max of the gas (the least gas a leak may leave, C / C0)
+    volume_range: float = 0.25
     events: list[FaultEvent] = field(default_factory=list)
     #: accommodation state: the encoder's offset, the gauges' biases [Pa], the gauges out,
     #: the valves stuck (index -> flow), a declared safe hold (its reason)
@@ -127,6 +144,10 @@ class FaultDiagnosis:
     out: set = field(default_factory=set)
     stuck: dict = field(default_factory=dict)
     hold: str | None = None
+    #: an accommodated leak per line: the drain [m³/s] of its implied oil (what the model's
+    #: gas law reads as oil leaving) and C_now / C, the gas left (`leak_state`)
+    drain: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    gas_left: np.ndarray = field(default_factory=lambda: np.ones(4))
 
     def __post_init__(self) -> None:
         p = self.params
@@ -141,6 +162,7 @@ class FaultDiagnosis:
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
+        self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
 
     # ------------------------------------------------------------- screening
@@ -210,18 +232,28 @@ class FaultDiagnosis:
         self._last_theta = m.theta  # the gas volumes of this sample's leak test
         if self._drift is None:
             self._drift = oil.copy()
+            self._last_oil = oil.copy()
             self._history.append((m.t, oil.copy(), self._commanded.copy()))
             return oil
         self._commanded = self._commanded + dt * flows
-        predicted = self._drift + dt * flows
-        jump = oil - predicted
+        leaking = self.drain > 0
+        if leaking.any():  # the accommodated leaks: their drain re-measured, their gas spent
+            self._track_leaks(m.t, oil, leaking)
+        inflow = flows - self.drain
+        predicted = self._drift + dt * inflow
+        # a bias is a step within one sample: against the last reading moved by this sample's
+        # commands (not against the drift observer, which lags a ramp — a fast leak's — by
+        # drain / L, and would take it for a bias)
+        stepped = self._last_oil + dt * inflow
+        jump = oil - stepped
         for i in np.flatnonzero(self._pressure_jump(jump, m) > 1.0):
             if GAUGES[i] in self.out:
                 continue
-            bias = self._pressure_offset(i, m, oil[i], predicted[i])
+            bias = self._pressure_offset(i, m, oil[i], stepped[i])
             self.bias[i] += bias
-            oil[i] = predicted[i]
+            oil[i] = stepped[i]
             self._event("gauge_bias", GAUGES[i], m.t, "bias estimated and removed", bias)
+        self._last_oil = oil.copy()
         # the drift observer: z follows the commanded flows and is pulled to the gauges at
         # L = 2 / WINDOW; L (y − z) is the flow the commands do not explain, averaged over
         # the window
@@ -282,19 +314,16 @@ class FaultDiagnosis:
             if GAUGES[i] in self.out or self.hold:
                 continue
             apparent = self._apparent_flow(i, t, oil, flows)
+            if self.drain[i] > 0:
+                continue  # an accommodated leak: its drain is tracked (`_track_leaks`)
             if i in self.stuck:
                 # the valve's flow is fixed in the model at what the gauge showed, and still
                 # the gauge shows oil the flows do not explain: not a valve, the gas leaks
                 if t - self._stuck_at[i] < 2 * WINDOW:
                     continue
-                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
-                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", apparent)
-            elif abs(apparent) > LEAK_FLOW * self.flow_max:
-                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
-                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", apparent)
-            elif (rate := self._leak_rate(i)) is not None:
-                self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
-                self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", rate)
+                self._declare_leak(i, t, oil)
+            elif abs(apparent) > LEAK_FLOW * self.flow_max or self._leak_fit(i)[1]:
+                self._declare_leak(i, t, oil)
             else:
                 self.stuck[i] = apparent
                 self._stuck_at[i] = t
@@ -302,18 +331,19 @@ class FaultDiagnosis:
                 action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
                 self._event("valve_stuck", VALVES[i], t, action, apparent)
 
-    def _leak_rate(self, i: int) -> float | None:
-        """Line i's leak rate [1/s] if its history since the change point says leak rather
-        than stuck valve (`DECISIVE`), else None. Both hypotheses are straight lines fitted by
-        least squares: stuck, the implied oil y = a + b t; leak, y − ∫q_cmd = a + b t with
-        b < 0 (a leak only lowers the pressure, so the implied oil falls). A leak of rate λ
-        (C' = −λ C) drains the implied oil at λ times the gas volume: λ = −b / V_gas."""
-        t0 = self._onset[0][i]
+    def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
+        """(drain [m³/s], decisive) of line i from its history since `since` (default: the
+        CUSUM's change point; at least `FIT_SAMPLES` samples). Both hypotheses are straight
+        lines fitted by least squares: stuck, the implied oil y = a + b t; leak, y − ∫q_cmd =
+        a + b t, whose −b is the drain (a leak only lowers the pressure, so the implied oil
+        falls: drain > 0). `decisive`: the leak's line leaves `DECISIVE` times less residual
+        than the stuck valve's, with a positive drain."""
+        t0 = self._onset[0][i] if since is None else since
         rows = [h for h in self._history if h[0] >= t0 - 1e-12]
         if len(rows) < FIT_SAMPLES:
             rows = list(self._history)[-FIT_SAMPLES:]
         if len(rows) < FIT_SAMPLES:
-            return None
+            return 0.0, False
         t = np.array([h[0] for h in rows])
         y = np.array([h[1][i] for h in rows])
         u = np.array([h[2][i] for h in rows])
@@ -322,10 +352,57 @@ class FaultDiagnosis:
         leak = np.linalg.lstsq(basis, y - u, rcond=None)
         rss_stuck = float(np.sum((basis @ stuck[0] - y) ** 2))
         rss_leak = float(np.sum((basis @ leak[0] - (y - u)) ** 2))
-        slope = float(leak[0][1])
-        if slope >= 0.0 or rss_stuck <= DECISIVE * rss_leak:
-            return None
-        return -slope / self._volume(i, self._last_theta, float(y[-1]))
+        drain = -float(leak[0][1])
+        return drain, drain > 0.0 and rss_stuck > DECISIVE * rss_leak
+
+    def _declare_leak(self, i: int, t: float, oil: np.ndarray) -> None:
+        """Line i's accumulator leaks. Its rate λ (C' = −λ C) from the drain of the implied oil
+        the history shows, λ = drain / V_gas (a leak drains the implied oil at λ times the
+        gas volume). A drain the valve can refill within `LEAK_HOLD_FLOW` q_max is
+        accommodated: the drift observer and the NMPC's oil estimate take it as a known
+        outflow, the valve (if it had been taken for stuck) is free again, and the NMPC keeps
+        the leaking gas's true volume on its bound (`gas_left`). Beyond it: a safe hold."""
+        drain, _ = self._leak_fit(i)
+        drain = max(drain, 0.0)
+        rate = drain / self._volume(i, self._last_theta, float(oil[i]))
+        if drain > LEAK_HOLD_FLOW * self.flow_max:
+            self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
+            self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", rate)
+            return
+        self.stuck.pop(i, None)
+        self.drain[i] = drain
+        self._leak_onset[i] = onset = float(self._onset[0][i])
+        self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
+        self._restart_evidence(i, oil)
+        action = (
+            f"leak of accumulator {ACCUMULATORS[i]} accommodated: its drain refilled by "
+            f"valve {VALVES[i]}, its gas volume bound kept; re-planned"
+        )
+        self._event("gas_leak", ACCUMULATORS[i], t, action, rate)
+
+    def _track_leaks(self, t: float, oil: np.ndarray, leaking: np.ndarray) -> None:
+        """Every sample, for each accommodated leak: its drain re-fitted over the history
+        (the rate holds, the gas volume it drains changes), the gas left C/C0 decayed at
+        λ = drain / V_gas over the sample; a drain grown beyond `LEAK_HOLD_FLOW` q_max is a
+        safe hold after all."""
+        dt = self.sample_time
+        for i in np.flatnonzero(leaking):
+            drain, _ = self._leak_fit(i, since=self._leak_onset[i])
+            if drain > 0:
+                self.drain[i] = drain
+            volume = self._volume(i, self._last_theta, float(oil[i]))
+            self.gas_left[i] *= np.exp(-self.drain[i] / volume * dt)
+            if self.hold is not None:
+                continue
+            if self.drain[i] > LEAK_HOLD_FLOW * self.flow_max:
+                reason = "the drain outgrew what the valve refills"
+            elif self.gas_left[i] <= self.volume_range:
+                reason = "too little gas left to keep its volume above v_min"
+            else:
+                continue
+            self.hold = f"accumulator {ACCUMULATORS[i]} leaking: {reason}"
+            action = f"safe hold: valves closed ({reason})"
+            self._event("gas_leak", ACCUMULATORS[i], t, action, self.drain[i] / volume)
 
     def _event(self, kind: str, target: str, t: float, action: str, estimate=None) -> None:
         value = None if estimate is None else float(estimate)

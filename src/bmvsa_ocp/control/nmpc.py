@@ -469,7 +469,13 @@ class NmpcController:
         self._governor_state = None
         self._restore_inputs()
         self.diagnosis = (
-            FaultDiagnosis(self.params, self.sample_time, self.limits.flow_max, self.moment_bound)
+            FaultDiagnosis(
+                self.params,
+                self.sample_time,
+                self.limits.flow_max,
+                self.moment_bound,
+                volume_range=self.limits.gas_volume_min / self.limits.gas_volume_max,
+            )
             if self.s.fault_diagnosis and self.components.ideal
             else None
         )
@@ -589,6 +595,9 @@ class NmpcController:
         span = np.where(np.isfinite(ub - lb), ub - lb, np.inf)
         b = np.minimum(self._backoff, 0.25 * span)
         lb, ub = lb + b, ub - b
+        if self.diagnosis is not None:  # a leaking gas: its true volume, f v_model, on v_min
+            v_min = self.limits.gas_volume_min / self.params.hpa_volume
+            lb[self._gas_rows] += v_min * (1.0 / self.diagnosis.gas_left - 1.0)
         r = self.params.pulley_radius
         peak = STEP_PEAK * np.maximum(self.moment_bound - np.array([tau_hat, -tau_hat]), 0.0)
         self._reserve = peak / (2 * r)
@@ -617,15 +626,17 @@ class NmpcController:
         measurement first screened and the faults accommodated, `control.diagnosis`)."""
         data = self._data
         m, x = self._screened(m)
+        # the oil the lines gained over the sample: the commands, less a known leak's drain
+        inflow = self._last_flows - (self.diagnosis.drain if self.diagnosis is not None else 0.0)
         if self.ekf is not None:
             if self.ekf.z is None:  # the first sample: at rest where the gauges say
                 self.ekf.reset(np.concatenate([[m.theta, 0.0], x[2:]]))
-            x, tau_hat = self.ekf.update(m, self._last_flows)
+            x, tau_hat = self.ekf.update(m, inflow)
             self.observer.estimate = tau_hat  # what a step without a solve reports
         else:
             tau_hat = self.observer.update(m)
         if self.oil_observer is not None and self.ekf is None:
-            x[OIL] = self.oil_observer.update(x[OIL], self._last_flows)
+            x[OIL] = self.oil_observer.update(x[OIL], inflow)
         data.x_init = x
         data.disturbance = self._disturbance(m.t, tau_hat)
         data.reference = self._reference(m.t)
