@@ -334,3 +334,25 @@ def test_a_leak_under_steady_commands_is_first_taken_for_a_stuck_valve():
     follows, and the leak is declared then."""
     kinds = [e[0] for e in _line_history("leak", "steady")[0]]
     assert kinds == ["valve_stuck", "gas_leak"]
+
+
+@pytest.mark.parametrize(
+    ("fault", "kind", "target"),
+    [
+        ({"type": "encoder_glitch", "offset": 0.01}, "encoder_glitch", "encoder"),
+        ({"type": "gauge_bias", "gauge": "P12", "bias": 6e4}, "gauge_bias", "P12"),
+    ],
+)
+def test_small_faults_on_the_top_design_are_found_as_what_they_are(fault, kind, target):
+    """A 10 mrad encoder jump (below the 15 mrad floor a wrong model needs: this run's model
+    predicts θ to ~1e-4 rad, and the threshold follows its errors) and a 60 kPa bias on a
+    gauge reading ~5.5 MPa (below the threshold at BIAS_MARGIN 3, where its step was read as
+    a stuck valve)."""
+    sim, case = run_on_top(fault, duration=1.3)
+    (record,) = case.result.faults
+    assert record["detected_at"] == pytest.approx(1.0)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == (kind, target)
+    value = fault.get("offset", fault.get("bias"))
+    assert first["estimate"] == pytest.approx(value, rel=0.1)

@@ -8,7 +8,8 @@ mark on the residuals between them:
   is replaced by its model estimate (C over the gas volume of the predicted oil at the
   measured angle) until the gauge reads again.
 - **encoder glitch**: θ measured − θ predicted over one sample larger than any moment within
-  the load could make it, ½ (2 τ_b + τ_m)/J_eff dt² with a floor (`GLITCH_FLOOR`). The jump is
+  the load could make it, ½ (2 τ_b + τ_m)/J_eff dt², and than the model's recent errors
+  (`GLITCH_RATIO` × their decaying peak), between `GLITCH_MIN` and `GLITCH_FLOOR`. The jump is
   taken as an offset and removed from every later reading. A glitch leaves the next samples
   consistent: another large error within `GLITCH_CONFIRM` samples revokes it (the prediction
   was off — a plan against a limit, a saturated valve — not the encoder), and none is looked
@@ -19,7 +20,8 @@ mark on the residuals between them:
   (a fixed oil threshold would miss at high pressure what it finds at the precharge, since
   the same offset moves the implied oil by C ΔP / P²): beyond `BIAS_JUMP` of P0, and beyond
   `BIAS_MARGIN` times what the largest unexplained flow (a valve stuck against its command,
-  2 q_max) moves the pressure in one sample. The jump is mapped back to a pressure offset,
+  2 q_max) moves the pressure in one sample; and the sample before moved the gauge by less
+  than half of that (a step, not a fast leak's ramp). The jump is mapped back to a pressure offset,
   which is removed from that gauge's later readings (isolated).
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
   at a rate the commanded flow does not explain, by more than an allowance for noise and for
@@ -65,6 +67,12 @@ ACCUMULATORS = CHAMBERS
 #: problems/nmpc_vs_paper.yaml: a gas with heat transfer, C +10 %; the position servo there
 #: raised four false glitches at 1.5e-3)
 GLITCH_FLOOR = 1.5e-2
+#: ... unless the errors of the run say the model predicts better: the threshold is
+#: `GLITCH_RATIO` times the decaying peak of the recent errors (forgotten over
+#: `GLITCH_MEMORY` [s]), between `GLITCH_MIN` and the floor
+GLITCH_MIN = 3e-3
+GLITCH_RATIO = 4.0
+GLITCH_MEMORY = 1.0
 #: a glitch is revoked if another large θ error follows within this many samples (the
 #: prediction was off, not the encoder), and no glitch is looked for during `GLITCH_QUIET` [s]
 GLITCH_CONFIRM = 3
@@ -73,8 +81,15 @@ GLITCH_QUIET = 0.5
 #: of 5 kPa gauge noise) that the commands do not explain is a bias ...
 BIAS_JUMP = 2e-2
 #: ... and beyond this multiple of the pressure step the largest unexplained flow (2 q_max, a
-#: valve stuck against its command) makes in one sample, (P² / C) 2 q_max dt
-BIAS_MARGIN = 3.0
+#: valve stuck against its command) makes in one sample, (P² / C) 2 q_max dt. Measured on the
+#: top-of-range design at ~5.5 MPa: at 3 a 60 kPa bias on P12 was missed (and its step then
+#: read as a stuck valve); at 2 it is found, and a leak's ramp passes for a bias only beyond
+#: ~2 /s (0.5 % of P a sample per 1 /s)
+BIAS_MARGIN = 2.0
+#: ... and a step, not a ramp: the gauge's unexplained move in the sample before stays
+#: within this fraction of the threshold (a leak fast enough to move it past the threshold
+#: every sample would otherwise be "found" as a bias every sample)
+BIAS_QUIET_BEFORE = 0.5
 #: the flow residual: averaged over `WINDOW` [s]; what exceeds an allowance of `FLOW_RESIDUAL`
 #: q_max (with 5 kPa gauge noise the average's scatter is ~7 % of q_max at Table I) is summed
 #: (a CUSUM) until it makes `CUSUM_VOLUME` of v0 of oil the commands do not explain. Model
@@ -153,7 +168,9 @@ class FaultDiagnosis:
         p = self.params
         load = 2 * self.moment_bound + 0.1  # a moment step within the load, and model error
         reach = 0.5 * load / p.effective_inertia * self.sample_time**2
-        self.glitch_threshold = max(GLITCH_FLOOR, 3 * reach)
+        self._glitch_reach = 3 * reach  # what a moment within the load moves θ in a sample
+        self.glitch_threshold = max(GLITCH_FLOOR, self._glitch_reach)
+        self._error_peak = np.inf  # no errors seen yet: the floor
         self._residuals: deque = deque(maxlen=max(2, round(WINDOW / self.sample_time)))
         self._last_glitch: FaultEvent | None = None
         self._glitch_quiet_until = -np.inf
@@ -162,6 +179,7 @@ class FaultDiagnosis:
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
+        self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
 
@@ -173,7 +191,12 @@ class FaultDiagnosis:
         theta, omega = m.theta - self.encoder_offset, m.omega
         error = None if predicted is None else theta - predicted[0]
         quiet = m.t < self._glitch_quiet_until
-        if error is not None and abs(error) > self.glitch_threshold and not quiet:
+        threshold = self._glitch_limit()
+        if error is not None and abs(error) <= threshold:
+            decay = np.exp(-self.sample_time / GLITCH_MEMORY)
+            peak = 0.0 if not np.isfinite(self._error_peak) else decay * self._error_peak
+            self._error_peak = max(abs(error), peak)
+        if error is not None and abs(error) > threshold and not quiet:
             last = self._last_glitch
             if last is not None and m.t - last.detected_at <= GLITCH_CONFIRM * self.sample_time:
                 # a glitch leaves the next samples consistent once its offset is removed: a
@@ -204,6 +227,13 @@ class FaultDiagnosis:
                 self._event("gauge_dropout", name, m.t, "replaced by its model estimate")
             pressures[i] = self._model_pressure(i, theta, predicted)
         return Measurement(m.t, theta, omega, pressures)
+
+    def _glitch_limit(self) -> float:
+        """This sample's glitch threshold [rad]: `GLITCH_RATIO` × the recent errors' peak,
+        within [max(`GLITCH_MIN`, reach), max(`GLITCH_FLOOR`, reach)] (reach: what a moment
+        within the load moves θ in one sample, thrice)."""
+        low = max(GLITCH_MIN, self._glitch_reach)
+        return float(np.clip(GLITCH_RATIO * self._error_peak, low, self.glitch_threshold))
 
     def _model_pressure(self, i: int, theta: float, predicted: np.ndarray | None) -> float:
         """Chamber i's pressure from the predicted oil at the measured angle (C / v, eq. 2-3)."""
@@ -246,8 +276,10 @@ class FaultDiagnosis:
         # drain / L, and would take it for a bias)
         stepped = self._last_oil + dt * inflow
         jump = oil - stepped
-        for i in np.flatnonzero(self._pressure_jump(jump, m) > 1.0):
-            if GAUGES[i] in self.out:
+        ratio = self._pressure_jump(jump, m)
+        before, self._last_jump = self._last_jump, ratio
+        for i in np.flatnonzero(ratio > 1.0):
+            if GAUGES[i] in self.out or before[i] > BIAS_QUIET_BEFORE:
                 continue
             bias = self._pressure_offset(i, m, oil[i], stepped[i])
             self.bias[i] += bias
