@@ -39,14 +39,61 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from bmvsa_ocp.control.governor import REFERENCE_FLOW_SHARE, STEP_PEAK
+from bmvsa_ocp.control.governor import REFERENCE_FLOW_SHARE, STEP_PEAK, THETA_POINTS
 from bmvsa_ocp.control.nmpc import NmpcController, _solver_setup
 from bmvsa_ocp.ocp.collocation import CollocationScheme, DirectCollocation
+from bmvsa_ocp.params import PARAMETER_NAMES
 
 #: the step Function's name (the generated C symbol `bmvsa_nmpc_step`)
 STEP_NAME = "bmvsa_nmpc_step"
 #: measurement entries, in order
 MEASUREMENT_NAMES = ("theta", "omega", "P11", "P12", "P21", "P22")
+#: where the design's numbers go: constants of the graph (`baked`, the C code's) or entries
+#: of one input vector `constants` (`input`: one compiled Function per structure)
+CONSTANTS_MODES = ("baked", "input")
+#: the step's outputs: the C code reads the first three; the compiled step of
+#: `NmpcController` also the signals it reports and whether the step is usable
+STEP_OUTPUTS = ("q", "mem_next", "tau_hat", "finite", "slack_max", "reserve")
+
+
+class StepConstants:
+    """The numbers of a step graph that belong to the design, not to its structure
+    (parameters, limits, weights, gains, the governor's table …), by name: in mode `baked`
+    each is a constant of the graph (a float, or a DM column), in mode `input` a slice of one
+    symbolic vector `symbol` (of type `sym`, MX or SX), whose value is `vector()`. The graph is
+    written once against `self[name]`; the mode decides what it is."""
+
+    def __init__(self, values: dict[str, np.ndarray], mode: str = "baked", sym=ca.MX) -> None:
+        if mode not in CONSTANTS_MODES:
+            raise ValueError(f"constants must be one of {CONSTANTS_MODES}, got {mode!r}")
+        self.values = {
+            k: np.atleast_1d(np.asarray(v, dtype=float)).ravel() for k, v in values.items()
+        }
+        self.mode = mode
+        self._slices, start = {}, 0
+        for name, v in self.values.items():
+            self._slices[name] = slice(start, start + v.size)
+            start += v.size
+        self.size = start
+        self.symbol = sym.sym("constants", self.size) if mode == "input" else None
+
+    def __getitem__(self, name: str):
+        """The number(s) `name`: a float or a DM column (baked), a symbolic slice (input)."""
+        if self.symbol is None:
+            v = self.values[name]
+            return float(v[0]) if v.size == 1 else ca.DM(v)
+        sl = self._slices[name]
+        return self.symbol[sl.start] if sl.stop - sl.start == 1 else self.symbol[sl]
+
+    def vector(self) -> np.ndarray:
+        """The numbers as the `constants` input (every entry, in order)."""
+        if not self.values:
+            return np.zeros(0)
+        return np.concatenate(list(self.values.values()))
+
+    def inputs(self) -> list:
+        """The extra inputs of a Function written against these numbers ([] when baked)."""
+        return [] if self.symbol is None else [self.symbol]
 
 
 @dataclass(frozen=True)
@@ -143,49 +190,87 @@ def _interpolation(c: NmpcController) -> tuple[np.ndarray, int]:
     return M, dc.N + 1  # (samples × nodes)
 
 
-def _interp(x, xp: np.ndarray, fp: np.ndarray):
+def _interp(x, xp, fp, slopes, last):
     """`np.interp(x, xp, fp)` for x in [xp[0], xp[-1]], symbolic, with numpy's arithmetic:
-    slope (fp[j+1] − fp[j]) / (xp[j+1] − xp[j]) times (x − xp[j]), plus fp[j]."""
-    slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])
-    out = ca.SX(float(fp[-1]))
-    for j in range(len(xp) - 2, -1, -1):
-        inside = float(slopes[j]) * (x - float(xp[j])) + float(fp[j])
-        out = ca.if_else(x < float(xp[j + 1]), inside, out)
+    slope (fp[j+1] − fp[j]) / (xp[j+1] − xp[j]) times (x − xp[j]), plus fp[j]; `slopes` as
+    numpy computes them, `last` = fp at xp's largest point. A table padded at its end with
+    copies of its last point (slope 0) gives the same value: x < xp[j+1] is false there."""
+    out = last
+    for j in range(xp.numel() - 2, -1, -1):
+        inside = slopes[j] * (x - xp[j]) + fp[j]
+        out = ca.if_else(x < xp[j + 1], inside, out)
     return out
 
 
-def governor_function(c: NmpcController) -> ca.Function:
+def _padded(values: np.ndarray, size: int, fill: float) -> np.ndarray:
+    """`values` continued to `size` entries with `fill`."""
+    return np.concatenate([values, np.full(size - values.size, fill)])
+
+
+def governor_numbers(c: NmpcController) -> dict[str, np.ndarray]:
+    """The governor's numbers (its design's, not its structure's): the feasible set's table
+    of K_lo(θ), K_hi(θ) and their slopes, padded to `THETA_POINTS` rows so that every design
+    has the same graph, its angle range, and the rate limits' constants. Empty without a
+    governor."""
+    if c.feasible is None:
+        return {}
+    f, rates = c.feasible, c.rates
+    grid, k_min, k_max = f._feasible_grid
+    n, last = THETA_POINTS, grid.size - 1
+    out = {"theta_range": np.array(f.theta_range), "grid": _padded(grid, n, grid[-1])}
+    for name, fp in (("k_min", k_min), ("k_max", k_max)):
+        slopes = (fp[1:] - fp[:-1]) / (grid[1:] - grid[:-1])  # as np.interp
+        out[name] = _padded(fp, n, fp[last])
+        out[f"{name}_slope"] = _padded(slopes, n - 1, 0.0)
+    out["rates"] = np.array(
+        [
+            rates.theta_rate_max(),
+            rates.full_theta_rate(),
+            rates.pulley_radius,
+            rates.piston_area,
+            rates.gas_constant,
+            rates.flow_max,
+        ]
+    )
+    return out
+
+
+def governor_function(c: NmpcController, constants: str = "baked") -> ca.Function:
     """`NmpcController._govern` as an SX Function: (t0, requested [θ; K] at the N+1 nodes,
     state [t, θ, K]) -> (governed [θ; K] at the nodes, next state), with the same operations
     as `FeasibleReferences.govern`, `bounds_at` and `RateLimits.follow`. Without a governor
-    (`governor: false`) the references pass as they are and the state is kept."""
+    (`governor: false`) the references pass as they are and the state is kept. With
+    `constants="input"` the governor's numbers (`governor_numbers`, in that order) are a
+    fourth input."""
     N, dt = c.dc.N, c.sample_time
     t0 = ca.SX.sym("t0")
     req = ca.SX.sym("ref", 2, N + 1)
     state = ca.SX.sym("state", 3)
+    num = StepConstants(governor_numbers(c), constants, ca.SX)
     if c.feasible is None:
-        return ca.Function("governor", [t0, req, state], [req, state])
-    f = c.feasible
-    lo_th, hi_th = f.theta_range
-    grid, k_min, k_max = f._feasible_grid
+        return ca.Function("governor", [t0, req, state, *num.inputs()], [req, state])
+    lo_th, hi_th = num["theta_range"][0], num["theta_range"][1]
+    grid = num["grid"]
+    k_min = (num["k_min"], num["k_min_slope"], num["k_min"][grid.numel() - 1])
+    k_max = (num["k_max"], num["k_max_slope"], num["k_max"][grid.numel() - 1])
 
     def bounds_at(theta):
         th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
-        return _interp(th, grid, k_min), _interp(th, grid, k_max)
+        return _interp(th, grid, *k_min), _interp(th, grid, *k_max)
 
     def govern(theta, stiffness):
         th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
         lo, hi = bounds_at(th)
         return th, ca.fmin(ca.fmax(stiffness, lo), ca.fmax(lo, hi))
 
-    rates = c.rates
-    w_max, w_full = rates.theta_rate_max(), rates.full_theta_rate()
+    rates = num["rates"]
+    w_max, w_full, radius, area, gas, flow_max = (rates[i] for i in range(6))
 
     def follow_step(th, k, h, th_target, k_target):
         dth = ca.fmin(ca.fmax(th_target - th, -w_max * h), w_max * h)
         free = ca.if_else(h > 0, ca.fmax(REFERENCE_FLOW_SHARE - ca.fabs(dth) / (w_full * h), 0), 0)
-        volume = 2 * rates.pulley_radius * rates.piston_area * (rates.gas_constant / k) ** 0.5
-        dk_max = 2 * k * free * rates.flow_max / volume * h
+        volume = 2 * radius * area * (gas / k) ** 0.5
+        dk_max = 2 * k * free * flow_max / volume * h
         return th + dth, k + ca.fmin(ca.fmax(k_target - k, -dk_max), dk_max)
 
     nodes = [t0 + float(x) for x in dt * np.arange(N + 1)]  # t0 + dt * arange, as numpy
@@ -205,7 +290,9 @@ def governor_function(c: NmpcController) -> ca.Function:
         governed_k.append(ca.fmin(ca.fmax(k_i, lo), ca.fmax(lo, hi)))
     governed = ca.vertcat(ca.horzcat(*th), ca.horzcat(*governed_k))
     return ca.Function(
-        "governor", [t0, req, state], [governed, ca.vertcat(t0, th[0], governed_k[0])]
+        "governor",
+        [t0, req, state, *num.inputs()],
+        [governed, ca.vertcat(t0, th[0], governed_k[0])],
     )
 
 
@@ -224,26 +311,51 @@ def codegen_collocation(c: NmpcController) -> DirectCollocation:
     )
 
 
-def _observer_estimate(c: NmpcController, meas, m: dict) -> tuple:
+def _observer_numbers(c: NmpcController) -> dict[str, np.ndarray]:
+    """The numbers of `estimator: observer`: the momentum observer's and the oil-volume
+    observer's gains, the joint's inertia, damping and weight moment, and the geometry and
+    gas constant of the state from the gauges."""
+    p, obs = c.params, c.observer
+    return {
+        "observer": np.array(
+            [
+                obs.gain,
+                obs._inertia,
+                obs._damping,
+                p.link_weight_moment,
+                p.piston_area,
+                p.pulley_radius,
+                p.gas_constant,
+                p.hpa_volume,
+                p.mid_stroke,
+                p.theta_mid,
+                c.oil_observer.gain,
+            ]
+        )
+    }
+
+
+def _observer_estimate(c: NmpcController, meas, m: dict, num: StepConstants) -> tuple:
     """The state and moment of `estimator: observer`, symbolic: the momentum observer
     (`MomentObserver.update`, ideal components), the state from the encoder and the gauges
     (`estimate_state`: isothermal gas, rigid cables) and the oil-volume observer
     (`OilVolumeObserver.update`). Returns (x, τ̂, the observers' next memory by name)."""
-    p, dt = c.params, c.sample_time
+    dt = c.sample_time
     theta, omega = meas[0], meas[1]
     P = [meas[2 + i] for i in range(4)]
-    S, r = p.piston_area, p.pulley_radius
-    obs = c.observer
+    o = num["observer"]
+    gain, inertia, damping_coefficient, weight_moment, S, r, C, v0, x0, theta_mid, oil_gain = (
+        o[i] for i in range(11)
+    )
     tau = r * (S * (P[1] - P[0]) - S * (P[3] - P[2]))
-    momentum = obs._inertia * omega
-    damping = obs._damping * omega
-    tau_g = -p.link_weight_moment * ca.cos(theta)
-    tau_hat = obs.gain * (momentum - m["momentum0"] - m["integral"])
+    momentum = inertia * omega
+    damping = damping_coefficient * omega
+    tau_g = -weight_moment * ca.cos(theta)
+    tau_hat = gain * (momentum - m["momentum0"] - m["integral"])
     integral = m["integral"] + dt * (tau - damping + tau_g + tau_hat)
-    C, v0, x0 = p.gas_constant, p.hpa_volume, p.mid_stroke
     v = [C / Pi for Pi in P]
-    x1 = x0 + r * (theta - p.theta_mid)
-    x2 = x0 - r * (theta - p.theta_mid)
+    x1 = x0 + r * (theta - theta_mid)
+    x2 = x0 - r * (theta - theta_mid)
     measured_oil = ca.vertcat(
         v0 - v[0] - S * (x1 - x0),
         v0 - v[1] + S * (x1 - x0),
@@ -252,34 +364,85 @@ def _observer_estimate(c: NmpcController, meas, m: dict) -> tuple:
     )
     oo = c.oil_observer
     predicted_oil = m["oil"] + oo.dt * m["last_q"]
-    oil = predicted_oil + oo.gain * oo.dt * (measured_oil - predicted_oil)
+    oil = predicted_oil + oil_gain * oo.dt * (measured_oil - predicted_oil)
     memory = {"momentum0": m["momentum0"], "integral": integral, "oil": oil}
     return ca.vertcat(theta, omega, oil), tau_hat, memory
 
 
-def _ekf_estimate(c: NmpcController, meas, m: dict) -> tuple:
+def _ekf_estimate(c: NmpcController, meas, m: dict, num: StepConstants) -> tuple:
     """The state and moment of `estimator: ekf`: one sample of the controller's own filter
-    (`ExtendedKalmanFilter.function`, the Function its Python `update` calls) on the encoder
-    and the four gauges, under the command of the sample that ended. The measured rate
-    (meas[1]) is not read. Returns (x, τ̂, the filter's next memory by name)."""
+    (`ExtendedKalmanFilter.update_function`, the Function its Python `update` calls, here
+    with its numbers from `num` when they are inputs) on the encoder and the four gauges,
+    under the command of the sample that ended. The measured rate (meas[1]) is not read.
+    Returns (x, τ̂, the filter's next memory by name)."""
     ekf = c.ekf
     nz = ekf.nz
     y = ca.vertcat(meas[0], meas[2:6])
-    z, P = ekf.function(m["ekf_z"], ca.reshape(m["ekf_P"], nz, nz), m["last_q"], y)
+    if num.mode == "baked":
+        function, extra = ekf.function, []
+    else:
+        function = ekf.update_function(constants="input")
+        extra = [num[name] for name in ekf.numbers()]
+    z, P = function(m["ekf_z"], ca.reshape(m["ekf_P"], nz, nz), m["last_q"], y, *extra)
     return z[: nz - 1], z[nz - 1], {"ekf_z": z, "ekf_P": ca.vec(P)}
 
 
+def design_numbers(c: NmpcController) -> dict[str, np.ndarray]:
+    """Every number of controller `c`'s step that its design, limits or settings set (not
+    the graph's structure): the `constants` input of the step built with
+    `constants="input"`, in this order. Two controllers of one structure differ here only."""
+    dc = c.dc
+    base_lb, base_ub = c._base_lb, c._base_ub
+    span = np.where(np.isfinite(base_ub - base_lb), base_ub - base_lb, np.inf)
+    b = c._bounds
+    estimator = c.ekf.numbers() if c.ekf is not None else _observer_numbers(c)
+    out = {
+        "params": np.asarray(c._data.params, dtype=float),
+        **estimator,
+        "tightening_decay": np.exp(-c.sample_time / c.s.tightening_memory),
+        "base_lb": base_lb,
+        "base_ub": base_ub,
+        "quarter_span": 0.25 * span,
+        "moment_bound": c.moment_bound,
+        "cable_pretension": c.params.cable_pretension,
+        "lbx": np.array(b.lbx).ravel(),
+        "ubx": np.array(b.ubx).ravel(),
+        "lbg": np.array(b.lbg).ravel(),
+        "ubg": np.array(b.ubg).ravel(),
+        "cost_weights": np.asarray(c.s.cost_weights, dtype=float),
+        "soft_weight": c._data.soft_weight,
+        "input_lb": c._input_lb,
+        "input_ub": c._input_ub,
+    }
+    governor = governor_numbers(c)
+    if governor:
+        out["governor"] = StepConstants(governor).vector()
+    if len(out["lbx"]) != dc.n_var:
+        raise AssertionError("solver bounds and NLP disagree")
+    return out
+
+
 def step_function(
-    c: NmpcController, dc: DirectCollocation | None = None, name: str = STEP_NAME
+    c: NmpcController,
+    dc: DirectCollocation | None = None,
+    name: str = STEP_NAME,
+    constants: str = "baked",
+    signals: bool = False,
 ) -> ca.Function:
     """The numeric step of controller `c` (module docstring) as one CasADi Function, on the
     transcription `dc` (default: `codegen_collocation(c)`). Its numbers — parameters, limits,
-    weights, gains, the governor's moment bound — are constants of the graph."""
+    weights, gains, the governor's table and moment bound (`design_numbers`) — are constants
+    of the graph (`constants="baked"`: the C code's), or a fifth input `constants` (`"input"`:
+    one graph for every design of a structure, the value `StepConstants(design_numbers(c))
+    .vector()`). With `signals` the Function also returns what `NmpcController.step` reports
+    (`STEP_OUTPUTS`): `finite` (1 if the new primal and multipliers are all finite, else 0),
+    `slack_max` (the largest soft slack, scaled) and `reserve` (the cables' derived reserve
+    [N])."""
     check_supported(c)
     dc = dc or codegen_collocation(c)
-    p = c.params
-    pv = np.asarray(c._data.params, dtype=float)
-    dt, N, nx, nu, nd = c.sample_time, dc.N, dc.nx, dc.nu, dc.nd
+    num = StepConstants(design_numbers(c), constants)
+    pv = num["params"]
+    N, nx, nu, nd = dc.N, dc.nx, dc.nu, dc.nd
     layout = memory_layout(c)
     t = ca.MX.sym("t")
     meas = ca.MX.sym("meas", len(MEASUREMENT_NAMES))
@@ -287,10 +450,10 @@ def step_function(
     mem = ca.MX.sym("mem", layout.size)
     m = layout.split(mem)
     if c.ekf is not None:
-        x, tau_hat, estimator = _ekf_estimate(c, meas, m)
+        x, tau_hat, estimator = _ekf_estimate(c, meas, m, num)
     else:
-        x, tau_hat, estimator = _observer_estimate(c, meas, m)
-    r = p.pulley_radius
+        x, tau_hat, estimator = _observer_estimate(c, meas, m, num)
+    r = pv[PARAMETER_NAMES.index("pulley_radius")]
 
     # the tightening (`NmpcController._tighten`)
     path = dc.structure.path
@@ -300,14 +463,12 @@ def step_function(
     keep = np.ones(dc.ng)
     keep[c._tension_rows] = 0.0
     error = error * ca.DM(keep)
-    decay = float(np.exp(-dt / c.s.tightening_memory))
-    backoff = ca.fmax(error, decay * m["backoff"])
-    base_lb, base_ub = c._base_lb, c._base_ub
-    span = np.where(np.isfinite(base_ub - base_lb), base_ub - base_lb, np.inf)
-    b = ca.fmin(backoff, ca.DM(0.25 * span))
+    backoff = ca.fmax(error, num["tightening_decay"] * m["backoff"])
+    base_lb, base_ub = num["base_lb"], num["base_ub"]
+    b = ca.fmin(backoff, num["quarter_span"])
     lb_rows = [base_lb[i] + b[i] for i in range(dc.ng)]
     ub_rows = [base_ub[i] - b[i] for i in range(dc.ng)]
-    bound = c.moment_bound
+    bound = num["moment_bound"]
     reserve = [
         STEP_PEAK * ca.fmax(bound - tau_hat, 0.0) / (2 * r),
         STEP_PEAK * ca.fmax(bound + tau_hat, 0.0) / (2 * r),
@@ -315,7 +476,7 @@ def step_function(
     for j, row in enumerate(c._tension_rows):
         lb_rows[row] = lb_rows[row] + reserve[j]
     # the co-contraction target (`NmpcController._co_contraction_target`)
-    t_pre = p.cable_pretension
+    t_pre = num["cable_pretension"]
     excess = [
         lb_rows[c._tension_rows[0]] - t_pre + tau_hat / (2 * r),
         lb_rows[c._tension_rows[1]] - t_pre - tau_hat / (2 * r),
@@ -326,8 +487,7 @@ def step_function(
     gscale = np.asarray(dc.structure.path_scale, dtype=float)
     plb = [lb_rows[i] / gscale[i] for i in range(dc.ng)]
     pub = [ub_rows[i] / gscale[i] for i in range(dc.ng)]
-    base = c._bounds  # lbx, ubx as they are; lbg, ubg with the path blocks replaced
-    lbg, ubg = ca.MX(base.lbg), ca.MX(base.ubg)
+    lbg, ubg = ca.MX(num["lbg"]), ca.MX(num["ubg"])  # the path blocks replaced below
     hard, soft = list(dc.hard_rows), list(dc.structure.soft_rows)
     blocks = {b.name for b in dc.constraint_layout()}
 
@@ -346,15 +506,18 @@ def step_function(
 
     # the parameter vector (`DirectCollocation.parameters`)
     M, nb = _interpolation(c)
-    R, governor = governor_function(c)(t, ca.reshape(ref, 2, N + 1), m["governor"])
+    governor = governor_function(c, constants)
+    extra = [num["governor"]] if constants == "input" and c.feasible is not None else []
+    R, governor_state = governor(t, ca.reshape(ref, 2, N + 1), m["governor"], *extra)
     vals = ca.mtimes(R, ca.DM(M.T))  # 2 × samples
     d = dc.scheme.degree
-    weights = ca.vertcat(ca.DM(np.asarray(c.s.cost_weights, dtype=float)), target)
+    weights = ca.vertcat(num["cost_weights"], target)
     params = ca.vertcat(
         x,
-        ca.DM(pv),
+        pv,
         weights,
-        ca.DM([c._data.soft_weight, c._data.duration]),
+        num["soft_weight"],
+        c._data.duration,
         ca.repmat(tau_hat, nd * (N + 1), 1),
         ca.repmat(tau_hat, nd * d * N, 1),
         ca.vec(vals[:, :nb]),
@@ -366,7 +529,7 @@ def step_function(
     # the warm start shifted one interval, one SQP iteration
     w0, lx0, lg0 = dc._shift_fn(m["x"], m["lam_x"], m["lam_g"])
     res = dc.solver(
-        x0=w0, lam_x0=lx0, lam_g0=lg0, p=params, lbx=base.lbx, ubx=base.ubx, lbg=lbg, ubg=ubg
+        x0=w0, lam_x0=lx0, lam_g0=lg0, p=params, lbx=num["lbx"], ubx=num["ubx"], lbg=lbg, ubg=ubg
     )
     W = res["x"]
     xs = ca.DM(np.asarray(dc.model.state_scale, dtype=float))
@@ -375,7 +538,7 @@ def step_function(
     u0 = W[a : a + nu] * us
     a = dc._offsets["X"][0]
     x_next = W[a + nx : a + 2 * nx] * xs
-    q = ca.fmin(ca.fmax(u0, ca.DM(c._input_lb)), ca.DM(c._input_ub))
+    q = ca.fmin(ca.fmax(u0, num["input_lb"]), num["input_ub"])
     parts = {
         "x": W,
         "lam_x": res["lam_x"],
@@ -386,16 +549,30 @@ def step_function(
         "pred_x": x_next,
         "pred_u": u0,
         "pred_d": ca.repmat(tau_hat, nd, 1),
-        "governor": governor,
+        "governor": governor_state,
     }
     mem_next = ca.vertcat(*[parts[n] for n, _ in layout.sizes])
+    inputs, outputs = [t, meas, ref, mem], [q, mem_next, tau_hat]
+    if signals:
+        new = ca.vertcat(W, res["lam_x"], res["lam_g"])
+        finite = ca.fabs(ca.sum1(new)) < np.inf  # false if an entry is nan or ±inf
+        slack = _slack_max(dc, W)
+        outputs += [finite, slack, ca.vertcat(*reserve)]
+    names_out = list(STEP_OUTPUTS[: len(outputs)])
     return ca.Function(
         name,
-        [t, meas, ref, mem],
-        [q, mem_next, tau_hat],
-        ["t", "meas", "ref", "mem"],
-        ["q", "mem_next", "tau_hat"],
+        [*inputs, *num.inputs()],
+        outputs,
+        ["t", "meas", "ref", "mem", *(["constants"] if num.inputs() else [])],
+        names_out,
     )
+
+
+def _slack_max(dc: DirectCollocation, W):
+    """The largest soft slack of primal `W` (scaled; 0 without soft rows), as
+    `CollocationSolution.max_slack`."""
+    a, b = dc._offsets.get("SL", (0, 0))
+    return ca.mmax(W[a:b]) if b > a else ca.MX(0.0)
 
 
 def memory_of(c: NmpcController) -> np.ndarray:

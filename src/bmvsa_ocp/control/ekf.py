@@ -76,7 +76,17 @@ class ExtendedKalmanFilter:
         self.z: np.ndarray | None = None
         self.P: np.ndarray | None = None
 
-    def update_function(self) -> ca.Function:
+    def numbers(self) -> dict[str, np.ndarray]:
+        """The filter's numbers, by name (the inputs of `update_function(constants="input")`
+        after y, in this order): the model's parameters, the process noise's diagonal and
+        the sensors' σ."""
+        return {
+            "ekf_params": self._p,
+            "ekf_process_noise": np.diag(self._Q).copy(),
+            "ekf_sensor_sigma": np.sqrt(np.diag(self._R)),
+        }
+
+    def update_function(self, constants: str = "baked") -> ca.Function:
         """One sample of the filter as an SX Function,
 
             ekf_update(z[nz], P[nz×nz], u[nu], y[5]) -> (z⁺[nz], P⁺[nz×nz])
@@ -85,8 +95,20 @@ class ExtendedKalmanFilter:
         `SUBSTEPS` steps, under the flows u commanded over it) and the correction. A reading
         that is not finite (a dropped-out gauge: NaN) is left out: its row of H and its
         innovation are zero, which decouples it in S = H P Hᵀ + R and zeroes its gain column —
-        the same as correcting with the other rows alone."""
+        the same as correcting with the other rows alone.
+
+        With `constants="input"` the filter's numbers (`numbers`) are three more inputs
+        (p, the process noise's diagonal, the sensors' σ) instead of constants: one graph
+        for every design (the compiled NMPC step, `codegen.step`)."""
         m, nx, nz = self.model, self.model.nx, self.nz
+        if constants == "input":
+            numbers = [ca.SX.sym(name, v.size) for name, v in self.numbers().items()]
+            p, q_diag, sigma = numbers
+            process_noise = ca.diag(q_diag)
+        else:
+            numbers, p = [], ca.DM(self._p)
+            process_noise = ca.DM(self._Q)
+            sigma = ca.DM(np.sqrt(np.diag(self._R)))
         z = ca.SX.sym("z", nz)
         P = ca.SX.sym("P", nz, nz)
         u = ca.SX.sym("u", m.nu)
@@ -94,23 +116,22 @@ class ExtendedKalmanFilter:
         x, tau = z[:nx], z[nx]
         h = self.dt / SUBSTEPS
         for _ in range(SUBSTEPS):
-            k1 = m.ode(x, u, tau, self._p)
-            k2 = m.ode(x + h / 2 * k1, u, tau, self._p)
-            k3 = m.ode(x + h / 2 * k2, u, tau, self._p)
-            k4 = m.ode(x + h * k3, u, tau, self._p)
+            k1 = m.ode(x, u, tau, p)
+            k2 = m.ode(x + h / 2 * k1, u, tau, p)
+            k3 = m.ode(x + h / 2 * k2, u, tau, p)
+            k4 = m.ode(x + h * k3, u, tau, p)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         z_pred = ca.vertcat(x, tau)
         F = ca.jacobian(z_pred, z)
-        P_pred = F @ P @ F.T + ca.DM(self._Q)
+        P_pred = F @ P @ F.T + process_noise
         # the measurement at the predicted state (eq. 2 of the gas volumes, eq. 3)
         zs = ca.SX.sym("zs", nz)
         out = m.output_function(GAUGES)
-        y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], self._p))
+        y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], p))
         measure = ca.Function("ekf_measure", [zs], [y_of, ca.jacobian(y_of, zs)])
         y_hat, H = measure(z_pred)
         # whitened by the sensors' σ (R becomes I): unwhitened, S's diagonal spans 1e-9 rad²
         # to 1e7 Pa²
-        sigma = ca.DM(np.sqrt(np.diag(self._R)))
         read = ca.fabs(y) < np.inf  # false for NaN (and ±inf)
         innovation = ca.if_else(read, (y - y_hat) / sigma, 0.0)
         H = ca.repmat(ca.if_else(read, 1 / sigma, 0.0), 1, nz) * H
@@ -122,8 +143,9 @@ class ExtendedKalmanFilter:
         K = ca.solve(C, ca.solve(C.T, H @ P_pred)).T
         z_next = z_pred + K @ innovation
         P_next = (ca.DM.eye(nz) - K @ H) @ P_pred
+        names = ["z", "P", "u", "y", *(self.numbers() if numbers else [])]
         return ca.Function(
-            "ekf_update", [z, P, u, y], [z_next, P_next], ["z", "P", "u", "y"], ["z_next", "P_next"]
+            "ekf_update", [z, P, u, y, *numbers], [z_next, P_next], names, ["z_next", "P_next"]
         )
 
     def reset(self, x0: np.ndarray, tau0: float = 0.0) -> None:

@@ -30,6 +30,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
@@ -170,6 +171,14 @@ class NmpcSettings:
     path_points: str = "boundaries"
     #: JIT-compile the solver's derivative functions (C, cached per machine: `ocp/jit.py`)
     jit: bool = True
+    #: run each steady sample (one sample time after a successful one) as one call of the
+    #: compiled step (`codegen.compiled`: the governor, the estimate, the tightening, the
+    #: shift and the SQP iteration in one JIT-compiled CasADi Function, the design's numbers
+    #: an input, so one compilation per structure and machine); the first plan, failed steps,
+    #: fallbacks, irregular samples and the safe hold stay in Python. Only where the C step
+    #: covers the controller (`codegen.step.check_supported`, one SQP iteration) and gcc is
+    #: found; otherwise the Python path, silently (without gcc with a warning)
+    compiled_step: bool = True
     #: consecutive failed steps that still apply the shifted last plan; beyond them (or with no
     #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the
     #: joint's fastest mode: an open-loop plan is not trusted longer
@@ -398,6 +407,15 @@ class NmpcController:
         self.failures = 0
         self._consecutive = 0  # failed steps in a row
         self.diagnosis: FaultDiagnosis | None = None  # made new at every reset
+        # the compiled steady step (`codegen.compiled`), built at the first reset that may use
+        # it; its memory vector is the controller's state while compiled steps run, and the
+        # attributes above are brought up to date from it only when the Python path needs
+        # them (`_unpack_memory`)
+        self._compiled = None
+        self._compiled_checked = False
+        self._memory: np.ndarray | None = None  # the memory after the last step, if packed
+        self._memory_ahead = False  # the attributes are behind the memory
+        self._compiled_tau = 0.0  # the last compiled step's moment estimate
 
     @property
     def fault_events(self) -> list:
@@ -406,7 +424,9 @@ class NmpcController:
 
     # ----------------------------------------------------------------- loop
     def reset(self, measurement: Measurement) -> None:
-        """Before the loop starts: the first plan, solved to convergence (not a timed step)."""
+        """Before the loop starts: the first plan, solved to convergence (not a timed step);
+        the compiled step made ready (`NmpcSettings.compiled_step`)."""
+        self._memory, self._memory_ahead = None, False
         self.observer.reset()
         if self.oil_observer is not None:
             self.oil_observer.reset()
@@ -429,6 +449,29 @@ class NmpcController:
         if sol is not None and sol.success:
             self._accept(sol, converged=True)
             self._predict(sol)
+        self._prepare_compiled()
+
+    def _prepare_compiled(self) -> None:
+        """The compiled step, built once per controller (the graph and its cache look-up:
+        about a second; a new structure's compilation about 30 s), its numbers taken anew."""
+        if not self.s.compiled_step:
+            self._compiled = None
+            return
+        if not self._compiled_checked:
+            from bmvsa_ocp.codegen.compiled import CompiledStep, unsupported_reason
+
+            self._compiled_checked = True
+            reason = unsupported_reason(self)
+            if reason is not None:
+                if "C compiler" in reason:
+                    log.warning("%s: the Python step instead of the compiled one", reason)
+                self._compiled = None
+                return
+            self._compiled = CompiledStep.build(self)
+        elif self._compiled is not None:
+            from bmvsa_ocp.codegen.step import StepConstants, design_numbers
+
+            self._compiled._constants[:] = StepConstants(design_numbers(self)).vector()
 
     def _solve_initial(self) -> CollocationSolution | None:
         """A plan from scratch, solved to convergence under this sample's bounds."""
@@ -630,7 +673,102 @@ class NmpcController:
     def step(self, m: Measurement) -> ControlOutput:
         """One NMPC sample: update the moment estimate, solve the horizon warm-started from the
         shifted previous plan (falling back to it if the solve fails) and apply the first
-        interval's flows."""
+        interval's flows. A steady sample runs as one call of the compiled step when there is
+        one (`NmpcSettings.compiled_step`); a compiled step that fails (a non-finite primal
+        or multiplier) is done again by the Python path from the state before it, so that its
+        failure is decided and handled there (fallback, safe hold)."""
+        if self._compiled is not None and self._steady(m):
+            out = self._compiled_step(m)
+            if out is not None:
+                return out
+        self._unpack_memory()
+        self._memory = None  # the attributes are the state now
+        return self._python_step(m)
+
+    def _steady(self, m: Measurement) -> bool:
+        """A sample the compiled step covers: one sample time after a successful step that
+        left a plan (and not the first sample)."""
+        planned = self._memory is not None or (
+            self._start is not None and self._prediction is not None
+        )
+        dt = self.sample_time
+        return planned and m.t > 0 and abs(m.t - self._prev_t - dt) <= 1e-6 * dt
+
+    def _compiled_step(self, m: Measurement) -> ControlOutput | None:
+        """One steady sample through the compiled step; None if it failed (nothing of the
+        controller's state changed then)."""
+        from bmvsa_ocp.codegen.step import memory_of
+
+        step = self._compiled
+        if self._memory is None:
+            self._memory = memory_of(self)
+        nodes = m.t + self.sample_time * np.arange(self.dc.N + 1)  # as `_govern`
+        step.ref[0::2] = self.reference.theta(nodes)
+        step.ref[1::2] = self.reference.stiffness(nodes)
+        result = step(m.t, [m.theta, m.omega, *m.pressures], self._memory)
+        if not result.finite:
+            log.info("%s: compiled step not finite at t = %.4g s", self.name, m.t)
+            return None
+        self._memory[:] = result.memory
+        self._memory_ahead = True
+        self._compiled_tau = result.tau_hat
+        self._reserve = result.reserve.copy()
+        self._prev_t = m.t
+        self._plan_age, self._consecutive = 0, 0
+        q = result.q.copy()
+        self._last_flows = q
+        sl = step.slices
+        governed = result.memory[sl["governor"]]
+        backoff = result.memory[sl["backoff"]]
+        signals = {
+            "tau_ext_estimate": result.tau_hat,
+            "nmpc_iterations": 1,
+            "nmpc_fallback": 0.0,
+            "nmpc_safe_hold": 0.0,
+            "nmpc_slack_max": result.slack_max,
+            "governor_theta_clip": governed[1] - step.ref[0],
+            "governor_stiffness_clip": governed[2] - step.ref[1],
+            "gas_volume_backoff": float(backoff[self._gas_rows].max()),
+            "tension_reserve": float(self._reserve.max()),
+        }
+        return ControlOutput(q, signals, failed=False)
+
+    def _unpack_memory(self) -> None:
+        """The controller's attributes (warm start, plan, estimators, back-off, prediction,
+        governor) as the compiled steps left them, from their memory vector; done only when
+        the Python path takes over (measured: cheaper than writing them back at every step)."""
+        if not self._memory_ahead:
+            return
+        parts = self._compiled.layout.split(self._memory.copy())
+        raw = {k: ca.DM(parts[k]) for k in ("x", "lam_x", "lam_g")}
+        self._start = WarmStart(raw["x"], raw["lam_x"], raw["lam_g"])
+        self._plan = CollocationSolution(
+            success=True,
+            status=RTI_OK_STATUS[0],
+            iterations=1,
+            wall_time=float("nan"),
+            objective=float("nan"),
+            _dc=self.dc,
+            _raw=raw,
+            _params=self.dc.parameters(self._data),  # its horizon is what the plan reads
+        )
+        if self.ekf is not None:
+            nz = self.ekf.nz
+            self.ekf.z = parts["ekf_z"]
+            self.ekf.P = parts["ekf_P"].reshape(nz, nz, order="F")
+        else:
+            self.observer._p0 = float(parts["momentum0"][0])
+            self.observer._integral = float(parts["integral"][0])
+            self.oil_observer.estimate = parts["oil"]
+        self.observer.estimate = self._compiled_tau
+        self._last_flows = parts["last_q"]
+        self._backoff = parts["backoff"]
+        self._prediction = (parts["pred_x"], parts["pred_u"], parts["pred_d"])
+        self._governor_state = tuple(float(v) for v in parts["governor"])
+        self._memory_ahead = False
+
+    def _python_step(self, m: Measurement) -> ControlOutput:
+        """One sample in Python (`step`)."""
         tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
         if self.diagnosis is not None and self.diagnosis.hold is not None:
             return self._declared_hold(tau_hat)

@@ -159,12 +159,74 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
         function = ca.nlpsol(name, solver, nlp, opts)
     if _not_serializable(opts):
         return function  # compiled at every build: its plugin cannot be loaded back
+    _save(function, path)
+    return function
+
+
+def _function_key(function: ca.Function, opts: dict) -> str:
+    """The cache key of a compiled `function`: its serialised graph (so every number that is
+    a constant of it is in the key, and none that is an input), the JIT options, the CasADi
+    version and the machine."""
+    opts = {k: v for k, v in opts.items() if k != "jit_name"}
+    meta = json.dumps(
+        {
+            "function": function.name(),
+            "options": opts,
+            "casadi": ca.__version__,
+            "machine": platform.machine(),
+            "system": platform.system(),
+        },
+        sort_keys=True,
+        default=str,
+    )
+    digest = hashlib.sha256(meta.encode())
+    digest.update(function.serialize().encode())
+    return digest.hexdigest()[:32]
+
+
+def function_path(function: ca.Function) -> Path:
+    """The cache entry of `compiled(function)` (whether it exists yet or not)."""
+    key = _function_key(function, jit_options({}))
+    return cache_directory() / f"{function.name()}-{key}.casadi"
+
+
+def compiled(function: ca.Function) -> ca.Function:
+    """`function` compiled to machine code (CasADi's JIT of its whole graph, every nested
+    Function and solver with it): loaded from the cache if a Function of this very graph was
+    compiled before, else compiled and saved. Numbers that are inputs of `function` are not
+    in its key, so every design of one structure shares an entry. Needs the C compiler
+    (`compiler_available`): raises RuntimeError without it."""
+    if not compiler_available():
+        raise RuntimeError(f"no C compiler (gcc) on the PATH to compile {function.name()}")
+    path = function_path(function)
+    if path.exists():
+        try:
+            with _clean_build():
+                return ca.Function.load(str(path))
+        except RuntimeError as exc:  # a truncated or foreign file: rebuild it
+            log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
+    args = function.mx_in()
+    with _clean_build():
+        out = ca.Function(
+            function.name(),
+            args,
+            function.call(args),
+            function.name_in(),
+            function.name_out(),
+            jit_options({}),
+        )
+    _save(out, path)
+    return out
+
+
+def _save(function: ca.Function, path: Path) -> None:
+    """`function` saved at `path` atomically (a concurrent reader sees the old or the whole
+    file)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as tmp:
         tmp_path = Path(tmp.name)
     try:
         function.save(str(tmp_path))
-        tmp_path.replace(path)  # atomic: a concurrent reader sees the old or the whole file
+        tmp_path.replace(path)
     finally:
         tmp_path.unlink(missing_ok=True)
-    return function
