@@ -416,6 +416,7 @@ class NmpcController:
         self._memory: np.ndarray | None = None  # the memory after the last step, if packed
         self._memory_ahead = False  # the attributes are behind the memory
         self._compiled_tau = 0.0  # the last compiled step's moment estimate
+        self.compiled_steps = 0  # steps of this run that ran compiled
 
     @property
     def fault_events(self) -> list:
@@ -427,6 +428,7 @@ class NmpcController:
         """Before the loop starts: the first plan, solved to convergence (not a timed step);
         the compiled step made ready (`NmpcSettings.compiled_step`)."""
         self._memory, self._memory_ahead = None, False
+        self.compiled_steps = 0
         self.observer.reset()
         if self.oil_observer is not None:
             self.oil_observer.reset()
@@ -715,6 +717,7 @@ class NmpcController:
         self._reserve = result.reserve.copy()
         self._prev_t = m.t
         self._plan_age, self._consecutive = 0, 0
+        self.compiled_steps += 1
         q = result.q.copy()
         self._last_flows = q
         sl = step.slices

@@ -215,6 +215,11 @@ class NmpcSpec(BaseModel):
         _NMPC.sqp_iterations, ge=1, le=50, description="SQP iterations per sample (sqp_rti)"
     )
     jit: bool = Field(_NMPC.jit, description="JIT-compile the solver (C, cached per machine)")
+    compiled_step: bool = Field(
+        _NMPC.compiled_step,
+        description="run steady samples as one call of the compiled step (codegen/compiled.py; "
+        "where the C step covers the controller, else the Python step)",
+    )
     fallback_steps: int = Field(
         _NMPC.fallback_steps,
         ge=0,
