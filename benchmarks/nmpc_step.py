@@ -10,7 +10,10 @@ controller option:
     default         the library default (`NmpcSettings()`): SQP real-time iterations with
                     qrqp, Radau degree 2, JIT-compiled (cached) functions
     position        the default with objective position (θ held on θ_d: the servo of before)
-    default_nojit   the default without JIT
+    python_step     the default with its whole step in Python around the JIT-compiled solver
+                    (`compiled_step: false`; the default runs a steady sample as one call of
+                    the compiled step, codegen/compiled.py)
+    default_nojit   the default without JIT (and so without the compiled step)
     rti_2iter       two SQP iterations per sample instead of the default's one
     no_governor     the default without its reference governor (the stiffness reference is
                     tracked as given, also beyond the reachable range)
@@ -94,6 +97,7 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "ipopt_d2": {"solver": "ipopt", "jit": False},
     "default": {},
     "position": {"objective": "position"},
+    "python_step": {"compiled_step": False},
     "default_nojit": {"jit": False},
     "rti_2iter": {"sqp_iterations": 2},
     "no_governor": {"governor": False},
@@ -381,6 +385,19 @@ def print_cpu(runs: list[dict[str, Any]], rounds: int) -> None:
     console.print(table)
 
 
+def print_compiled_ratio(runs: list[dict[str, Any]]) -> None:
+    """default's median step CPU time over python_step's (the compiled step against the
+    Python step, pooled over the rounds of this run), when both were run."""
+    cpu = {
+        name: np.concatenate([r["step_cpu_all"] for r in runs if r["option"] == name])
+        for name in ("default", "python_step")
+        if any(r["option"] == name for r in runs)
+    }
+    if len(cpu) == 2:
+        ratio = np.median(cpu["default"]) / np.median(cpu["python_step"])
+        console.print(f"compiled step ÷ Python step (median CPU time): {ratio:.3f}\n")
+
+
 def print_quality(runs: list[dict[str, Any]]) -> None:
     table = Table(title="Closed-loop quality: tracking RMS, fallbacks, time outside limits")
     cols = ("option", "fallbacks", "θ RMS (rad)", "K_joint RMS (N m/rad)", "outside (s)")
@@ -466,6 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     out["runs"] = runs
     print_timing(runs, duration, args.scenario)
     print_cpu(runs, args.rounds)
+    print_compiled_ratio(runs)
     print_quality(runs)
     finish(out, t0, args.json, console)
     return 0

@@ -161,11 +161,12 @@ def test_the_compiled_step_says_when_its_result_is_not_finite():
         {"compiled_step": False},
         {"fault_diagnosis": True},
         {"sqp_iterations": 2},
+        {"jit": False},
     ],
 )
 def test_controllers_the_compiled_step_does_not_cover_take_the_python_path(settings):
-    """compiled_step false, fault diagnosis (its screening is Python's) or more than one SQP
-    iteration: the Python path, silently."""
+    """compiled_step false, fault diagnosis (its screening is Python's), more than one SQP
+    iteration or jit false: the Python path, silently."""
     sim, c = _controller("paper", **settings)
     rec = _run(sim, c, 0.02)
     assert c._compiled is None and c.compiled_steps == 0

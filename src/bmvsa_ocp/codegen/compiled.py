@@ -54,12 +54,15 @@ class StepResult:
 
 def unsupported_reason(controller) -> str | None:
     """Why `controller`'s steps cannot run compiled (None if they can): what
-    `codegen.step.check_supported` refuses, more than one SQP iteration a sample (the
-    compiled step does not report sqpmethod's iteration count) or no C compiler."""
+    `codegen.step.check_supported` refuses, `jit: false` (no compiled code wanted), more
+    than one SQP iteration a sample (the compiled step does not report sqpmethod's iteration
+    count) or no C compiler."""
     try:
         check_supported(controller)
     except ValueError as exc:
         return str(exc)
+    if not controller.s.jit:
+        return f"{controller.name}: jit false (the compiled step is compiled C too)"
     if controller.s.sqp_iterations != 1:
         return f"{controller.name}: sqp_iterations {controller.s.sqp_iterations} (only 1)"
     if not jit.compiler_available():

@@ -12,7 +12,7 @@ code's initial memory; the log's rows are the samples after it.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -80,7 +80,11 @@ class _Recorder:
 
 
 def record_log(sim: Simulation, controller: NmpcController, duration: float) -> MeasurementLog:
-    """Run `controller` on `sim`'s plant and scenario for `duration` [s] and record the log."""
+    """Run `controller` on `sim`'s plant and scenario for `duration` [s] and record the log.
+    The controller runs its Python step (its `compiled_step` is switched off: the log is what
+    the generated step is checked against, and the governor's output is recorded from the
+    Python governor)."""
+    controller.s = replace(controller.s, compiled_step=False)
     rec = _Recorder(controller)
     run_loop(sim, rec, duration)
     if rec.memory0 is None or not rec.rows:

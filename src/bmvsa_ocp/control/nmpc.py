@@ -115,6 +115,10 @@ class NmpcSettings:
     * the soft limits tightened by the measured one-step prediction error, and the cables'
       floor raised by the tension a moment within ±`moment_bound` could still take away
       (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
+    * a steady sample as one call of the compiled step (`compiled_step`: the whole numeric
+      step of `codegen.step` JIT-compiled once per structure, docs/codegen.md): the same
+      commands as the Python step to ~1e-11 of q_max, without the Python around the solver
+      (benchmarks/README.md, section "Issue 12, item 1").
     """
 
     sample_time: float = 5e-3
