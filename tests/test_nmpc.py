@@ -142,8 +142,9 @@ def test_fast_path_agrees_with_ipopt_on_one_ocp():
 
 def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
     """Force failures at some steps: the controller applies the shifted previous plan, logs
-    the event and counts it; the simulation completes."""
-    ctrl = nmpc(PAPER)
+    the event and counts it; the simulation completes. (The Python step, whose solve is
+    forced to fail: the compiled step's failures, tests/test_compiled_step.py.)"""
+    ctrl = nmpc(PAPER, compiled_step=False)
     real_solve = ctrl.dc.solve
     calls = {"n": 0}
 
@@ -394,8 +395,8 @@ def _failing_from(ctrl, first_failure: int, mode: str = "status"):
 def test_consecutive_failures_end_in_a_declared_safe_hold(monkeypatch, mode):
     """Every step fails after the 20th: the shifted plan is applied for `fallback_steps`
     samples, then the valves close (the oil held) and the log says so; a solver that raises
-    is a failed step like any other."""
-    ctrl = nmpc(PAPER, fallback_steps=5)
+    is a failed step like any other (the Python step, whose solve is forced to fail)."""
+    ctrl = nmpc(PAPER, fallback_steps=5, compiled_step=False)
     monkeypatch.setattr(ctrl.dc, "solve", _failing_from(ctrl, 20, mode))
     t = closed_loop(ctrl, PAPER, 0.3).table
     failed = np.flatnonzero(t["nmpc_fallback"] > 0)
