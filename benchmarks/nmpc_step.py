@@ -242,9 +242,12 @@ def timed_run(build: Callable[[], Any], scenario: Scenario, duration: float, lab
         **summarize(result, scenario),
         "step_cpu": step_stats(np.asarray(timed.step_cpu)),
         "step_cpu_all": timed.step_cpu,
+        # steps that ran as one call of the compiled step (NMPC, `compiled_step`)
+        "compiled_steps": getattr(controller, "compiled_steps", None),
     }
     console.log(
-        f"{label}: build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
+        f"{label}: compiled steps {figures['compiled_steps']}, "
+        f"build {build_time:.2f} s, reset {timed.reset_time:.2f} s, "
         f"loop {result.wall_time:.2f} s, median step {1e3 * figures['step_time']['median']:.2f} ms"
         f" (CPU {1e3 * figures['step_cpu']['median']:.2f} ms, p99 "
         f"{1e3 * figures['step_cpu']['p99']:.2f} ms)"
