@@ -192,8 +192,8 @@ def test_two_designs_share_one_compiled_step():
     va, vb = (StepConstants(design_numbers(c)).vector() for c in (a, b))
     assert va.size == vb.size and not np.array_equal(va, vb)
     fa, fb = (step_function(c, constants="input", signals=True) for c in (a, b))
-    assert jit.function_path(fa) == jit.function_path(fb)
-    assert jit.function_path(step_function(a)) != jit.function_path(step_function(b))
+    assert jit.library_path(fa) == jit.library_path(fb)
+    assert jit.library_path(step_function(a)) != jit.library_path(step_function(b))
 
 
 def test_the_input_step_is_the_baked_step_bit_for_bit():

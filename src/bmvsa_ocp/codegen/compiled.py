@@ -3,8 +3,9 @@
 `CompiledStep.build(controller)` takes the step Function of `codegen.step` — governor,
 estimator, tightening, parameter vector, shift, one SQP iteration with qrqp, the command and
 the next memory — with the design's numbers as an input vector (`constants="input"`), so
-that one compiled artifact serves every design of a structure, and compiles it with
-CasADi's JIT through the per-machine cache of `ocp/jit.py` (a second controller of the same
+that one compiled artifact serves every design of a structure, and compiles it — generated
+C with the qrqp edit of `codegen/patch.py`, as the C code of `bmvsa-ocp codegen` — into the
+per-machine cache of `ocp/jit.py` (`jit.compiled`: a second controller of the same
 structure, in this process or a later one, loads it). `NmpcController.step` calls it on a
 steady sample (`NmpcSettings.compiled_step`); everything else stays in its Python path.
 
@@ -17,10 +18,12 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import partial
 
 import casadi as ca
 import numpy as np
 
+from bmvsa_ocp.codegen import patch
 from bmvsa_ocp.codegen.step import (
     MEASUREMENT_NAMES,
     STEP_OUTPUTS,
@@ -99,9 +102,12 @@ class CompiledStep:
         function = step_function(controller, constants="input", signals=True)
         if function.name_out() != list(STEP_OUTPUTS):
             raise AssertionError(f"step outputs {function.name_out()}, expected {STEP_OUTPUTS}")
-        path = str(jit.function_path(function))
+        size = controller.dc.n_var + controller.dc._n_g  # qrqp's KKT matrix
+        edit_name = f"reuse_factorization({size})"
+        path = str(jit.library_path(function, edit_name))
         if path not in _LOADED:
-            _LOADED[path] = jit.compiled(function)
+            edit = partial(patch.reuse_factorization, size=size)
+            _LOADED[path] = jit.compiled(function, edit, edit_name)
         constants = StepConstants(design_numbers(controller)).vector()
         return cls(_LOADED[path], constants, memory_layout(controller))
 

@@ -116,7 +116,7 @@ class NmpcSettings:
       floor raised by the tension a moment within ±`moment_bound` could still take away
       (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
     * a steady sample as one call of the compiled step (`compiled_step`: the whole numeric
-      step of `codegen.step` JIT-compiled once per structure, docs/codegen.md): the same
+      step of `codegen.step` compiled once per structure, docs/codegen.md): the same
       commands as the Python step to ~1e-11 of q_max, without the Python around the solver
       (benchmarks/README.md, section "Issue 12, item 1").
     """
@@ -177,11 +177,11 @@ class NmpcSettings:
     jit: bool = True
     #: run each steady sample (one sample time after a successful one) as one call of the
     #: compiled step (`codegen.compiled`: the governor, the estimate, the tightening, the
-    #: shift and the SQP iteration in one JIT-compiled CasADi Function, the design's numbers
+    #: shift and the SQP iteration in one CasADi Function compiled to C, the design's numbers
     #: an input, so one compilation per structure and machine); the first plan, failed steps,
     #: fallbacks, irregular samples and the safe hold stay in Python. Only where the C step
-    #: covers the controller (`codegen.step.check_supported`, one SQP iteration) and gcc is
-    #: found; otherwise the Python path, silently (without gcc with a warning)
+    #: covers the controller (`codegen.step.check_supported`, one SQP iteration, `jit`) and
+    #: gcc is found; otherwise the Python path, silently (without gcc with a warning)
     compiled_step: bool = True
     #: consecutive failed steps that still apply the shifted last plan; beyond them (or with no
     #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the

@@ -27,8 +27,10 @@ import logging
 import os
 import platform
 import shutil
+import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -163,15 +165,14 @@ def nlpsol(name: str, solver: str, nlp: dict, opts: dict) -> ca.Function:
     return function
 
 
-def _function_key(function: ca.Function, opts: dict) -> str:
+def _function_key(function: ca.Function, build: dict) -> str:
     """The cache key of a compiled `function`: its serialised graph (so every number that is
-    a constant of it is in the key, and none that is an input), the JIT options, the CasADi
-    version and the machine."""
-    opts = {k: v for k, v in opts.items() if k != "jit_name"}
+    a constant of it is in the key, and none that is an input), how it is built (`build`:
+    compiler flags, source edit), the CasADi version and the machine."""
     meta = json.dumps(
         {
             "function": function.name(),
-            "options": opts,
+            "build": build,
             "casadi": ca.__version__,
             "machine": platform.machine(),
             "system": platform.system(),
@@ -184,39 +185,59 @@ def _function_key(function: ca.Function, opts: dict) -> str:
     return digest.hexdigest()[:32]
 
 
-def function_path(function: ca.Function) -> Path:
-    """The cache entry of `compiled(function)` (whether it exists yet or not)."""
-    key = _function_key(function, jit_options({}))
-    return cache_directory() / f"{function.name()}-{key}.casadi"
+def _build_options(edit_name: str) -> dict:
+    return {"compiler": "gcc", "flags": list(JIT_FLAGS), "edit": edit_name}
 
 
-def compiled(function: ca.Function) -> ca.Function:
-    """`function` compiled to machine code (CasADi's JIT of its whole graph, every nested
-    Function and solver with it): loaded from the cache if a Function of this very graph was
-    compiled before, else compiled and saved. Numbers that are inputs of `function` are not
-    in its key, so every design of one structure shares an entry. Needs the C compiler
-    (`compiler_available`): raises RuntimeError without it."""
+def library_path(function: ca.Function, edit_name: str = "") -> Path:
+    """The cache entry (a shared library) of `compiled(function, …, edit_name)`, whether it
+    exists yet or not."""
+    key = _function_key(function, _build_options(edit_name))
+    return cache_directory() / f"{function.name()}-{key}.so"
+
+
+def compiled(
+    function: ca.Function, edit: Callable[[str], str] | None = None, edit_name: str = ""
+) -> ca.Function:
+    """`function` compiled to machine code: its whole graph (every nested Function and
+    solver) generated as C by CasADi, the source passed through `edit` (named `edit_name`
+    in the key; e.g. `codegen.patch.reuse_factorization`), compiled by gcc at `JIT_FLAGS`
+    into a shared library in the cache, and loaded (`casadi.external`). A library of this
+    very graph and edit built before is loaded as it is; numbers that are inputs of
+    `function` are not in its key, so every design of one structure shares an entry. Not
+    CasADi's own JIT: that compiles the source it generated, unedited, and a library built
+    from an edited source cannot be serialised into the cache (`Importer`: "Cannot
+    deserialize type 'ShellCompiler'"). Raises RuntimeError without gcc."""
     if not compiler_available():
         raise RuntimeError(f"no C compiler (gcc) on the PATH to compile {function.name()}")
-    path = function_path(function)
-    if path.exists():
-        try:
-            with _clean_build():
-                return ca.Function.load(str(path))
-        except RuntimeError as exc:  # a truncated or foreign file: rebuild it
-            log.warning("JIT cache entry %s unreadable (%s): recompiling", path, exc)
-    args = function.mx_in()
+    path = library_path(function, edit_name)
+    if not path.exists():
+        _build_library(function, edit, path)
+    return ca.external(function.name(), str(path))
+
+
+def _build_library(function: ca.Function, edit: Callable[[str], str] | None, path: Path) -> None:
+    """Generate, edit and compile `function` into the shared library `path` (atomically: a
+    concurrent reader sees no library or the whole one)."""
+    work = _build_directory()
     with _clean_build():
-        out = ca.Function(
-            function.name(),
-            args,
-            function.call(args),
-            function.name_in(),
-            function.name_out(),
-            jit_options({}),
-        )
-    _save(out, path)
-    return out
+        name = f"{_jit_name()}_{function.name()}"
+        generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        generator.add(function)
+        generator.generate(str(work) + os.sep)
+        source = work / f"{name}.c"
+        if edit is not None:
+            source.write_text(edit(source.read_text()))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".so.tmp", delete=False) as tmp:
+            tmp_path = Path(tmp.name)
+        try:
+            command = ["gcc", *JIT_FLAGS, "-fPIC", "-shared", str(source), "-o", str(tmp_path)]
+            subprocess.run([*command, "-lm"], check=True, capture_output=True)
+            tmp_path.replace(path)
+        finally:
+            tmp_path.unlink(missing_ok=True)
+            source.unlink(missing_ok=True)
 
 
 def _save(function: ca.Function, path: Path) -> None:
