@@ -53,6 +53,7 @@ class StepResult:
     finite: bool  # the new primal and multipliers are all finite
     slack_max: float  # the largest soft slack (scaled)
     reserve: np.ndarray  # the cables' derived reserve [N]
+    iterations: int  # SQP iterations taken (0: the shifted start already converged)
 
 
 def unsupported_reason(controller) -> str | None:
@@ -88,7 +89,7 @@ class CompiledStep:
         self._mem_in = np.zeros(layout.size)
         self._constants = np.array(constants, dtype=float)
         outputs = [np.zeros(nu), np.zeros(layout.size), np.zeros(1), np.zeros(1), np.zeros(1)]
-        self._out = [*outputs, np.zeros(function.size1_out(5))]
+        self._out = [*outputs, np.zeros(function.size1_out(5)), np.zeros(1)]
         self._buffer, self._evaluate = function.buffer()
         for i, a in enumerate((self._t, self._meas, self.ref, self._mem_in, self._constants)):
             self._buffer.set_arg(i, memoryview(a))
@@ -118,5 +119,7 @@ class CompiledStep:
         self._meas[:] = meas
         self._mem_in[:] = memory
         self._evaluate()
-        q, mem, tau, finite, slack, reserve = self._out
-        return StepResult(q, mem, float(tau[0]), bool(finite[0]), float(slack[0]), reserve)
+        q, mem, tau, finite, slack, reserve, iterations = self._out
+        return StepResult(
+            q, mem, float(tau[0]), bool(finite[0]), float(slack[0]), reserve, int(iterations[0])
+        )

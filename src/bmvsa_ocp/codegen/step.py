@@ -53,7 +53,7 @@ MEASUREMENT_NAMES = ("theta", "omega", "P11", "P12", "P21", "P22")
 CONSTANTS_MODES = ("baked", "input")
 #: the step's outputs: the C code reads the first three; the compiled step of
 #: `NmpcController` also the signals it reports and whether the step is usable
-STEP_OUTPUTS = ("q", "mem_next", "tau_hat", "finite", "slack_max", "reserve")
+STEP_OUTPUTS = ("q", "mem_next", "tau_hat", "finite", "slack_max", "reserve", "iterations")
 
 
 class StepConstants:
@@ -436,8 +436,9 @@ def step_function(
     one graph for every design of a structure, the value `StepConstants(design_numbers(c))
     .vector()`). With `signals` the Function also returns what `NmpcController.step` reports
     (`STEP_OUTPUTS`): `finite` (1 if the new primal and multipliers are all finite, else 0),
-    `slack_max` (the largest soft slack, scaled) and `reserve` (the cables' derived reserve
-    [N])."""
+    `slack_max` (the largest soft slack, scaled), `reserve` (the cables' derived reserve
+    [N]) and `iterations` (the SQP iterations taken: 0 if the primal did not move, else 1;
+    `sqp_iterations` 1)."""
     check_supported(c)
     dc = dc or codegen_collocation(c)
     num = StepConstants(design_numbers(c), constants)
@@ -557,7 +558,10 @@ def step_function(
         new = ca.vertcat(W, res["lam_x"], res["lam_g"])
         finite = ca.fabs(ca.sum1(new)) < np.inf  # false if an entry is nan or ±inf
         slack = _slack_max(dc, W)
-        outputs += [finite, slack, ca.vertcat(*reserve)]
+        # sqpmethod stops before its QP when the shifted start already satisfies its
+        # tolerances (iteration 0, the primal unchanged), else takes one step
+        iterations = ca.if_else(ca.mmax(ca.fabs(W - w0)) > 0, 1.0, 0.0)
+        outputs += [finite, slack, ca.vertcat(*reserve), iterations]
     names_out = list(STEP_OUTPUTS[: len(outputs)])
     return ca.Function(
         name,

@@ -729,7 +729,7 @@ class NmpcController:
         backoff = result.memory[sl["backoff"]]
         signals = {
             "tau_ext_estimate": result.tau_hat,
-            "nmpc_iterations": 1,
+            "nmpc_iterations": result.iterations,
             "nmpc_fallback": 0.0,
             "nmpc_safe_hold": 0.0,
             "nmpc_slack_max": result.slack_max,
