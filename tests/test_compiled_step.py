@@ -6,7 +6,6 @@ design of one structure shares one compiled artifact."""
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,9 +53,13 @@ class _Recorder:
 
 
 def _controller(case: str, name: str = "nmpc", file: Path = FILE, **settings):
+    """Controller `name` of `case`, built with `settings` in its file's `nmpc` block (so that
+    what the constructor reads — the estimator, the governor — is built as set)."""
     sim = next(s for s in load_simulations(file) if s.name == case)
-    c = sim.controller(next(spec for spec in sim.spec.controllers if spec.name == name))
-    c.s = replace(c.s, **settings)
+    spec = next(spec for spec in sim.spec.controllers if spec.name == name)
+    spec = spec.model_copy(update={"nmpc": spec.nmpc.model_copy(update=settings)})
+    c = sim.controller(spec)
+    assert all(getattr(c.s, k) == v for k, v in settings.items())
     return sim, c
 
 
@@ -196,22 +199,36 @@ def test_two_designs_share_one_compiled_step():
     assert jit.library_path(step_function(a)) != jit.library_path(step_function(b))
 
 
-def test_the_input_step_is_the_baked_step_bit_for_bit():
-    """With the EKF (whose filter takes its numbers as inputs too): the step with the design's
-    numbers as an input gives the baked step's commands and memory exactly (CasADi's virtual
-    machine, no compilation), on 0.2 s of the paper scenario's log."""
+@pytest.mark.parametrize(
+    ("case", "name", "settings"),
+    [("paper", "nmpc", {"estimator": "ekf"}), ("stress", "nmpc_ungoverned", {})],
+)
+def test_the_input_step_is_the_baked_step(case, name, settings):
+    """With the EKF (whose filter takes its numbers as inputs too), and without a governor (no
+    governor numbers: the step once failed to build there): the step with the design's
+    numbers as an input gives the baked step's commands and memory (CasADi's virtual machine,
+    no compilation), on 0.2 s of the scenario's log. Not bit for bit with the EKF: baked, its
+    constants fold into the expressions (measured: memory within 1e-10, commands within 1e-11
+    of q_max); the observers' step is exact."""
     from bmvsa_ocp.codegen.log import record_log
 
-    sim, c = _controller("paper", estimator="ekf", compiled_step=False)
+    sim, c = _controller(case, name, compiled_step=False, **settings)
+    assert (c.ekf is not None) == (settings.get("estimator") == "ekf")
+    assert (c.feasible is None) == (name == "nmpc_ungoverned")
     log = record_log(sim, c, 0.2)
     baked = step_function(c)
     fed = step_function(c, constants="input", signals=True)
     numbers = StepConstants(design_numbers(c)).vector()
+    q_max = c.limits.flow_max
     mem_b = mem_f = log.memory0
     assert memory_layout(c).size == mem_b.size
     for t, meas, ref in zip(log.t, log.meas, log.ref, strict=True):
         q_b, mem_b, _ = (np.array(x).ravel() for x in baked(t, meas, ref, mem_b))
         out = fed(t, meas, ref, mem_f, numbers)
         q_f, mem_f = np.array(out[0]).ravel(), np.array(out[1]).ravel()
-        assert np.array_equal(q_b, q_f) and np.array_equal(mem_b, mem_f)
+        if c.ekf is None:
+            assert np.array_equal(q_b, q_f) and np.array_equal(mem_b, mem_f)
+        else:
+            assert np.abs(q_b - q_f).max() <= 1e-9 * q_max
+            np.testing.assert_allclose(mem_f, mem_b, rtol=1e-8, atol=1e-12)
         assert float(out[3]) == 1.0

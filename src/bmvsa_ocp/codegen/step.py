@@ -250,7 +250,7 @@ def governor_function(c: NmpcController, constants: str = "baked") -> ca.Functio
     state = ca.SX.sym("state", 3)
     num = StepConstants(governor_numbers(c), constants, ca.SX)
     if c.feasible is None:
-        return ca.Function("governor", [t0, req, state, *num.inputs()], [req, state])
+        return ca.Function("governor", [t0, req, state], [req, state])  # no numbers to take
     lo_th, hi_th = num["theta_range"][0], num["theta_range"][1]
     grid = num["grid"]
     k_min = (num["k_min"], num["k_min_slope"], num["k_min"][grid.numel() - 1])

@@ -126,10 +126,11 @@ class ExtendedKalmanFilter:
         P_pred = F @ P @ F.T + process_noise
         # the measurement at the predicted state (eq. 2 of the gas volumes, eq. 3)
         zs = ca.SX.sym("zs", nz)
+        ps = ca.SX.sym("ps", self._p.size)  # the parameters an input: symbolic ones included
         out = m.output_function(GAUGES)
-        y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], p))
-        measure = ca.Function("ekf_measure", [zs], [y_of, ca.jacobian(y_of, zs)])
-        y_hat, H = measure(z_pred)
+        y_of = ca.vertcat(zs[0], out(zs[:nx], ca.DM.zeros(m.nu), zs[nx], ps))
+        measure = ca.Function("ekf_measure", [zs, ps], [y_of, ca.jacobian(y_of, zs)])
+        y_hat, H = measure(z_pred, p)
         # whitened by the sensors' σ (R becomes I): unwhitened, S's diagonal spans 1e-9 rad²
         # to 1e7 Pa²
         read = ca.fabs(y) < np.inf  # false for NaN (and ±inf)
