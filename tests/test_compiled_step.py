@@ -86,13 +86,15 @@ def _assert_same_loop(a: _Recorder, b: _Recorder, q_max: float) -> None:
 
 
 @NEEDS_CC
-@pytest.mark.parametrize("case", ["paper", "stress"])
-def test_compiled_steps_give_the_python_steps_commands(case):
+@pytest.mark.parametrize(
+    ("case", "settings"), [("paper", {}), ("stress", {}), ("paper", {"estimator": "ekf"})]
+)
+def test_compiled_steps_give_the_python_steps_commands(case, settings):
     """0.5 s of the scenario with and without the compiled step: the same commands and the
     same signals (governor clips, back-off, reserve, slack …); the compiled run did run its
-    steady samples compiled (all but the first)."""
-    sim, fast = _controller(case, compiled_step=True)
-    _, slow = _controller(case, compiled_step=False)
+    steady samples compiled (all but the first). Also with the EKF."""
+    sim, fast = _controller(case, compiled_step=True, **settings)
+    _, slow = _controller(case, compiled_step=False, **settings)
     a, b = _run(sim, fast), _run(sim, slow)
     assert fast._compiled is not None and slow._compiled is None
     assert fast.compiled_steps == len(a.q) - 1 and slow.compiled_steps == 0
