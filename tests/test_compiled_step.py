@@ -172,7 +172,7 @@ def test_the_compiled_step_says_when_its_result_is_not_finite():
 def test_controllers_the_compiled_step_does_not_cover_take_the_python_path(settings):
     """compiled_step false, fault diagnosis (its screening is Python's), more than one SQP
     iteration or jit false: the Python path, silently."""
-    sim, c = _controller("paper", **settings)
+    sim, c = _controller("paper", **{"compiled_step": True, **settings})
     rec = _run(sim, c, 0.02)
     assert c._compiled is None and c.compiled_steps == 0
     assert not any(rec.failed)
@@ -191,8 +191,8 @@ def test_two_designs_share_one_compiled_step():
     """Two designs of the robustness matrix (Table 1's and the top-of-range one): their step
     graphs with the numbers as an input are the same (one cache entry), their numbers not;
     baked, the graphs differ."""
-    _, a = _controller("table1_paper", file=MATRIX)
-    _, b = _controller("top_paper", file=MATRIX)
+    _, a = _controller("table1_paper", file=MATRIX, compiled_step=True)
+    _, b = _controller("top_paper", file=MATRIX, compiled_step=True)
     assert a.params != b.params
     va, vb = (StepConstants(design_numbers(c)).vector() for c in (a, b))
     assert va.size == vb.size and not np.array_equal(va, vb)
