@@ -120,6 +120,15 @@ class CompiledStep:
         self._mem_in[:] = memory
         self._evaluate()
         q, mem, tau, finite, slack, reserve, iterations = self._out
+        # a non-zero return code is a failed evaluation (an inner solver that returned an
+        # error: its outputs are not written and hold what they held): not a result either
+        evaluated = self._buffer.ret() == 0
         return StepResult(
-            q, mem, float(tau[0]), bool(finite[0]), float(slack[0]), reserve, int(iterations[0])
+            q,
+            mem,
+            float(tau[0]),
+            bool(finite[0]) and evaluated,
+            float(slack[0]),
+            reserve,
+            int(iterations[0]),
         )
