@@ -10,10 +10,10 @@ controller option:
     default         the library default (`NmpcSettings()`): SQP real-time iterations with
                     qrqp, Radau degree 2, JIT-compiled (cached) functions
     position        the default with objective position (θ held on θ_d: the servo of before)
-    compiled        the default with each steady sample as one call of the compiled step
-                    (`compiled_step: true`, codegen/compiled.py; the default's whole step is
-                    Python around the JIT-compiled solver)
-    default_nojit   the default without JIT
+    python_step     the default with its whole step in Python around the JIT-compiled solver
+                    (`compiled_step: false`; the default runs a steady sample as one call of
+                    the compiled step, codegen/compiled.py)
+    default_nojit   the default without JIT (and so without the compiled step)
     rti_2iter       two SQP iterations per sample instead of the default's one
     no_governor     the default without its reference governor (the stiffness reference is
                     tracked as given, also beyond the reachable range)
@@ -97,7 +97,7 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "ipopt_d2": {"solver": "ipopt", "jit": False},
     "default": {},
     "position": {"objective": "position"},
-    "compiled": {"compiled_step": True},
+    "python_step": {"compiled_step": False},
     "default_nojit": {"jit": False},
     "rti_2iter": {"sqp_iterations": 2},
     "no_governor": {"governor": False},
@@ -391,15 +391,15 @@ def print_cpu(runs: list[dict[str, Any]], rounds: int) -> None:
 
 
 def print_compiled_ratio(runs: list[dict[str, Any]]) -> None:
-    """compiled's median step CPU time over default's (the compiled step against the
+    """default's median step CPU time over python_step's (the compiled step against the
     Python step, pooled over the rounds of this run), when both were run."""
     cpu = {
         name: np.concatenate([r["step_cpu_all"] for r in runs if r["option"] == name])
-        for name in ("compiled", "default")
+        for name in ("default", "python_step")
         if any(r["option"] == name for r in runs)
     }
     if len(cpu) == 2:
-        ratio = np.median(cpu["compiled"]) / np.median(cpu["default"])
+        ratio = np.median(cpu["default"]) / np.median(cpu["python_step"])
         console.print(f"compiled step ÷ Python step (median CPU time): {ratio:.3f}\n")
 
 

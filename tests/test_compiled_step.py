@@ -234,3 +234,36 @@ def test_the_input_step_is_the_baked_step(case, name, settings):
             assert np.abs(q_b - q_f).max() <= 1e-9 * q_max
             np.testing.assert_allclose(mem_f, mem_b, rtol=1e-8, atol=1e-12)
         assert float(out[3]) == 1.0
+
+
+@NEEDS_CC
+def test_a_compiled_evaluation_that_returns_an_error_is_no_result(monkeypatch):
+    """The generated SQP can return an error code (where the Python sqpmethod stops at its
+    start: found on the robustness matrix's top_stress cell); its outputs then hold what they
+    held. Such an evaluation (forced here at two samples) is not finite, and the Python path
+    does those samples: the same loop as the Python run's."""
+    sim, fast = _controller("paper", compiled_step=True)
+    _, slow = _controller("paper", compiled_step=False)
+    real = compiled_module.CompiledStep.__call__
+    forced = {0.1, 0.2}
+
+    def erroring(self, t, meas, memory):
+        result = real(self, t, meas, memory)
+        if any(abs(t - x) < 1e-9 for x in forced):
+            buffer = self._buffer
+
+            class _Failed:  # the buffer as after an evaluation that returned 1
+                def ret(self):
+                    return 1
+
+            self._buffer = _Failed()
+            try:
+                result = real(self, t, meas, memory)
+            finally:
+                self._buffer = buffer
+        return result
+
+    monkeypatch.setattr(compiled_module.CompiledStep, "__call__", erroring)
+    rec_fast, rec_slow = _run(sim, fast, 0.3), _run(sim, slow, 0.3)
+    assert fast.compiled_steps == len(rec_fast.q) - 1 - len(forced)
+    _assert_same_loop(rec_fast, rec_slow, fast.limits.flow_max)

@@ -116,13 +116,11 @@ class NmpcSettings:
     * the soft limits tightened by the measured one-step prediction error, and the cables'
       floor raised by the tension a moment within ±`moment_bound` could still take away
       (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
-    * the Python step around the JIT-compiled solver. `compiled_step` (opt-in) runs a steady
-      sample as one call of the compiled step (the whole numeric step of `codegen.step`
-      compiled once per structure, docs/codegen.md): 0.57x the median, the same commands to
-      ~1e-11 of q_max over 0.5 s, but not yet the default: on the top-of-range stress cell
-      of problems/robustness_matrix.yaml the two part at t = 2.4 s, where the Python
-      iteration stops at its start (0 iterations) and the compiled one repeats the last
-      command, and then diverge (benchmarks/README.md, section "Issue 12, item 1").
+    * a steady sample as one call of the compiled step (`compiled_step`: the whole numeric
+      step of `codegen.step` compiled once per structure, docs/codegen.md): 0.57x the Python
+      step's median; the same closed loop (every cell of problems/robustness_matrix.yaml to
+      the printed digits but the last of three; benchmarks/README.md, "Issue 12, item 1").
+      A compiled evaluation that returns an error is redone by the Python step.
     """
 
     sample_time: float = 5e-3
@@ -189,9 +187,8 @@ class NmpcSettings:
     #: an input, so one compilation per structure and machine); the first plan, failed steps,
     #: fallbacks, irregular samples and the safe hold stay in Python. Only where the C step
     #: covers the controller (`codegen.step.check_supported`, one SQP iteration, `jit`) and
-    #: gcc is found; otherwise the Python path, silently (without gcc with a warning).
-    #: Opt-in: the class docstring says where it still parts from the Python step
-    compiled_step: bool = False
+    #: gcc is found; otherwise the Python path, silently (without gcc with a warning)
+    compiled_step: bool = True
     #: consecutive failed steps that still apply the shifted last plan; beyond them (or with no
     #: plan) the valves are closed (safe hold). 10 samples = 50 ms, about two periods of the
     #: joint's fastest mode: an open-loop plan is not trusted longer
