@@ -113,6 +113,16 @@ def _clean_build():
             stray.unlink(missing_ok=True)
 
 
+def _environment() -> dict[str, str]:
+    """What every cache key holds besides the entry itself: the CasADi version and the
+    machine (a compiled entry is not portable across them)."""
+    return {
+        "casadi": ca.__version__,
+        "machine": platform.machine(),
+        "system": platform.system(),
+    }
+
+
 def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
     opts = {k: v for k, v in opts.items() if k != "jit_name"}  # per process, not per solver
     graph = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).serialize()
@@ -121,9 +131,7 @@ def _key(name: str, solver: str, nlp: dict, opts: dict) -> str:
             "name": name,
             "solver": solver,
             "options": opts,
-            "casadi": ca.__version__,
-            "machine": platform.machine(),
-            "system": platform.system(),
+            **_environment(),
         },
         sort_keys=True,
         default=str,
@@ -173,9 +181,7 @@ def _function_key(function: ca.Function, build: dict) -> str:
         {
             "function": function.name(),
             "build": build,
-            "casadi": ca.__version__,
-            "machine": platform.machine(),
-            "system": platform.system(),
+            **_environment(),
         },
         sort_keys=True,
         default=str,
