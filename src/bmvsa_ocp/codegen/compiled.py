@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -103,11 +102,9 @@ class CompiledStep:
         function = step_function(controller, constants="input", signals=True)
         if function.name_out() != list(STEP_OUTPUTS):
             raise AssertionError(f"step outputs {function.name_out()}, expected {STEP_OUTPUTS}")
-        size = controller.dc.n_var + controller.dc._n_g  # qrqp's KKT matrix
-        edit_name = f"reuse_factorization({size})"
+        edit, edit_name = patch.step_edit(controller)
         path = str(jit.library_path(function, edit_name))
         if path not in _LOADED:
-            edit = partial(patch.reuse_factorization, size=size)
             _LOADED[path] = jit.compiled(function, edit, edit_name)
         constants = StepConstants(design_numbers(controller)).vector()
         return cls(_LOADED[path], constants, memory_layout(controller))

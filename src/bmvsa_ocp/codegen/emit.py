@@ -121,7 +121,8 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
     cg.add(step)
     cg.generate(str(tmp) + "/")
     source = tmp / f"{CASADI_FILE}.c"
-    source.write_text(patch.reuse_factorization(source.read_text(), c.dc.n_var + c.dc._n_g))
+    edit, _ = patch.step_edit(c)
+    source.write_text(edit(source.read_text()))
     sizes = {
         key: int(step.sz_arg() if key == "arg" else getattr(step, f"sz_{key}")())
         for key in ("arg", "res", "iw", "w")

@@ -18,6 +18,8 @@ the generated CasADi code keeps static state of its own as well).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from functools import partial
 
 #: what is replaced, each exactly once in the generated source (CasADi 3.7–3.8's qrqp)
 _FACTORIZE = """  casadi_qrqp_kkt(d);
@@ -85,3 +87,17 @@ def reuse_factorization(text: str, size: int) -> str:
     if match is None:
         raise PatchError("no casadi_qrqp_reset in the generated C")
     return text[: match.start()] + _HELPER.format(size=size) + text[match.start() :]
+
+
+def step_edit(controller) -> tuple[Callable[[str], str], str]:
+    """The edit of the generated C of `controller`'s step and its name (part of the compiled
+    library's cache key): qrqp's reused factorization for `sqp_rti`, the stage QP's solver
+    sources appended for `rti_riccati` (`codegen.ocpqp.append_sources`)."""
+    dc = controller.dc
+    if controller.s.solver == "rti_riccati":
+        from bmvsa_ocp.codegen import ocpqp
+
+        dims = (dc.N, dc.nx, dc.nu, dc.n_soft)
+        return partial(ocpqp.append_sources, dims=dims), ocpqp.edit_name(dims)
+    size = dc.n_var + dc._n_g  # qrqp's KKT matrix
+    return partial(reuse_factorization, size=size), f"reuse_factorization({size})"

@@ -160,8 +160,8 @@ def check_supported(c: NmpcController) -> None:
     problems = []
     if not c.components.ideal:
         problems.append("non-ideal model components (the state estimate uses predicted states)")
-    if s.solver != "sqp_rti" or s.qpsol != "qrqp":
-        problems.append(f"solver {s.solver}/{s.qpsol} (only sqp_rti with qrqp)")
+    if not (s.solver == "rti_riccati" or (s.solver == "sqp_rti" and s.qpsol == "qrqp")):
+        problems.append(f"solver {s.solver}/{s.qpsol} (only rti_riccati, or sqp_rti with qrqp)")
     if s.disturbance != "estimate":
         problems.append("a previewed disturbance (only the momentum observer's estimate)")
     if c.ekf is None and c.oil_observer is None:
@@ -301,6 +301,8 @@ def governor_function(c: NmpcController, constants: str = "baked") -> ca.Functio
 def codegen_collocation(c: NmpcController) -> DirectCollocation:
     """The same transcription as `c.dc`, its solver built without JIT (the code generator
     writes its derivative functions as C itself)."""
+    if c.s.solver == "rti_riccati":  # no solver of its own: the graph of `c._rti`
+        return c.dc
     solver, opts = _solver_setup(replace(c.s, jit=False))
     s = c.s
     return DirectCollocation(
@@ -437,7 +439,8 @@ def step_function(
     of the graph (`constants="baked"`: the C code's), or a fifth input `constants` (`"input"`:
     one graph for every design of a structure, the value `StepConstants(design_numbers(c))
     .vector()`). With `signals` the Function also returns what `NmpcController.step` reports
-    (`STEP_OUTPUTS`): `finite` (1 if the new primal and multipliers are all finite, else 0),
+    (`STEP_OUTPUTS`): `finite` (1 if the new primal and multipliers are all finite and, for
+    `rti_riccati`, the stage QP converged; else 0),
     `slack_max` (the largest soft slack, scaled), `reserve` (the cables' derived reserve
     [N]) and `iterations` (the SQP iterations taken: 0 if the primal did not move, else 1;
     `sqp_iterations` 1)."""
@@ -531,9 +534,22 @@ def step_function(
 
     # the warm start shifted one interval, one SQP iteration
     w0, lx0, lg0 = dc._shift_fn(m["x"], m["lam_x"], m["lam_g"])
-    res = dc.solver(
-        x0=w0, lam_x0=lx0, lam_g0=lg0, p=params, lbx=num["lbx"], ubx=num["ubx"], lbg=lbg, ubg=ubg
-    )
+    if c.s.solver == "rti_riccati":  # the stage QP (ocp/riccati_rti.py): no multipliers
+        W, qp_stats = c._rti.graph(w0, params, num["lbx"], num["ubx"], lbg, ubg)
+        res = {"x": W, "lam_x": lx0, "lam_g": lg0}
+        solved = qp_stats[0] == 0
+    else:
+        res = dc.solver(
+            x0=w0,
+            lam_x0=lx0,
+            lam_g0=lg0,
+            p=params,
+            lbx=num["lbx"],
+            ubx=num["ubx"],
+            lbg=lbg,
+            ubg=ubg,
+        )
+        solved = ca.MX(1.0)  # sqpmethod does not report qrqp's status
     W = res["x"]
     xs = ca.DM(np.asarray(dc.model.state_scale, dtype=float))
     us = ca.DM(np.asarray(dc.model.input_scale, dtype=float))
@@ -558,7 +574,8 @@ def step_function(
     inputs, outputs = [t, meas, ref, mem], [q, mem_next, tau_hat]
     if signals:
         new = ca.vertcat(W, res["lam_x"], res["lam_g"])
-        finite = ca.fabs(ca.sum1(new)) < np.inf  # false if an entry is nan or ±inf
+        # false if an entry is nan or ±inf, or the stage QP did not converge
+        finite = ca.logic_and(ca.fabs(ca.sum1(new)) < np.inf, solved)
         slack = _slack_max(dc, W)
         # sqpmethod stops before its QP when the shifted start already satisfies its
         # tolerances (iteration 0, the primal unchanged), else takes one step

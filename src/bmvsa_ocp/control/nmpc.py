@@ -55,6 +55,7 @@ from bmvsa_ocp.ocp.collocation import (
 )
 from bmvsa_ocp.ocp.condensed import CondensedRti
 from bmvsa_ocp.ocp.problems import BASE_ROWS, SOFT_WEIGHT, joint_structure, path_bounds
+from bmvsa_ocp.ocp.riccati_rti import RiccatiRti, unused_bounds
 from bmvsa_ocp.params import JointParameters, Limits
 
 log = logging.getLogger(__name__)
@@ -262,10 +263,11 @@ def _solver_setup(s: NmpcSettings) -> tuple[str, dict]:
             "max_iter_ls": 0,
         }
         return "sqpmethod", {**opts, **jit, **s.options}
-    if s.solver == "rti_condensed":  # the transcription's NLP for IPOPT's first plan only
+    if s.solver in ("rti_condensed", "rti_riccati"):  # the NLP for IPOPT's first plan only
         return _solver_setup(NmpcSettings(solver="ipopt", ipopt_max_iter=200, jit=False))
     raise ValueError(
-        f"NMPC solver must be 'ipopt', 'fatrop', 'sqp_rti' or 'rti_condensed', got {s.solver!r}"
+        "NMPC solver must be 'ipopt', 'fatrop', 'sqp_rti', 'rti_condensed' or 'rti_riccati', "
+        f"got {s.solver!r}"
     )
 
 
@@ -358,8 +360,8 @@ class NmpcController:
         # the horizon's intervals: uniform (one sample each), or growing (`horizon_duration`)
         lengths = horizon_intervals(self.sample_time, self.s.horizon, self.s.horizon_duration)
         uniform = bool(np.all(lengths == self.sample_time))
-        if not uniform and self.s.solver == "rti_condensed":
-            raise ValueError("horizon_duration: the condensed iteration takes uniform intervals")
+        if not uniform and self.s.solver in ("rti_condensed", "rti_riccati"):
+            raise ValueError(f"horizon_duration: {self.s.solver} takes uniform intervals")
         duration = float(lengths.sum()) if not uniform else self.s.horizon * self.sample_time
         fractions = None if uniform else lengths / lengths.sum()
         #: the horizon's node times after the sample's [s]
@@ -389,6 +391,8 @@ class NmpcController:
         self._rti = (
             CondensedRti(self.dc, self.s.qpsol, self.s.condensed_slacks, self.s.jit)
             if self.s.solver == "rti_condensed"
+            else RiccatiRti(self.dc)
+            if self.s.solver == "rti_riccati"
             else None
         )
         # the references the NMPC tracks: the requested ones, governed into the set this design
@@ -455,6 +459,10 @@ class NmpcController:
             soft_weight=self.s.soft_weight,
         )
         self._bounds = self.dc.solver_bounds(self._data)
+        if self.s.solver == "rti_riccati" and unused_bounds(
+            self.dc, np.asarray(self._bounds.lbx), np.asarray(self._bounds.ubx)
+        ):
+            raise ValueError("rti_riccati: bounds on states the stage QP does not take")
         self._rebound = self.dc.path_bounds_updater(self._data)
         self._start: WarmStart | None = None  # the next step's warm start (solver order)
         self._plan: CollocationSolution | None = None  # the last successful plan ...
@@ -917,7 +925,11 @@ class NmpcController:
         b = self._bounds
         p = self.dc.parameters(self._data)
         t0 = time.perf_counter()
-        w, stats = self._rti.step(start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg, self.s.condensed_warm)
+        args = (start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg)
+        if isinstance(self._rti, CondensedRti):
+            w, stats = self._rti.step(*args, self.s.condensed_warm)
+        else:
+            w, stats = self._rti.step(*args)
         ok = bool(stats.get("success", False))
         raw = {"x": w, "lam_x": start.lam_x0, "lam_g": start.lam_g0}
         return CollocationSolution(

@@ -38,6 +38,70 @@ CONDENSED_QPSOLS = ("daqp", "qpoases", "daqp+qpoases")
 SLACK_MODES = ("point", "row")
 
 
+class NlpBlocks:
+    """The blocks of `dc`'s NLP that a condensing reads, interval by interval: index helpers
+    (`X(k)`, `C(k)`, `U(k)`, `S(k)`: the primal entries of node k's state, interval k's
+    collocation states, flows and slacks; `rows(block, k, n)`: the rows of block's k-th
+    group of n), the linearisation (constraint values and Jacobian, gradient of f, Jacobian of
+    the least-squares residuals) and the per-interval gathering of Jacobian blocks."""
+
+    def __init__(self, dc: DirectCollocation) -> None:
+        self.dc = dc
+        nx, nu, ns = dc.nx, dc.nu, dc.n_soft
+        self.nc = nc = nx * dc.scheme.degree
+        o = dc._offsets
+        self.X = lambda k: list(range(o["X"][0] + k * nx, o["X"][0] + (k + 1) * nx))
+        self.C = lambda k: list(range(o["XC"][0] + k * nc, o["XC"][0] + (k + 1) * nc))
+        self.U = lambda k: list(range(o["U"][0] + k * nu, o["U"][0] + (k + 1) * nu))
+        self.S = lambda k: list(range(o["SL"][0] + k * ns, o["SL"][0] + (k + 1) * ns))
+        W, P, f, g, R = dc.nlp["x"], dc.nlp["p"], dc.nlp["f"], dc.nlp["g"], dc.residuals
+        self.nres = R.numel() // dc.N
+        self._lin = ca.Function(
+            "rti_linearise",
+            [W, P],
+            [g, ca.jacobian(g, W), ca.gradient(f, W), ca.jacobian(R, W)],
+        ).expand()
+        rd = lambda k: self.rows("defect", k, nc)  # noqa: E731
+        rc = lambda k: self.rows("continuity", k, nx)  # noqa: E731
+        self.residual_rows = lambda k: list(range(k * self.nres, (k + 1) * self.nres))
+        rr = self.residual_rows
+        #: (matrix, rows, columns) of the per-interval condensing: the defects in X_k, XC_k,
+        #: U_k, the continuity in X_k, XC_k, the residuals in XC_k, U_k ("J" or "JR")
+        self.interval_pairs = [
+            ("J", rd, self.X),
+            ("J", rd, self.C),
+            ("J", rd, self.U),
+            ("J", rc, self.X),
+            ("J", rc, self.C),
+            ("JR", rr, self.C),
+            ("JR", rr, self.U),
+        ]
+
+    def rows(self, block: str, k: int, n: int) -> list[int]:
+        start = self.dc.block_slice(block).start
+        return list(range(start + k * n, start + (k + 1) * n))
+
+    def linearise(self, w, p) -> tuple:
+        """(g, ∂g/∂w, ∇f, ∂R/∂w) at (w, p)."""
+        return self._lin(w, p)
+
+    def gather(self, J, JR, pairs) -> tuple[list[ca.Sparsity], list]:
+        """The blocks of every interval side by side, per (matrix, rows, columns) of `pairs`,
+        with their sparsity (the same in every interval, so that a mapped per-interval
+        function's scalar code skips the zeros; densified where intervals differ)."""
+        patterns, stacked = [], []
+        for which, row, col in pairs:
+            M = J if which == "J" else JR
+            parts = [M[row(k), col(k)] for k in range(self.dc.N)]
+            sp = parts[0].sparsity()
+            if any(q.sparsity() != sp for q in parts):
+                sp = ca.Sparsity.dense(*sp.shape)
+                parts = [ca.densify(q) for q in parts]
+            patterns.append(sp)
+            stacked.append(ca.horzcat(*parts))
+        return patterns, stacked
+
+
 class CondensedRti:
     """One condensed SQP real-time iteration on `dc`'s NLP (module docstring).
 
@@ -83,22 +147,9 @@ class CondensedRti:
         dc = self.dc
         N, nx, nu, d, ns = dc.N, dc.nx, dc.nu, dc.scheme.degree, dc.n_soft
         nc = nx * d
-        W, P, f, g, R = dc.nlp["x"], dc.nlp["p"], dc.nlp["f"], dc.nlp["g"], dc.residuals
-        lin = ca.Function(
-            "rti_linearise",
-            [W, P],
-            [g, ca.jacobian(g, W), ca.gradient(f, W), ca.jacobian(R, W)],
-        ).expand()
+        nb = NlpBlocks(dc)
+        X, U, S, rows = nb.X, nb.U, nb.S, nb.rows
         o = dc._offsets
-        X = lambda k: list(range(o["X"][0] + k * nx, o["X"][0] + (k + 1) * nx))  # noqa: E731
-        C = lambda k: list(range(o["XC"][0] + k * nc, o["XC"][0] + (k + 1) * nc))  # noqa: E731
-        U = lambda k: list(range(o["U"][0] + k * nu, o["U"][0] + (k + 1) * nu))  # noqa: E731
-        S = lambda k: list(range(o["SL"][0] + k * ns, o["SL"][0] + (k + 1) * ns))  # noqa: E731
-
-        def rows(block: str, k: int, n: int) -> list[int]:
-            start = dc.block_slice(block).start
-            return list(range(start + k * n, start + (k + 1) * n))
-
         nU = N * nu
 
         def pad(M: ca.MX) -> ca.MX:  # columns of the first flows, padded to all nU flows
@@ -108,23 +159,9 @@ class CondensedRti:
         p = ca.MX.sym("p", dc.n_par)
         lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
         lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
-        gv, J, gf, JR = lin(w, p)
-        nres = R.numel() // N
-        rd = lambda k: rows("defect", k, nc)  # noqa: E731
-        rc = lambda k: rows("continuity", k, nx)  # noqa: E731
-        rr = lambda k: list(range(k * nres, (k + 1) * nres))  # noqa: E731
-        # the blocks of interval k, side by side; the per-interval function takes their
-        # sparsity (the same in every interval), so that its scalar code skips the zeros
-        pairs = [(J, rd, X), (J, rd, C), (J, rd, U), (J, rc, X), (J, rc, C)]
-        patterns, stacked = [], []
-        for M, row, col in [*pairs, (JR, rr, C), (JR, rr, U)]:
-            parts = [M[row(k), col(k)] for k in range(N)]
-            sp = parts[0].sparsity()
-            if any(q.sparsity() != sp for q in parts):
-                sp = ca.Sparsity.dense(*sp.shape)
-                parts = [ca.densify(q) for q in parts]
-            patterns.append(sp)
-            stacked.append(ca.horzcat(*parts))
+        gv, J, gf, JR = nb.linearise(w, p)
+        nres = nb.nres
+        patterns, stacked = nb.gather(J, JR, nb.interval_pairs)
         stage = self._stage_function(nx, nu, nc, nres, patterns).map(N)
         Dx_, Dc_, Du_, Ex_, Ec_, Jc_, Ju_ = stacked
         per_interval = stage(

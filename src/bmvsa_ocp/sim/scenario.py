@@ -200,11 +200,12 @@ class NmpcSpec(BaseModel):
     soft_weight: float = Field(
         _NMPC.soft_weight, gt=0, description="exact-penalty weight on slacks"
     )
-    solver: Literal["ipopt", "fatrop", "sqp_rti", "rti_condensed"] = Field(
+    solver: Literal["ipopt", "fatrop", "sqp_rti", "rti_condensed", "rti_riccati"] = Field(
         _NMPC.solver,
         description="`sqp_rti` (one SQP iteration a sample, sparse QP), `rti_condensed` (one "
-        "Gauss-Newton iteration condensed onto the flows, dense QP: ocp/condensed.py), or "
-        "`ipopt`/`fatrop` to convergence",
+        "Gauss-Newton iteration condensed onto the flows, dense QP: ocp/condensed.py), "
+        "`rti_riccati` (one Gauss-Newton iteration on the stage-wise QP, a Riccati interior "
+        "point in C: ocp/riccati_rti.py), or `ipopt`/`fatrop` to convergence",
     )
     qpsol: Literal[
         "qrqp", "hpipm", "osqp", "highs", "qpoases", "proxqp", "daqp", "daqp+qpoases"

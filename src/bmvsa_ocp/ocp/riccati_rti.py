@@ -1,0 +1,319 @@
+"""Real-time iteration on a stage-wise QP solved by a Riccati interior point (issue 12).
+
+One SQP step of `DirectCollocation`'s NLP (the transcription's own W, P, f, g), like
+`ocp/condensed.py`'s, but condensed only *within* each interval: the defects of interval k are
+solved for its collocation states dXC_k, the continuity gives dX_{k+1} = A_k dX_k + B_k dU_k
++ b_k, and what is left is an optimal-control QP in the node states and the flows — stage
+size (nx, nu) = (6, 4) — with the Gauss-Newton Hessian of the least-squares running cost
+(2 J_Rᵀ J_R: positive semidefinite, no convexification, no multipliers needed) and the soft
+path rows as stage rows with one slack each (the NLP's exact L1 penalty):
+
+    min  Σ_k ½ x_kᵀQ_k x_k + u_kᵀS_k x_k + ½ u_kᵀR_k u_k + q_kᵀx_k + r_kᵀu_k + ρ_kᵀs_k + q_Nᵀx_N
+    s.t. x_0 given, x_{k+1} = A_k x_k + B_k u_k + b_k, lbu_k ≤ u_k ≤ ubu_k,
+         lg_k − s_k ≤ C_k x_k + D_k u_k ≤ ug_k + s_k, s_k ≥ 0.
+
+A soft row sits at node k+1 with flow U_k; through the dynamics it is a row of stage k
+(C_k = J_x A_k, D_k = J_x B_k + J_u). The QP is solved by `codegen/c/ocpqp.c` (a Riccati
+recursion per interior-point iteration, Mehrotra's predictor-corrector; no active-set
+combinatorics, so its time is nearly the same at every sample), called as a CasADi
+`external` inside the same graph: one Function of (w, p, bounds) → the new primal, which
+CasADi generates as C with everything around it (`codegen/step.py`, `codegen/compiled.py`).
+The expansion takes the QP's states and flows, the collocation states from the per-interval
+maps, and the least slacks the linearised rows need.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from bmvsa_ocp.ocp.collocation import DirectCollocation
+from bmvsa_ocp.ocp.condensed import CondensedRti, NlpBlocks
+
+#: the QP's inputs and outputs (codegen/c/ocpqp_casadi.c), in order
+QP_INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu")
+QP_INPUTS = (*QP_INPUTS, "x0")
+QP_OUTPUTS = ("u", "x", "s", "stats")
+
+
+def check_transcription(dc: DirectCollocation) -> None:
+    """Raise ValueError for a transcription this iteration does not take (as the condensed
+    one: fixed horizon, soft rows at the boundaries, a least-squares cost, no other rows)."""
+    names = [b.name for b in dc.constraint_layout()]
+    if dc.residuals is None:
+        raise ValueError("the Riccati iteration needs a least-squares cost (stage_residuals)")
+    if (
+        names != ["initial", "defect", "continuity", "path", "soft_lower", "soft_upper"]
+        or dc.n_hard
+        or dc.n_int
+        or dc.free_initial
+        or dc.stagewise
+        or dc.structure.free_time
+        or dc.variable_mesh
+    ):
+        raise ValueError(
+            "the Riccati iteration takes a fixed, uniform horizon with soft path rows at the "
+            f"boundaries only and no other rows (this one has {names})"
+        )
+    keys = [k for k, (a, b) in sorted(dc._offsets.items(), key=lambda kv: kv[1][0]) if b > a]
+    if keys != ["X", "XC", "U", "SL"]:
+        raise ValueError(f"the Riccati iteration takes the primal X, XC, U, SL, not {keys}")
+
+
+def _interval_function(
+    nx: int, nu: int, nc: int, ns: int, nres: int, patterns: list[ca.Sparsity]
+) -> ca.Function:
+    """Interval k's stage of the QP (SX, mapped over the intervals): the condensing of
+    `CondensedRti._stage_function` (dynamics, the collocation states' map, the Gauss-Newton
+    terms) and the soft rows at node k+1 as rows of stage k (C = J_x A, D = J_x B + J_u,
+    c = J_x b + value). `patterns`: the sparsity of Dx, Dc, Du, Ex, Ec, JRc, JRu, J_x, J_u."""
+    inner = CondensedRti._stage_function(nx, nu, nc, nres, patterns[:7])
+    names = ("Dx", "Dc", "Du", "Ex", "Ec", "JRc", "JRu", "Jsx", "Jsu")
+    Dx, Dc, Du, Ex, Ec, Jc, Ju, Jsx, Jsu = (
+        ca.SX.sym(n, sp) for n, sp in zip(names, patterns, strict=True)
+    )
+    dd, cc = ca.SX.sym("d", nc), ca.SX.sym("c", nx)
+    fc, fu, fx = ca.SX.sym("fc", nc), ca.SX.sym("fu", nu), ca.SX.sym("fx", nx)
+    value = ca.SX.sym("g", ns)
+    Phi, Gam, phi, Pc, Qc, rc, Q, S, R, Ge, Fe = inner(Dx, Dc, Du, dd, Ex, Ec, cc, Jc, Ju, fc, fu)
+    return ca.Function(
+        "interval_stage",
+        [Dx, Dc, Du, dd, Ex, Ec, cc, Jc, Ju, fc, fu, fx, Jsx, Jsu, value],
+        [
+            Phi,
+            Gam,
+            phi,
+            Pc,
+            Qc,
+            rc,
+            2 * Q,
+            2 * S,
+            2 * R,
+            fx + Ge,
+            Fe,
+            ca.densify(Jsx @ Phi),
+            ca.densify(Jsx @ Gam + Jsu),
+            ca.densify(Jsx @ phi + value),
+        ],
+    )
+
+
+def _expansion_function(nx: int, nu: int, nc: int, ns: int) -> ca.Function:
+    """Interval k's collocation states and slacks from the QP's dx_k, du_k (mapped): dXC =
+    Pc dx + Qc du + rc; the least slack the linearised rows need, max(0, lb − G, G − ub)."""
+    Pc, Qc, rc = ca.SX.sym("Pc", nc, nx), ca.SX.sym("Qc", nc, nu), ca.SX.sym("rc", nc)
+    C, D, c = ca.SX.sym("C", ns, nx), ca.SX.sym("D", ns, nu), ca.SX.sym("c", ns)
+    dx, du = ca.SX.sym("dx", nx), ca.SX.sym("du", nu)
+    lb, ub = ca.SX.sym("lb", ns), ca.SX.sym("ub", ns)
+    G = C @ dx + D @ du + c
+    return ca.Function(
+        "interval_expand",
+        [Pc, Qc, rc, C, D, c, dx, du, lb, ub],
+        [Pc @ dx + Qc @ du + rc, ca.fmax(0, ca.fmax(lb - G, G - ub))],
+    )
+
+
+class RiccatiRti:
+    """One real-time iteration of `dc`'s NLP on the stage-wise QP (module docstring), the QP
+    solved by `qp` (a Function of `QP_INPUTS` → `QP_OUTPUTS`; default `riccati_qp`, the
+    compiled solver of `codegen.ocpqp`; `reference_qp` for tests)."""
+
+    def __init__(self, dc: DirectCollocation, qp: ca.Function | None = None) -> None:
+        check_transcription(dc)
+        qp = qp if qp is not None else riccati_qp(dc)
+        if qp.name_in() != list(QP_INPUTS) or qp.name_out() != list(QP_OUTPUTS):
+            raise ValueError(f"QP Function {qp.name()}: inputs {QP_INPUTS}, outputs {QP_OUTPUTS}")
+        self.dc, self.qp = dc, qp
+        self.dims = (dc.N, dc.nx, dc.nu, dc.n_soft)
+        w = ca.MX.sym("w", dc.n_var)
+        p = ca.MX.sym("p", dc.n_par)
+        lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
+        lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
+        self._blocks = NlpBlocks(dc)
+        w_new, stats = self.graph(w, p, lbx, ubx, lbg, ubg)
+        self.function = ca.Function(
+            "rti_riccati",
+            [w, p, lbx, ubx, lbg, ubg],
+            [w_new, stats],
+            ["w", "p", "lbx", "ubx", "lbg", "ubg"],
+            ["w_new", "stats"],
+        )
+
+    def graph(self, w, p, lbx, ubx, lbg, ubg) -> tuple:
+        """The new primal and the QP's stats [status, iterations, residual] from the plan `w`
+        under these bounds, as MX expressions (to be part of a larger graph)."""
+        dc, nb = self.dc, self._blocks
+        N, nx, nu, ns = self.dims
+        nc, o = nb.nc, dc._offsets
+        gv, J, gf, JR = nb.linearise(w, p)
+        rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
+        pairs = [
+            *nb.interval_pairs,
+            ("J", rs, lambda k: nb.X(k + 1)),
+            ("J", rs, nb.U),
+        ]
+        patterns, stacked = nb.gather(J, JR, pairs)
+        Dx, Dc, Du, Ex, Ec, Jc, Ju, Jsx, Jsu = stacked
+        cols = lambda key, n: ca.reshape(gf[o[key][0] : o[key][1]], n, -1)  # noqa: E731
+        soft = dc.block_slice("soft_lower")
+        stage = _interval_function(nx, nu, nc, ns, nb.nres, patterns).map(N)
+        A, B, b, Pc, Qc, rc, Q, S, R, q, r, C, D, c = stage(
+            Dx,
+            Dc,
+            Du,
+            ca.reshape(gv[dc.block_slice("defect")], nc, N),
+            Ex,
+            Ec,
+            ca.reshape(gv[dc.block_slice("continuity")], nx, N),
+            Jc,
+            Ju,
+            cols("XC", nc),
+            cols("U", nu),
+            cols("X", nx)[:, :N],
+            Jsx,
+            Jsu,
+            ca.reshape(gv[soft] - w[o["SL"][0] : o["SL"][1]], ns, N),
+        )
+        lb_s = ca.reshape(lbg[soft], ns, N)
+        ub_s = ca.reshape(ubg[dc.block_slice("soft_upper")], ns, N)
+        r0 = nb.rows("initial", 0, dc.n_init)
+        x0 = -ca.solve(ca.densify(J[r0, nb.X(0)]), gv[r0])
+        wu = w[o["U"][0] : o["U"][1]]
+        data = {
+            "A": A,
+            "B": B,
+            "b": b,
+            "Q": ca.horzcat(Q, ca.MX(nx, nx)),
+            "S": S,
+            "R": R,
+            "q": ca.horzcat(q, gf[nb.X(N)]),
+            "r": r,
+            "C": C,
+            "D": D,
+            "lg": lb_s - c,
+            "ug": ub_s - c,
+            "rho": gf[o["SL"][0] : o["SL"][1]],
+            "lbu": lbx[o["U"][0] : o["U"][1]] - wu,
+            "ubu": ubx[o["U"][0] : o["U"][1]] - wu,
+            "x0": x0,
+        }
+        du, dx, _, stats = self.qp(*[ca.vec(ca.densify(data[n])) for n in QP_INPUTS])
+        dX = ca.reshape(dx, nx, N + 1)
+        dU = ca.reshape(du, nu, N)
+        expand = _expansion_function(nx, nu, nc, ns).map(N)
+        dXC, slacks = expand(Pc, Qc, rc, C, D, c, dX[:, :N], dU, lb_s, ub_s)
+        w_new = ca.vertcat(
+            w[o["X"][0] : o["X"][1]] + dx,
+            w[o["XC"][0] : o["XC"][1]] + ca.vec(dXC),
+            wu + du,
+            ca.vec(slacks),
+        )
+        return w_new, stats
+
+    def step(self, w, p, lbx, ubx, lbg, ubg) -> tuple[ca.DM, dict]:
+        """One real-time iteration from `w` (the shifted plan): the new primal and {success,
+        iter_count, status} of the QP (status 0: converged)."""
+        w_new, stats = self.function(w, p, lbx, ubx, lbg, ubg)
+        status = int(stats[0])
+        return w_new, {"success": status == 0, "iter_count": int(stats[1]), "status": status}
+
+
+def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.Function:
+    """The stage-wise QP of the module docstring as a CasADi Function of `QP_INPUTS` →
+    `QP_OUTPUTS`, solved by a CasADi conic (`qpsol`) on its sparse form: the reference the
+    compiled solver is tested against (status 0 if the conic succeeded)."""
+    sym = {
+        "A": (nx * nx * N),
+        "B": (nx * nu * N),
+        "b": (nx * N),
+        "Q": (nx * nx * (N + 1)),
+        "S": (nu * nx * N),
+        "R": (nu * nu * N),
+        "q": (nx * (N + 1)),
+        "r": (nu * N),
+        "C": (ns * nx * N),
+        "D": (ns * nu * N),
+        "lg": (ns * N),
+        "ug": (ns * N),
+        "rho": (ns * N),
+        "lbu": (nu * N),
+        "ubu": (nu * N),
+        "x0": nx,
+    }
+    d = {n: ca.MX.sym(n, size) for n, size in sym.items()}
+
+    def blk(name, k, rows, cols):
+        return ca.reshape(d[name][k * rows * cols : (k + 1) * rows * cols], rows, cols)
+
+    def vec(name, k, n):
+        return d[name][k * n : (k + 1) * n]
+
+    X = [ca.MX.sym(f"x{k}", nx) for k in range(N + 1)]
+    U = [ca.MX.sym(f"u{k}", nu) for k in range(N)]
+    Sl = [ca.MX.sym(f"s{k}", ns) for k in range(N)]
+    cost, g, lbg, ubg = 0, [X[0] - d["x0"]], [ca.MX(nx, 1)], [ca.MX(nx, 1)]
+    for k in range(N):
+        x, u, s = X[k], U[k], Sl[k]
+        cost += 0.5 * ca.bilin(blk("Q", k, nx, nx), x) + ca.dot(u, blk("S", k, nu, nx) @ x)
+        cost += 0.5 * ca.bilin(blk("R", k, nu, nu), u) + ca.dot(vec("q", k, nx), x)
+        cost += ca.dot(vec("r", k, nu), u) + ca.dot(vec("rho", k, ns), s)
+        g.append(X[k + 1] - blk("A", k, nx, nx) @ x - blk("B", k, nx, nu) @ u - vec("b", k, nx))
+        lbg.append(ca.MX(nx, 1))
+        ubg.append(ca.MX(nx, 1))
+        row = blk("C", k, ns, nx) @ x + blk("D", k, ns, nu) @ u
+        g += [row + s, row - s]
+        lbg += [vec("lg", k, ns), -ca.DM.inf(ns)]
+        ubg += [ca.DM.inf(ns), vec("ug", k, ns)]
+    cost += 0.5 * ca.bilin(blk("Q", N, nx, nx), X[N]) + ca.dot(vec("q", N, nx), X[N])
+    z = ca.vertcat(*X, *U, *Sl)
+    gg = ca.vertcat(*g)
+    H, grad = ca.hessian(cost, z)
+    Jg = ca.jacobian(gg, z)
+    zero = ca.MX(z.numel(), 1)
+    grad0 = ca.substitute(grad, z, zero)
+    g0 = ca.substitute(gg, z, zero)
+    lbz = ca.vertcat(-ca.DM.inf(nx * (N + 1)), d["lbu"], ca.DM.zeros(ns * N))
+    ubz = ca.vertcat(ca.DM.inf(nx * (N + 1)), d["ubu"], ca.DM.inf(ns * N))
+    opts = {"error_on_fail": False}
+    if qpsol == "qrqp":
+        opts.update(print_iter=False, print_header=False, max_iter=2000)
+    conic = ca.conic("reference_qp", qpsol, {"h": H.sparsity(), "a": Jg.sparsity()}, opts)
+    sol = conic(
+        h=H,
+        g=grad0,
+        a=Jg,
+        lba=ca.vertcat(*lbg) - g0,
+        uba=ca.vertcat(*ubg) - g0,
+        lbx=lbz,
+        ubx=ubz,
+    )
+    zs = sol["x"]
+    nX, nU = nx * (N + 1), nu * N
+    stats = ca.vertcat(0.0, 0.0, 0.0)
+    return ca.Function(
+        "reference_ocpqp",
+        [d[n] for n in QP_INPUTS],
+        [zs[nX : nX + nU], zs[:nX], zs[nX + nU :], stats],
+        list(QP_INPUTS),
+        list(QP_OUTPUTS),
+    )
+
+
+def unused_bounds(dc: DirectCollocation, lbx: np.ndarray, ubx: np.ndarray) -> list[str]:
+    """The primal blocks other than the flows and slacks that have finite bounds (which the
+    Riccati iteration would ignore): an empty list is what it takes."""
+    o = dc._offsets
+    return [
+        key
+        for key in ("X", "XC")
+        if np.isfinite(lbx[o[key][0] : o[key][1]]).any()
+        or np.isfinite(ubx[o[key][0] : o[key][1]]).any()
+    ]
+
+
+def riccati_qp(dc: DirectCollocation) -> ca.Function:
+    """The stage QP's solver for `dc`: the compiled Riccati interior point
+    (`codegen.ocpqp.build_external`, cached per machine)."""
+    from bmvsa_ocp.codegen import ocpqp
+
+    return ocpqp.build_external(dc.N, dc.nx, dc.nu, dc.n_soft)

@@ -1,0 +1,61 @@
+"""The real-time iteration on the stage-wise QP (`solver: rti_riccati`, ocp/riccati_rti.py)."""
+
+from __future__ import annotations
+
+from unittest import mock
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from bmvsa_ocp.ocp import riccati_rti
+from bmvsa_ocp.ocp.condensed import CondensedRti
+from test_nmpc import PAPER, closed_loop, nmpc
+
+
+def _reference(dc):
+    return riccati_rti.reference_qp(dc.N, dc.nx, dc.nu, dc.n_soft)
+
+
+@pytest.fixture(scope="module")
+def reference_controller():
+    """An `rti_riccati` NMPC whose stage QP is solved by CasADi's qrqp on its sparse form,
+    after 0.1 s of the paper scenario in closed loop (its plan and bounds)."""
+    with mock.patch.object(riccati_rti, "riccati_qp", _reference):
+        c = nmpc(PAPER, solver="rti_riccati", jit=False, compiled_step=False)
+    run = closed_loop(c, PAPER, 0.1)
+    assert run.failures == 0
+    return c
+
+
+@pytest.mark.skipif(not ca.has_conic("qpoases"), reason="qpOASES is not available")
+def test_stage_qp_step_is_the_condensed_step(reference_controller):
+    """The stage-wise QP (interval-wise elimination, soft rows as stage rows, one slack per
+    row and point) is the condensed iteration's QP with per-point slacks (ocp/condensed.py,
+    all flows at once): one step from the shifted plan gives the same new primal, block by
+    block, to the QP solvers' accuracy (a wrong sign of a stage block, a row of the wrong
+    node or a dropped gradient term moves the flows by ~1e-2 and more)."""
+    c = reference_controller
+    start = c.dc.shift(c._start)
+    b, p = c._bounds, c.dc.parameters(c._data)
+    args = (start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg)
+    w_stage, stats = c._rti.step(*args)
+    cond = CondensedRti(c.dc, "qpoases", "point", jit_compile=False, slack_regularisation=0.0)
+    w_cond, cond_stats = cond.step(*args, warm=False)
+    assert stats["success"] and cond_stats["success"]
+    w0 = np.array(start.x0).ravel()
+    d_stage, d_cond = np.array(w_stage).ravel() - w0, np.array(w_cond).ravel() - w0
+    for key, (a, z) in c.dc._offsets.items():
+        if z > a:
+            scale = max(np.abs(d_cond[a:z]).max(), 1e-3)
+            assert np.abs(d_stage[a:z] - d_cond[a:z]).max() <= 1e-7 * scale, key
+    assert np.abs(d_cond).max() > 1e-3  # the step moved the plan
+
+
+def test_riccati_iteration_refuses_a_transcription_it_does_not_take():
+    """Limits at every collocation point (rows the stage QP has no place for) are refused with
+    the reason, as is a horizon of growing intervals."""
+    with pytest.raises(ValueError, match="boundaries only"):
+        nmpc(PAPER, solver="rti_riccati", path_points="all", jit=False)
+    with pytest.raises(ValueError, match="uniform intervals"):
+        nmpc(PAPER, solver="rti_riccati", horizon_duration=0.2, jit=False)
