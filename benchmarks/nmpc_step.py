@@ -27,6 +27,11 @@ controller option:
                     a dense QP with one slack per soft row over the horizon (row: 88
                     variables) or per row and point (point: 240), by qpOASES or DAQP (or
                     DAQP, and qpOASES for a QP DAQP does not solve)
+    riccati         the real-time iteration on the stage-wise QP (`solver: rti_riccati`,
+                    ocp/riccati_rti.py): one Gauss-Newton SQP step, the collocation states
+                    eliminated per interval, the QP solved by the Riccati interior point of
+                    codegen/c/ocpqp.c; compiled step as the default's
+    riccati_python  the same with its step in Python (`compiled_step: false`)
     paper           the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
@@ -117,6 +122,8 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     # 1 kHz: a uniform horizon of 20 samples (20 ms), and 20 intervals growing to 100 ms
     "khz_20ms": {"sample_time": 1e-3},
     "khz_100ms": {"sample_time": 1e-3, "horizon_duration": 0.1},
+    "riccati": {"solver": "rti_riccati"},
+    "riccati_python": {"solver": "rti_riccati", "compiled_step": False},
     "paper": None,
 }
 QUICK_OPTIONS = ("ipopt_d2", "default", "rti_d1", "paper")

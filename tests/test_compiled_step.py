@@ -87,7 +87,12 @@ def _assert_same_loop(a: _Recorder, b: _Recorder, q_max: float) -> None:
 
 @NEEDS_CC
 @pytest.mark.parametrize(
-    ("case", "settings"), [("paper", {}), ("stress", {}), ("paper", {"estimator": "ekf"})]
+    ("case", "settings"),
+    [
+        ("paper", {}),
+        ("stress", {}),
+        ("paper", {"estimator": "ekf"}),
+    ],
 )
 def test_compiled_steps_give_the_python_steps_commands(case, settings):
     """0.5 s of the scenario with and without the compiled step: the same commands and the

@@ -8,9 +8,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from bmvsa_ocp.ocp import riccati_rti
+from bmvsa_ocp.ocp import jit, riccati_rti
 from bmvsa_ocp.ocp.condensed import CondensedRti
-from test_nmpc import PAPER, closed_loop, nmpc
+from test_nmpc import PAPER, assert_keeps_limits_and_tracks_like, closed_loop, nmpc
+
+NEEDS_CC = pytest.mark.skipif(not jit.compiler_available(), reason="needs gcc")
 
 
 def _reference(dc):
@@ -59,3 +61,27 @@ def test_riccati_iteration_refuses_a_transcription_it_does_not_take():
         nmpc(PAPER, solver="rti_riccati", path_points="all", jit=False)
     with pytest.raises(ValueError, match="uniform intervals"):
         nmpc(PAPER, solver="rti_riccati", horizon_duration=0.2, jit=False)
+
+
+@NEEDS_CC
+def test_riccati_iteration_tracks_like_the_default_in_closed_loop():
+    """`solver: rti_riccati` with its compiled step, 1 s of the paper scenario: no fallback,
+    every limit kept, θ and K_joint tracked like the default (sqpmethod + qrqp, exact
+    Hessian) within 10 % RMS (the issue's bar; measured: within 0.2 %), and its steady samples
+    ran compiled."""
+    runs = {}
+    for name, settings in (("default", {}), ("riccati", {"solver": "rti_riccati"})):
+        c = nmpc(PAPER, **settings)
+        runs[name] = closed_loop(c, PAPER, 1.0)
+        if name == "riccati":
+            assert c.compiled_steps == len(runs[name].table["t"]) - 1  # all but t = 0
+    assert_keeps_limits_and_tracks_like(runs["riccati"], runs["default"], rel=0.10)
+
+
+def test_without_a_compiler_the_stage_qp_is_solved_by_qrqp(monkeypatch, caplog):
+    """No gcc: the stage QP falls back to CasADi's qrqp on its sparse form, with a warning."""
+    monkeypatch.setattr(jit, "compiler_available", lambda: False)
+    with caplog.at_level("WARNING"):
+        c = nmpc(PAPER, solver="rti_riccati", jit=False)
+    assert c._rti.qp.name() == "reference_ocpqp"
+    assert "no C compiler" in caplog.text

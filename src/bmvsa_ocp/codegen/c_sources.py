@@ -16,8 +16,8 @@ HEADER = """\
  *
  * One step (what NmpcController.step does on a steady sample; docs/codegen.md):
  * reference governor; {estimator};
- * bound tightening, shift of the warm start, one SQP iteration (qrqp), the first interval's flows
- * clipped to +-q_max. Not covered: the first plan (IPOPT), fallbacks / safe hold after a
+ * bound tightening, shift of the warm start, {iteration}, the first interval's
+ * flows clipped to +-q_max. Not covered: the first plan (IPOPT), fallbacks / safe hold after a
  * failed step. Not thread-safe (static memory in the generated code).
  */
 #ifndef BMVSA_NMPC_H

@@ -149,6 +149,12 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
         sz_w=sizes["w"],
         work_kib=(8 * (sizes["w"] + sizes["iw"] + 2 * layout.size)) // 1024,
         fn=CASADI_NAME,
+        iteration=(
+            "one Gauss-Newton SQP iteration on the stage-wise QP (the Riccati interior point "
+            "of ocpqp.c, appended to bmvsa_nmpc_casadi.c)"
+            if c.s.solver == "rti_riccati"
+            else "one SQP iteration (qrqp)"
+        ),
         **_estimator_fields(c),
     )
     (tmp / "bmvsa_nmpc.h").write_text(c_sources.HEADER.format(**fields))

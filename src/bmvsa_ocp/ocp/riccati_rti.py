@@ -24,11 +24,15 @@ maps, and the least slacks the linearised rows need.
 
 from __future__ import annotations
 
+import logging
+
 import casadi as ca
 import numpy as np
 
 from bmvsa_ocp.ocp.collocation import DirectCollocation
 from bmvsa_ocp.ocp.condensed import CondensedRti, NlpBlocks
+
+log = logging.getLogger(__name__)
 
 #: the QP's inputs and outputs (codegen/c/ocpqp_casadi.c), in order
 QP_INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu")
@@ -213,7 +217,10 @@ class RiccatiRti:
     def step(self, w, p, lbx, ubx, lbg, ubg) -> tuple[ca.DM, dict]:
         """One real-time iteration from `w` (the shifted plan): the new primal and {success,
         iter_count, status} of the QP (status 0: converged)."""
-        w_new, stats = self.function(w, p, lbx, ubx, lbg, ubg)
+        try:
+            w_new, stats = self.function(w, p, lbx, ubx, lbg, ubg)
+        except RuntimeError:  # a QP Function that raises on failure (`reference_qp`)
+            return w, {"success": False, "iter_count": -1, "status": -1}
         status = int(stats[0])
         return w_new, {"success": status == 0, "iter_count": int(stats[1]), "status": status}
 
@@ -221,7 +228,8 @@ class RiccatiRti:
 def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.Function:
     """The stage-wise QP of the module docstring as a CasADi Function of `QP_INPUTS` →
     `QP_OUTPUTS`, solved by a CasADi conic (`qpsol`) on its sparse form: the reference the
-    compiled solver is tested against (status 0 if the conic succeeded)."""
+    compiled solver is tested against. Its stats are zeros: a solve the conic fails raises
+    (in a compiled graph: a non-zero return code)."""
     sym = {
         "A": (nx * nx * N),
         "B": (nx * nu * N),
@@ -274,7 +282,7 @@ def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.F
     g0 = ca.substitute(gg, z, zero)
     lbz = ca.vertcat(-ca.DM.inf(nx * (N + 1)), d["lbu"], ca.DM.zeros(ns * N))
     ubz = ca.vertcat(ca.DM.inf(nx * (N + 1)), d["ubu"], ca.DM.inf(ns * N))
-    opts = {"error_on_fail": False}
+    opts = {"error_on_fail": True}  # a failed solve raises (no status output of its own)
     if qpsol == "qrqp":
         opts.update(print_iter=False, print_header=False, max_iter=2000)
     conic = ca.conic("reference_qp", qpsol, {"h": H.sparsity(), "a": Jg.sparsity()}, opts)
@@ -313,7 +321,13 @@ def unused_bounds(dc: DirectCollocation, lbx: np.ndarray, ubx: np.ndarray) -> li
 
 def riccati_qp(dc: DirectCollocation) -> ca.Function:
     """The stage QP's solver for `dc`: the compiled Riccati interior point
-    (`codegen.ocpqp.build_external`, cached per machine)."""
+    (`codegen.ocpqp.build_external`, cached per machine); without gcc, with a warning, the
+    same QP by CasADi's qrqp on its sparse form (`reference_qp`: the same plan to the
+    solvers' tolerance, slower)."""
     from bmvsa_ocp.codegen import ocpqp
+    from bmvsa_ocp.ocp import jit
 
+    if not jit.compiler_available():
+        log.warning("no C compiler (gcc): the stage QP is solved by qrqp (slower)")
+        return reference_qp(dc.N, dc.nx, dc.nu, dc.n_soft)
     return ocpqp.build_external(dc.N, dc.nx, dc.nu, dc.n_soft)
