@@ -63,14 +63,29 @@ def test_codegen_builds_and_replays_the_python_commands(tmp_path, capsys):
     _check_replay(*_generate_build_replay(FILE, tmp_path / "c"))
 
 
-def ekf_file(folder: Path) -> Path:
-    """problems/nmpc_vs_paper.yaml with its NMPC `nmpc` estimating by the EKF."""
+def _with_nmpc(folder: Path, name: str, **nmpc) -> Path:
+    """problems/nmpc_vs_paper.yaml with these `nmpc` fields of its NMPC `nmpc`."""
     raw = yaml.safe_load(FILE.read_text())
     (spec,) = (c for c in raw["controllers"] if c["name"] == "nmpc")
-    spec["nmpc"]["estimator"] = "ekf"
-    path = folder / "nmpc_vs_paper_ekf.yaml"
+    spec["nmpc"].update(nmpc)
+    path = folder / f"nmpc_vs_paper_{name}.yaml"
     path.write_text(yaml.safe_dump(raw))
     return path
+
+
+@NEEDS_CC
+def test_codegen_of_the_riccati_iteration_replays_the_python_commands(tmp_path, capsys):
+    """`solver: rti_riccati`: the stage QP's solver is part of the generated C (appended to
+    bmvsa_nmpc_casadi.c); the replay gives the live controller's commands."""
+    file = _with_nmpc(tmp_path, "riccati", solver="rti_riccati")
+    summary, stdout = _generate_build_replay(file, tmp_path / "c")
+    _check_replay(summary, stdout)
+    assert "ocpqp" in (tmp_path / "c" / "bmvsa_nmpc.h").read_text()
+
+
+def ekf_file(folder: Path) -> Path:
+    """problems/nmpc_vs_paper.yaml with its NMPC `nmpc` estimating by the EKF."""
+    return _with_nmpc(folder, "ekf", estimator="ekf")
 
 
 @NEEDS_CC

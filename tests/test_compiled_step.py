@@ -92,12 +92,14 @@ def _assert_same_loop(a: _Recorder, b: _Recorder, q_max: float) -> None:
         ("paper", {}),
         ("stress", {}),
         ("paper", {"estimator": "ekf"}),
+        ("stress", {"solver": "rti_riccati"}),
     ],
 )
 def test_compiled_steps_give_the_python_steps_commands(case, settings):
     """0.5 s of the scenario with and without the compiled step: the same commands and the
     same signals (governor clips, back-off, reserve, slack …); the compiled run did run its
-    steady samples compiled (all but the first). Also with the EKF."""
+    steady samples compiled (all but the first). Also with the EKF, and for the iteration on
+    the stage-wise QP (`rti_riccati`: its QP solver compiled into the step)."""
     sim, fast = _controller(case, compiled_step=True, **settings)
     _, slow = _controller(case, compiled_step=False, **settings)
     a, b = _run(sim, fast), _run(sim, slow)

@@ -4,6 +4,7 @@ of the NMPC's sizes (N = 20, nx = 6, nu = 4, ng = 8) and small ones."""
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 import subprocess
 
@@ -30,7 +31,7 @@ def small():
 
 
 def scale_of(ref: dict) -> float:
-    return max(1.0, np.abs(ref["u"]).max(), np.abs(ref["x"]).max(), np.abs(ref["s"]).max())
+    return float(np.abs(np.concatenate([[1.0], ref["u"], ref["x"], ref["s"]])).max())
 
 
 def assert_matches(data: dict, sol: dict, ref: dict, rtol: float = 1e-6):
@@ -82,10 +83,18 @@ def test_active_bounds_and_soft_rows_match_qpoases(real, seed):
     assert 5 <= sol["stats"][1] <= 25
 
 
-def test_small_constrained_matches_qpoases(small):
+def test_small_constrained_matches_the_reference(small):
     for seed in range(3):
         data = ocpqp.random_qp(*SMALL, seed=seed, u_bound=0.3, g_bound=0.2)
         assert_matches(data, ocpqp.call(small, data), ocpqp.reference_solve(data))
+
+
+@pytest.mark.parametrize("sizes", [(1, 2, 1, 1), (3, 2, 1, 0)])
+def test_edge_sizes(sizes):
+    """One stage; no soft rows (zero-length inputs)."""
+    f = ocpqp.build_external(*sizes, name="bmvsa_ocpqp_{}_{}_{}_{}".format(*sizes))
+    data = ocpqp.random_qp(*sizes, seed=0, u_bound=0.3, g_bound=0.2)
+    assert_matches(data, ocpqp.call(f, data), ocpqp.reference_solve(data))
 
 
 def test_one_sided_and_absent_bounds(small):
@@ -159,6 +168,22 @@ def test_status_reports_a_numerical_failure(small):
     assert ocpqp.call(small, data)["stats"][0] == 2
 
 
+def test_status_reports_a_failed_factorisation(small):
+    """A non-convex QP (R = -10 I, nothing bounded): the reduced Hessian is indefinite even
+    with the fallback regularisation."""
+    data = ocpqp.random_qp(*SMALL, seed=1, u_bound=None, g_bound=None)
+    data["R"] = np.tile((-10.0 * np.eye(SMALL[2])).ravel(), SMALL[0])
+    assert ocpqp.call(small, data)["stats"][0] == 2
+
+
+def test_singular_input_weight_converges(small):
+    """R = 0, S = 0 (PSD, singular): the small regularisation suffices."""
+    data = ocpqp.random_qp(*SMALL, seed=1, u_bound=0.3, g_bound=0.2)
+    data["R"][:] = 0.0
+    data["S"][:] = 0.0
+    assert_matches(data, ocpqp.call(small, data), ocpqp.reference_solve(data), rtol=1e-5)
+
+
 def test_iteration_count_is_reported_and_converged_status(small):
     data = ocpqp.random_qp(*SMALL, seed=3, u_bound=0.3, g_bound=0.2)
     stats = ocpqp.call(small, data)["stats"]
@@ -167,11 +192,61 @@ def test_iteration_count_is_reported_and_converged_status(small):
     assert stats[2] <= 1e-9
 
 
-def test_library_is_cached_by_content(tmp_path, monkeypatch):
-    monkeypatch.setenv("BMVSA_OCP_CACHE", str(tmp_path))
+def test_library_is_cached_by_content(small):
+    """A second build is the cached file (not rebuilt); other flags give another file."""
     first = ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small")
     mtime = first.stat().st_mtime_ns
     assert ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small") == first
     assert first.stat().st_mtime_ns == mtime
-    assert ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small", max_iter=3) != first
+    capped = ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_capped", max_iter=1)
+    assert capped != first
+    assert capped.parent == first.parent == ocpqp.cache_directory() / "ocpqp"
     assert all(p.exists() for p in ocpqp.SOURCES)
+
+
+def test_quadratic_slack_weight_option():
+    """eps > 0 (compile-time option): the slacks' cost is rho's + eps s^2 / 2."""
+    eps = 1e-2
+    f = ocpqp.build_external(*SMALL, name="bmvsa_ocpqp_eps", eps=eps)
+    data = ocpqp.random_qp(*SMALL, seed=4, u_bound=0.3, g_bound=0.2)
+    sol = ocpqp.call(f, data)
+    ref = ocpqp.reference_solve(data, eps=eps)
+    assert sol["stats"][0] == 0
+    sc = scale_of(ref)
+    for key in ("u", "x", "s"):
+        np.testing.assert_allclose(sol[key], ref[key], rtol=0, atol=1e-6 * sc, err_msg=key)
+    assert ocpqp.objective(data, sol["u"], sol["x"], sol["s"], eps) == pytest.approx(
+        ref["objective"], rel=1e-8
+    )
+
+
+def test_plain_c_api_with_null_inputs(small):
+    """The run-time-size API of ocpqp.h (ctypes): a NULL input means zeros, as in CasADi;
+    same result as the fixed-size external."""
+    so = ctypes.CDLL(str(ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small")))
+
+    class Dims(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_int) for n in ("N", "nx", "nu", "ng")]
+
+    N, nx, nu, ng = SMALL
+    dims = Dims(*SMALL)
+    so.bmvsa_ocpqp_work_size.restype = ctypes.c_size_t
+    work = np.zeros(so.bmvsa_ocpqp_work_size(ctypes.byref(dims)))
+    data = ocpqp.random_qp(*SMALL, seed=6, u_bound=0.3, g_bound=0.2)
+    data["S"] = np.zeros_like(data["S"])
+    arrays = [np.ascontiguousarray(data[k], dtype=float) for k in ocpqp.INPUTS]
+    ptr = ctypes.POINTER(ctypes.c_double)
+    args = [a.ctypes.data_as(ptr) for a in arrays]
+    args[ocpqp.INPUTS.index("S")] = ptr()  # NULL
+    outs = [np.zeros(nu * N), np.zeros(nx * (N + 1)), np.zeros(ng * N), np.zeros(3)]
+    status = so.bmvsa_ocpqp_solve(
+        ctypes.byref(dims),
+        (ptr * 16)(*args),
+        (ptr * 4)(*[o.ctypes.data_as(ptr) for o in outs]),
+        work.ctypes.data_as(ptr),
+    )
+    direct = ocpqp.call(small, data)
+    assert status == 0
+    np.testing.assert_allclose(outs[0], direct["u"], atol=1e-9)
+    np.testing.assert_allclose(outs[1], direct["x"], atol=1e-9)
+    assert outs[3][0] == 0

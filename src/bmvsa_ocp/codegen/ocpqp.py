@@ -10,6 +10,14 @@ The QP (N stages, nx states, nu inputs, ng soft rows; see ``c/ocpqp.h``)::
 `build_external` compiles the solver with its CasADi wrapper once per machine (cached under
 `bmvsa_ocp.ocp.jit.cache_directory`) and loads it with ``casadi.external``; `reference_solve`
 solves the same QP with ProxQP or qpOASES on its sparse form (explicit slacks), for the tests.
+
+The library holds the CasADi entry ``NAME`` (sizes fixed at compile time, the fast path) and
+the plain C API of ``c/ocpqp.h`` (``bmvsa_ocpqp_solve``, run-time sizes). Embedding the
+external in a code-generated CasADi graph: the generated C declares and calls ``NAME``,
+``NAME_checkout``, ``NAME_release``, ``NAME_incref``, ``NAME_decref`` (and bakes in the
+work size ``NAME_work`` reported when it was generated); compile it together with
+``c/ocpqp_casadi.c`` (which includes ``ocpqp_impl.h`` and ``ocpqp.h``) and the same
+``-DBMVSA_QP_NAME=... -DBMVSA_QP_N=... -DBMVSA_QP_NX=... -DBMVSA_QP_NU=... -DBMVSA_QP_NG=...``.
 Data are dicts of 1-D arrays named as the external's inputs (`INPUTS`), each stage's block
 flattened column-major, blocks one after the other.
 """
@@ -29,9 +37,15 @@ import numpy as np
 
 from bmvsa_ocp.ocp.jit import cache_directory
 
-#: the C sources: solver header, solver, CasADi wrapper
+#: the C sources: API header, plain (run-time sizes) solver, CasADi wrapper (fixed sizes),
+#: the solver body both include
 C_DIR = Path(__file__).resolve().parent / "c"
-SOURCES = (C_DIR / "ocpqp.h", C_DIR / "ocpqp.c", C_DIR / "ocpqp_casadi.c")
+SOURCES = (
+    C_DIR / "ocpqp.h",
+    C_DIR / "ocpqp.c",
+    C_DIR / "ocpqp_casadi.c",
+    C_DIR / "ocpqp_impl.h",
+)
 #: the external's inputs and outputs, in order
 INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu", "x0")
 OUTPUTS = ("u", "x", "s", "stats")
@@ -339,12 +353,24 @@ def edit_name(dims: tuple[int, int, int, int]) -> str:
     return f"ocpqp{tuple(dims)}-{digest}"
 
 
+def _inlined(path: Path, done: set[str]) -> str:
+    """The text of `path` with its local `#include "…"` lines replaced by the included files'
+    text (each file once; the headers have guards anyway)."""
+    done.add(path.name)
+
+    def include(match: re.Match) -> str:
+        name = match.group(1)
+        return "" if name in done else _inlined(C_DIR / name, done)
+
+    return re.sub(r'^#include "([^"]+)"[^\n]*$', include, path.read_text(), flags=re.MULTILINE)
+
+
 def append_sources(text: str, dims: tuple[int, int, int, int], name: str = "bmvsa_ocpqp") -> str:
     """Generated C `text` that calls the solver as the external `name` (a step graph with
-    `build_external`'s Function in it), with the solver's sources appended: their sizes and
-    name as macros, their own `#include "…"` lines dropped (the files follow in order), so
-    that the one file compiles alone (`jit.compiled`, the `bmvsa-ocp codegen` folder); gcc
-    compiles them at `CFLAGS`' level (a pragma), not at the generated code's -O1."""
+    `build_external`'s Function in it), with the external's translation unit appended
+    (ocpqp_casadi.c, its local includes inlined) and its sizes and name as macros, so that
+    the one file compiles alone (`jit.compiled`, the `bmvsa-ocp codegen` folder); gcc
+    compiles it at `CFLAGS`' level (a pragma), not at the generated code's -O1."""
     N, nx, nu, ng = dims
     defines = [
         f"#define BMVSA_QP_NAME {name}",
@@ -358,8 +384,5 @@ def append_sources(text: str, dims: tuple[int, int, int, int], name: str = "bmvs
     # machine code as `build_external`'s (the compiled and the Python-called step agree)
     level = next(flag for flag in CFLAGS if flag.startswith("-O"))[2:]
     parts += ["#if defined(__GNUC__) && !defined(__clang__)", f'#pragma GCC optimize("O{level}")']
-    parts += ["#endif", *defines]
-    for path in SOURCES:
-        source = re.sub(r'^#include "[^"]+"\s*$', "", path.read_text(), flags=re.MULTILINE)
-        parts += [f"/* ---- {path.name} ---- */", source]
+    parts += ["#endif", *defines, _inlined(C_DIR / "ocpqp_casadi.c", set())]
     return "\n".join(parts) + "\n"
