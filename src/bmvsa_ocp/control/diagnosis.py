@@ -124,6 +124,31 @@ HISTORY = 24
 #: hold. So is a gas left so small that its true volume, f v_model, cannot be kept above
 #: v_min anywhere below v_max (f ≤ v_min / v_max): no plan within the limits exists
 LEAK_HOLD_FLOW = 1.0
+#: the slow drift test (a leak whose drain stays below the CUSUM's allowance). Per line, the
+#: oil the gauge implies less the commanded oil, s = y − ∫q_cmd, over the last `DRIFT_SAMPLES`
+#: samples since the line's evidence last restarted: a leak makes it fall in a ramp from its
+#: onset, a bias steps it, noise scatters it. The best ramp from an unknown onset (a hinge,
+#: least squares over every change point) is a drift when its slope exceeds an allowance by
+#: `DRIFT_Z` of its standard errors (from the measured noise of s) and it fits better than the
+#: best step (a step is a bias, not a leak)
+DRIFT_SAMPLES = 48
+DRIFT_Z = 5.0
+#: the noise of s [m³] measured from its one-sample differences (σ² = E Δs² / 2, forgotten over
+#: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
+DRIFT_NOISE_MEMORY = 1.0
+DRIFT_NOISE_FLOOR = 1e-6
+#: the allowance on the slope: `DRIFT_RATIO` × the RMS slope [m³/s] over `DRIFT_REF` [s]
+#: windows that the noise does not explain (the model's own drift: a gas with heat transfer
+#: and C +10 % shows ~0.1 q_max), measured `DRIFT_DELAY` [s] late (so that a leak building up
+#: does not raise it before it is found) and forgotten over `DRIFT_MEMORY` [s]; at least
+#: `DRIFT_MIN` q_max. Until measured, the CUSUM's allowance (`FLOW_RESIDUAL`) stands in, with
+#: the weight of `DRIFT_PRIOR` [s] of samples
+DRIFT_RATIO = 2.0
+DRIFT_REF = 0.12
+DRIFT_DELAY = 0.12
+DRIFT_MEMORY = 10.0
+DRIFT_MIN = 0.02
+DRIFT_NOISE_Z = 3.0
 
 
 @dataclass
@@ -182,6 +207,13 @@ class FaultDiagnosis:
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
+        # the slow drift test: per line, (t, s) since the evidence last restarted; the noise of
+        # s (weighted sum of Δs²/2, its weight); the reference slopes waiting `DRIFT_DELAY`;
+        # the model's drift (weighted sum of its squared slopes, its weight)
+        self._drift_rows: list[deque] = [deque(maxlen=DRIFT_SAMPLES) for _ in range(4)]
+        self._noise = np.zeros((4, 2))
+        self._ref_slopes: deque = deque(maxlen=max(1, round(DRIFT_DELAY / self.sample_time)))
+        self._model_drift = np.full(4, np.nan)  # its decaying peak [m³/s]; nan: not yet measured
 
     # ------------------------------------------------------------- screening
     def screen(self, m: Measurement, predicted: np.ndarray | None) -> Measurement:
@@ -297,6 +329,7 @@ class FaultDiagnosis:
         if len(self._residuals) == self._residuals.maxlen:
             allowance = FLOW_RESIDUAL * self.flow_max
             self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance, oil)
+        self._slow_drift(m.t, oil, flows)
         return oil
 
     def _pressure_jump(self, jump: np.ndarray, m: Measurement) -> np.ndarray:
@@ -320,6 +353,7 @@ class FaultDiagnosis:
         what the line does once the fixed flow is in the model)."""
         self._cusum[i] = 0.0
         self._drift[i] = oil[i]
+        self._drift_rows[i].clear()
         for r in self._residuals:
             r[i] = 0.0
 
@@ -363,6 +397,127 @@ class FaultDiagnosis:
                 action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
                 self._event("valve_stuck", VALVES[i], t, action, apparent)
 
+    def _drift_noise(self, i: int) -> float:
+        """The measured noise σ [m³] of line i's s = y − ∫q_cmd (at least the floor)."""
+        total, weight = self._noise[i]
+        floor = DRIFT_NOISE_FLOOR * self.params.hpa_volume
+        return max(float(np.sqrt(total / weight)) if weight > 0 else 0.0, floor)
+
+    def drift_allowance(self, i: int) -> float:
+        """The slope [m³/s] of s the model's own drift may make on line i (`DRIFT_RATIO` ×
+        its measured RMS, at least `DRIFT_MIN` q_max)."""
+        peak = self._model_drift[i]
+        if np.isnan(peak):
+            return FLOW_RESIDUAL * self.flow_max
+        return max(DRIFT_RATIO * float(peak), DRIFT_MIN * self.flow_max)
+
+    def _slow_drift(self, t: float, oil: np.ndarray, flows: np.ndarray) -> None:
+        """The slow drift test of every line (`DRIFT_SAMPLES`): a ramp of s = y − ∫q_cmd
+        from an onset within the window, beyond the allowance by `DRIFT_Z` standard errors
+        and fitting better than a step, is a leak (falling) or a stuck valve."""
+        dt = self.sample_time
+        s = oil - self._commanded
+        forget = np.exp(-dt / DRIFT_NOISE_MEMORY)
+        keep = np.exp(-dt / DRIFT_MEMORY)
+        ref_n = max(3, round(DRIFT_REF / dt))
+        slopes, noise2 = np.full(4, np.nan), np.zeros(4)
+        for i in range(4):
+            rows = self._drift_rows[i]
+            if GAUGES[i] in self.out:
+                rows.clear()
+                continue
+            if rows:
+                step = s[i] - rows[-1][1]
+                sigma2 = self._drift_noise(i) ** 2
+                if self._noise[i, 1] > 10:  # a jump (a bias, a glitch) is no noise
+                    step = np.clip(step, -5 * np.sqrt(sigma2), 5 * np.sqrt(sigma2))
+                self._noise[i] = forget * self._noise[i] + [0.5 * step**2, 1.0]
+            rows.append((t, s[i]))
+            if len(rows) >= ref_n:
+                tt = np.array([r[0] for r in list(rows)[-ref_n:]])
+                ss = np.array([r[1] for r in list(rows)[-ref_n:]])
+                tc = tt - tt.mean()
+                sxx = float(tc @ tc)
+                slope = float(tc @ (ss - ss.mean())) / sxx
+                slopes[i] = slope
+                noise2[i] = self._drift_noise(i) ** 2 / sxx
+        # the model's drift, measured late: a leak found within `DRIFT_DELAY` never raised it
+        if len(self._ref_slopes) == self._ref_slopes.maxlen:
+            late, late_noise = self._ref_slopes[0]
+            for i in np.flatnonzero(np.isfinite(late)):
+                drift = max(abs(late[i]) - DRIFT_NOISE_Z * np.sqrt(late_noise[i]), 0.0)
+                peak = self._model_drift[i]
+                self._model_drift[i] = drift if np.isnan(peak) else max(drift, keep * peak)
+        self._ref_slopes.append((slopes, noise2))
+        if self.hold:
+            return
+        for i in range(4):
+            if self.drain[i] > 0 or i in self.stuck or GAUGES[i] in self.out:
+                continue
+            found = self._ramp(i)
+            if found is not None:
+                self._declare_drift(i, t, oil, *found)
+                if self.hold:
+                    return
+
+    def _ramp(self, i: int) -> tuple[float, float] | None:
+        """(onset [s], slope [m³/s]) of line i's ramp if the slow drift test finds one."""
+        rows = self._drift_rows[i]
+        n = len(rows)
+        if n < FIT_SAMPLES + 1:
+            return None
+        t = np.array([r[0] for r in rows])
+        s = np.array([r[1] for r in rows])
+        sc = s - s.mean()
+        rss0 = float(sc @ sc)
+        # hinges (t − t_c)+ and steps 1[t ≥ t_c] for every change point c
+        hinge = np.maximum(t[None, :] - t[:-2, None], 0.0)
+        steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
+        best = []
+        for basis in (hinge, steps):
+            bc = basis - basis.mean(axis=1, keepdims=True)
+            sxx = np.einsum("ij,ij->i", bc, bc)
+            sxy = bc @ sc
+            gain = sxy**2 / sxx
+            k = int(np.argmax(gain))
+            best.append((rss0 - gain[k], sxy[k] / sxx[k], sxx[k], k))
+        (rss_ramp, slope, sxx, k), (rss_step, *_) = best
+        se = self._drift_noise(i) / np.sqrt(sxx)
+        if (abs(slope) - self.drift_allowance(i)) / se < DRIFT_Z or rss_ramp > rss_step:
+            return None
+        return float(t[k]), float(slope)
+
+    def _declare_drift(self, i: int, t: float, oil: np.ndarray, onset: float, slope: float):
+        """Line i's s ramps from `onset` at `slope`: a leak if it falls and the history since
+        the onset says leak or cannot tell (`_leak_fit`); a stuck valve if it rises (no leak
+        raises the implied oil) or the history says stuck valve."""
+        stuck_flow, stuck_decisive = self._stuck_fit(i, onset)
+        if slope < 0 and not stuck_decisive:
+            self._declare_leak(i, t, oil, since=onset, drain=-slope)
+            return
+        self.stuck[i] = stuck_flow
+        self._stuck_at[i] = t
+        self._restart_evidence(i, oil)
+        action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
+        self._event("valve_stuck", VALVES[i], t, action, stuck_flow)
+
+    def _stuck_fit(self, i: int, since: float) -> tuple[float, bool]:
+        """(flow [m³/s], decisive) of the stuck-valve hypothesis on line i since `since`: the
+        slope of the implied oil's straight line, and whether it leaves `DECISIVE` times less
+        residual than the leak's (y − ∫q_cmd straight), as in `_leak_fit`."""
+        rows = [h for h in self._history if h[0] >= since - 1e-12]
+        if len(rows) < FIT_SAMPLES:
+            rows = list(self._history)[-FIT_SAMPLES:]
+        t = np.array([h[0] for h in rows])
+        y = np.array([h[1][i] for h in rows])
+        u = np.array([h[2][i] for h in rows])
+        basis = np.column_stack([np.ones_like(t), t - t[0]])
+        stuck = np.linalg.lstsq(basis, y, rcond=None)[0]
+        leak = np.linalg.lstsq(basis, y - u, rcond=None)[0]
+        rss_stuck = float(np.sum((basis @ stuck - y) ** 2))
+        rss_leak = float(np.sum((basis @ leak - (y - u)) ** 2))
+        return float(stuck[1]), rss_leak > DECISIVE * rss_stuck
+
     def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
         """(drain [m³/s], decisive) of line i from its history since `since` (default: the
         CUSUM's change point; at least `FIT_SAMPLES` samples). Both hypotheses are straight
@@ -387,14 +542,22 @@ class FaultDiagnosis:
         drain = -float(leak[0][1])
         return drain, drain > 0.0 and rss_stuck > DECISIVE * rss_leak
 
-    def _declare_leak(self, i: int, t: float, oil: np.ndarray) -> None:
+    def _declare_leak(
+        self,
+        i: int,
+        t: float,
+        oil: np.ndarray,
+        since: float | None = None,
+        drain: float | None = None,
+    ) -> None:
         """Line i's accumulator leaks. Its rate λ (C' = −λ C) from the drain of the implied oil
         the history shows, λ = drain / V_gas (a leak drains the implied oil at λ times the
         gas volume). A drain the valve can refill within `LEAK_HOLD_FLOW` q_max is
         accommodated: the drift observer and the NMPC's oil estimate take it as a known
         outflow, the valve (if it had been taken for stuck) is free again, and the NMPC keeps
         the leaking gas's true volume on its bound (`gas_left`). Beyond it: a safe hold."""
-        drain, _ = self._leak_fit(i)
+        if drain is None:
+            drain, _ = self._leak_fit(i, since)
         drain = max(drain, 0.0)
         rate = drain / self._volume(i, self._last_theta, float(oil[i]))
         if drain > LEAK_HOLD_FLOW * self.flow_max:
@@ -403,7 +566,8 @@ class FaultDiagnosis:
             return
         self.stuck.pop(i, None)
         self.drain[i] = drain
-        self._leak_onset[i] = onset = float(self._onset[0][i])
+        onset = float(self._onset[0][i] if since is None else since)
+        self._leak_onset[i] = onset
         self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
         self._restart_evidence(i, oil)
         action = (
