@@ -133,6 +133,11 @@ LEAK_HOLD_FLOW = 1.0
 #: best step (a step is a bias, not a leak)
 DRIFT_SAMPLES = 48
 DRIFT_Z = 5.0
+#: a ramp spans at least `DRIFT_RAMP_MIN` samples (over fewer it is a step); a drift beyond
+#: the CUSUM's allowance is left to the CUSUM; and a drift is classified (`_stuck_fit`) once
+#: `DRIFT_CLASSIFY` samples of history follow its onset
+DRIFT_RAMP_MIN = 3
+DRIFT_CLASSIFY = 8
 #: the noise of s [m³] measured from its one-sample differences (σ² = E Δs² / 2, forgotten over
 #: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
 DRIFT_NOISE_MEMORY = 1.0
@@ -316,6 +321,7 @@ class FaultDiagnosis:
             bias = self._pressure_offset(i, m, oil[i], stepped[i])
             self.bias[i] += bias
             oil[i] = stepped[i]
+            self._drift_rows[i].clear()  # what the estimate of the offset left is a level
             self._event("gauge_bias", GAUGES[i], m.t, "bias estimated and removed", bias)
         self._last_oil = oil.copy()
         # the drift observer: z follows the commanded flows and is pulled to the gauges at
@@ -471,7 +477,7 @@ class FaultDiagnosis:
         sc = s - s.mean()
         rss0 = float(sc @ sc)
         # hinges (t − t_c)+ and steps 1[t ≥ t_c] for every change point c
-        hinge = np.maximum(t[None, :] - t[:-2, None], 0.0)
+        hinge = np.maximum(t[None, :] - t[: n - DRIFT_RAMP_MIN, None], 0.0)
         steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
         best = []
         for basis in (hinge, steps):
@@ -483,7 +489,7 @@ class FaultDiagnosis:
             best.append((rss0 - gain[k], sxy[k] / sxx[k], sxx[k], k))
         (rss_ramp, slope, sxx, k), (rss_step, *_) = best
         se = self._drift_noise(i) / np.sqrt(sxx)
-        if (abs(slope) - self.drift_allowance(i)) / se < DRIFT_Z or rss_ramp > rss_step:
+        if (abs(slope) - self.drift_allowance(i)) / se < DRIFT_Z or rss_ramp >= rss_step:
             return None
         return float(t[k]), float(slope)
 
@@ -491,8 +497,14 @@ class FaultDiagnosis:
         """Line i's s ramps from `onset` at `slope`: a leak if it falls and the history since
         the onset says leak or cannot tell (`_leak_fit`); a stuck valve if it rises (no leak
         raises the implied oil) or the history says stuck valve."""
-        stuck_flow, stuck_decisive = self._stuck_fit(i, onset)
-        if slope < 0 and not stuck_decisive:
+        if sum(h[0] >= onset - 1e-12 for h in self._history) < DRIFT_CLASSIFY:
+            return  # too little history since the onset to tell a stuck valve from a leak
+        stuck_flow, stuck_decisive, leak_decisive = self._stuck_fit(i, onset)
+        # a tie (steady commands): a drift within the CUSUM's allowance is taken for a leak
+        # (a valve stuck that close to its command has not been seen to do anything); beyond
+        # it, as the CUSUM does, for a stuck valve first (re-tested: `_flow_residuals`)
+        small = abs(slope) <= FLOW_RESIDUAL * self.flow_max
+        if slope < 0 and (leak_decisive or (small and not stuck_decisive)):
             self._declare_leak(i, t, oil, since=onset, drain=-slope)
             return
         self.stuck[i] = stuck_flow
@@ -501,10 +513,11 @@ class FaultDiagnosis:
         action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
         self._event("valve_stuck", VALVES[i], t, action, stuck_flow)
 
-    def _stuck_fit(self, i: int, since: float) -> tuple[float, bool]:
-        """(flow [m³/s], decisive) of the stuck-valve hypothesis on line i since `since`: the
-        slope of the implied oil's straight line, and whether it leaves `DECISIVE` times less
-        residual than the leak's (y − ∫q_cmd straight), as in `_leak_fit`."""
+    def _stuck_fit(self, i: int, since: float) -> tuple[float, bool, bool]:
+        """(flow [m³/s], stuck decisive, leak decisive) of line i since `since`: the slope of
+        the implied oil's straight line (a stuck valve's flow), and whether it leaves
+        `DECISIVE` times less residual than the leak's line (y − ∫q_cmd), or the other way
+        round, as in `_leak_fit`."""
         rows = [h for h in self._history if h[0] >= since - 1e-12]
         if len(rows) < FIT_SAMPLES:
             rows = list(self._history)[-FIT_SAMPLES:]
@@ -516,7 +529,11 @@ class FaultDiagnosis:
         leak = np.linalg.lstsq(basis, y - u, rcond=None)[0]
         rss_stuck = float(np.sum((basis @ stuck - y) ** 2))
         rss_leak = float(np.sum((basis @ leak - (y - u)) ** 2))
-        return float(stuck[1]), rss_leak > DECISIVE * rss_stuck
+        return (
+            float(stuck[1]),
+            rss_leak > DECISIVE * rss_stuck,
+            rss_stuck > DECISIVE * rss_leak,
+        )
 
     def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
         """(drain [m³/s], decisive) of line i from its history since `since` (default: the
