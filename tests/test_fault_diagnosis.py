@@ -356,3 +356,154 @@ def test_small_faults_on_the_top_design_are_found_as_what_they_are(fault, kind, 
     assert (first["type"], first["target"]) == (kind, target)
     value = fault.get("offset", fault.get("bias"))
     assert first["estimate"] == pytest.approx(value, rel=0.1)
+
+
+@cache
+def run_leak(accumulator: str, rate: float, time: float, noisy: bool, duration: float):
+    """The paper-type scenario of `run` at Table I with a gas leak of `rate` on `accumulator`
+    from `time` (a leak slower than the CUSUM's allowance)."""
+    fault = {"type": "gas_leak", "accumulator": accumulator, "rate": rate, "time": time}
+    doc = {
+        "name": "slow_leak",
+        "model": {"parameters": "lugo2019"},
+        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
+        "scenario": {
+            "duration": duration,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": math.pi / 4,
+                "frequency": 0.5,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
+            "tau_ext": {
+                "type": "square",
+                "baseline": 0.0,
+                "amplitude": 0.5,
+                "frequency": 1.0,
+                "phase": 0.5,
+            },
+            "faults": [fault],
+        },
+        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+        **({"sensors": NOISY} if noisy else {}),
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_slow_leak_")) / "slow_leak.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    return sim, run_controller(sim, ctrl)
+
+
+@pytest.mark.parametrize(
+    ("accumulator", "rate", "noisy", "within"),
+    [
+        ("11", 0.1, False, 0.02),  # noise-free gauges: two samples
+        ("11", 0.1, True, 0.07),  # 5 kPa gauges: measured 35 ms
+        ("21", 0.05, True, 0.15),  # measured 135 ms: beyond 0.1 s, what the noise allows
+    ],
+)
+def test_a_slow_leak_is_found_by_the_drift_test(accumulator, rate, noisy, within):
+    """A leak whose drain λ V_gas (0.15–0.3 q_max at Table I) stays within the CUSUM's
+    allowance (0.25 q_max), which the flow residual never found (0.1 /s) or took first for a
+    stuck valve: the ramp of y − ∫q_cmd is found, as a leak of that accumulator, with its
+    rate, and accommodated; nothing else flagged, no limit left."""
+    sim, case = run_leak(accumulator, rate, 0.4, noisy, 0.9)
+    (record,) = case.result.faults
+    assert record["detected_at"] is not None
+    assert record["detected_at"] - record["active_from"] <= within + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    first = case.result.detections[0]
+    assert (first["type"], first["target"]) == ("gas_leak", accumulator)
+    assert "accommodated" in first["action"]
+    assert first["estimate"] == pytest.approx(rate, rel=0.1 if not noisy else 0.7)
+    assert case.verified
+    assert np.nanmax(case.result.table["nmpc_safe_hold"]) == 0.0
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) <= 0.05, outside
+
+
+def test_a_model_with_its_own_drift_raises_no_slow_leak():
+    """The robust plant of problems/nmpc_vs_paper.yaml (a gas with heat transfer, τ_th 1 s,
+    C +10 %, 5 kPa gauges): its y − ∫q_cmd drifts by up to ~0.2 q_max with the motion, as a
+    leak of 0.05 /s would. The drift test's allowance follows the run's own drift (2 × its
+    decaying peak): nothing is flagged (a fixed 0.02 q_max flagged leaks at 4.3 and 5.3 s)."""
+    doc = {
+        "name": "robust",
+        "model": {"parameters": "lugo2019"},
+        "plant": {
+            "integrator": "cvodes",
+            "tolerance": 1e-9,
+            "gas_law": "thermal",
+            "thermal_time_constant": 1.0,
+            "scale": {"gas_constant": 1.1, "piston_mass": 0.8},
+        },
+        "sensors": {
+            "encoder_resolution": 9.587e-5,
+            "pressure_noise": 5000.0,
+            "velocity": "difference",
+            "seed": 7,
+        },
+        "scenario": {
+            "duration": 6.0,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": math.pi / 4,
+                "frequency": 0.1,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.1},
+            "tau_ext": {
+                "type": "square",
+                "baseline": 0.0,
+                "amplitude": 0.5,
+                "frequency": 0.1,
+                "phase": 0.5,
+            },
+        },
+        "controllers": [
+            {
+                "name": "nmpc",
+                "type": "nmpc",
+                "sample_time": 0.005,
+                "nmpc": {"horizon": 20, "fault_diagnosis": True},
+            }
+        ],
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_robust_")) / "robust.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    case = run_controller(sim, ctrl)
+    assert case.result.detections == []
+
+
+def _drift_test(kind: str) -> tuple | None:
+    """The slow drift test of line 11 on 40 samples of s = y − ∫q_cmd with 5 kPa-like noise
+    (σ = 1.2e-7 m³ at Table I): a ramp of 0.2 q_max from sample 20 ("ramp"), or a step of
+    the same final size at sample 20 ("step")."""
+    from bmvsa_ocp.control.diagnosis import FaultDiagnosis
+    from bmvsa_ocp.params import JointParameters
+
+    dt, q_max, sigma = 0.005, 3e-5, 1.2e-7
+    diag = FaultDiagnosis(JointParameters(), dt, q_max)
+    diag._noise[0] = [sigma**2 * 1e3, 1e3]  # the noise measured: σ² after 1000 samples
+    diag._model_drift[0] = 0.0  # an exact model
+    rng = np.random.default_rng(3)
+    drop = 0.2 * q_max * 20 * dt
+    for k in range(40):
+        after = max(k - 20, 0)
+        level = -0.2 * q_max * after * dt if kind == "ramp" else -drop * (k >= 20)
+        diag._drift_rows[0].append((k * dt, level + sigma * rng.standard_normal()))
+    return diag._ramp(0)
+
+
+def test_the_drift_test_finds_a_ramp_and_takes_no_step_for_one():
+    """A bias is a step in the reading, a leak a ramp in the implied oil: of the same size
+    (4 σ after 0.1 s) the ramp is found with its onset and slope, the step is not a ramp."""
+    found = _drift_test("ramp")
+    assert found is not None
+    onset, slope = found
+    assert onset == pytest.approx(0.1, abs=0.03)
+    assert slope == pytest.approx(-0.2 * 3e-5, rel=0.4)
+    assert _drift_test("step") is None

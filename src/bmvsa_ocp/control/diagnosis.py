@@ -114,7 +114,7 @@ LEAK_FLOW = 1.05
 #: residual than the other's, over at least `FIT_SAMPLES` samples, is taken; a tie (steady
 #: commands, or noise larger than what the commands did) keeps the stuck valve, re-tested
 FIT_SAMPLES = 5
-DECISIVE = 4.0
+DECISIVE = 16.0
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
@@ -138,7 +138,7 @@ DRIFT_Z = 5.0
 #: `DRIFT_CLASSIFY` samples of history follow its onset
 DRIFT_RAMP_MIN = 3
 DRIFT_CLASSIFY = 8
-#: the noise of s [m³] measured from its one-sample differences (σ² = E Δs² / 2, forgotten over
+#: the noise of s [m³] measured from its second differences (σ² = E (Δ²s)² / 6, forgotten over
 #: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
 DRIFT_NOISE_MEMORY = 1.0
 DRIFT_NOISE_FLOOR = 1e-6
@@ -432,12 +432,12 @@ class FaultDiagnosis:
             if GAUGES[i] in self.out:
                 rows.clear()
                 continue
-            if rows:
-                step = s[i] - rows[-1][1]
-                sigma2 = self._drift_noise(i) ** 2
-                if self._noise[i, 1] > 10:  # a jump (a bias, a glitch) is no noise
-                    step = np.clip(step, -5 * np.sqrt(sigma2), 5 * np.sqrt(sigma2))
-                self._noise[i] = forget * self._noise[i] + [0.5 * step**2, 1.0]
+            if len(rows) >= 2:  # second differences: a ramp (a leak) is no noise
+                bend = s[i] - 2 * rows[-1][1] + rows[-2][1]
+                sigma = self._drift_noise(i)
+                if self._noise[i, 1] > 10:  # nor is a jump (a bias, a glitch)
+                    bend = np.clip(bend, -10 * sigma, 10 * sigma)
+                self._noise[i] = forget * self._noise[i] + [bend**2 / 6.0, 1.0]
             rows.append((t, s[i]))
             if len(rows) >= ref_n:
                 tt = np.array([r[0] for r in list(rows)[-ref_n:]])
@@ -497,14 +497,23 @@ class FaultDiagnosis:
         """Line i's s ramps from `onset` at `slope`: a leak if it falls and the history since
         the onset says leak or cannot tell (`_leak_fit`); a stuck valve if it rises (no leak
         raises the implied oil) or the history says stuck valve."""
-        if sum(h[0] >= onset - 1e-12 for h in self._history) < DRIFT_CLASSIFY:
+        # the samples after the onset (a hinge one sample early leaves the onset's own sample
+        # off a stuck valve's line)
+        after = onset + 0.5 * self.sample_time
+        since_onset = sum(h[0] >= after for h in self._history)
+        if since_onset < FIT_SAMPLES:
             return  # too little history since the onset to tell a stuck valve from a leak
-        stuck_flow, stuck_decisive, leak_decisive = self._stuck_fit(i, onset)
-        # a tie (steady commands): a drift within the CUSUM's allowance is taken for a leak
-        # (a valve stuck that close to its command has not been seen to do anything); beyond
-        # it, as the CUSUM does, for a stuck valve first (re-tested: `_flow_residuals`)
-        small = abs(slope) <= FLOW_RESIDUAL * self.flow_max
-        if slope < 0 and (leak_decisive or (small and not stuck_decisive)):
+        stuck_flow, _, verdict = self._hypotheses(i, after)
+        if verdict is None:
+            # a tie (steady commands): a drift within the CUSUM's allowance, falling, is taken
+            # for a leak once `DRIFT_CLASSIFY` samples follow its onset (a valve stuck that
+            # close to its command barely matters); beyond it the CUSUM decides (a stuck
+            # valve first, re-tested)
+            small = abs(slope) <= FLOW_RESIDUAL * self.flow_max
+            if not small or slope > 0 or since_onset < DRIFT_CLASSIFY:
+                return
+            verdict = "leak"
+        if verdict == "leak":
             self._declare_leak(i, t, oil, since=onset, drain=-slope)
             return
         self.stuck[i] = stuck_flow
@@ -513,14 +522,21 @@ class FaultDiagnosis:
         action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
         self._event("valve_stuck", VALVES[i], t, action, stuck_flow)
 
-    def _stuck_fit(self, i: int, since: float) -> tuple[float, bool, bool]:
-        """(flow [m³/s], stuck decisive, leak decisive) of line i since `since`: the slope of
-        the implied oil's straight line (a stuck valve's flow), and whether it leaves
-        `DECISIVE` times less residual than the leak's line (y − ∫q_cmd), or the other way
-        round, as in `_leak_fit`."""
+    def _hypotheses(self, i: int, since: float) -> tuple[float, float, str | None]:
+        """(stuck flow [m³/s], drain [m³/s], verdict) of line i from its history since
+        `since` (at least `FIT_SAMPLES` samples, the latest if fewer follow it). Both
+        hypotheses are straight lines fitted by least squares: stuck, the implied oil
+        y = a + q t (q the valve's flow); leak, y − ∫q_cmd = a − d t (d the drain: a leak
+        only lowers the pressure, so the implied oil falls). The verdict is the hypothesis
+        whose line leaves less residual by `DECISIVE` squared noise levels (the larger of the
+        measured noise of s and the better fit's own residual per degree of freedom), a leak
+        only with a positive drain; None when the data cannot tell (steady commands, or noise
+        larger than what the commands did)."""
         rows = [h for h in self._history if h[0] >= since - 1e-12]
         if len(rows) < FIT_SAMPLES:
             rows = list(self._history)[-FIT_SAMPLES:]
+        if len(rows) < FIT_SAMPLES:
+            return 0.0, 0.0, None
         t = np.array([h[0] for h in rows])
         y = np.array([h[1][i] for h in rows])
         u = np.array([h[2][i] for h in rows])
@@ -529,35 +545,21 @@ class FaultDiagnosis:
         leak = np.linalg.lstsq(basis, y - u, rcond=None)[0]
         rss_stuck = float(np.sum((basis @ stuck - y) ** 2))
         rss_leak = float(np.sum((basis @ leak - (y - u)) ** 2))
-        return (
-            float(stuck[1]),
-            rss_leak > DECISIVE * rss_stuck,
-            rss_stuck > DECISIVE * rss_leak,
-        )
+        drain = -float(leak[1])
+        level = max(self._drift_noise(i) ** 2, min(rss_stuck, rss_leak) / (len(t) - 2))
+        verdict = None
+        if rss_stuck - rss_leak > DECISIVE * level and drain > 0.0:
+            verdict = "leak"
+        elif rss_leak - rss_stuck > DECISIVE * level:
+            verdict = "stuck"
+        return float(stuck[1]), drain, verdict
 
     def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
         """(drain [m³/s], decisive) of line i from its history since `since` (default: the
-        CUSUM's change point; at least `FIT_SAMPLES` samples). Both hypotheses are straight
-        lines fitted by least squares: stuck, the implied oil y = a + b t; leak, y − ∫q_cmd =
-        a + b t, whose −b is the drain (a leak only lowers the pressure, so the implied oil
-        falls: drain > 0). `decisive`: the leak's line leaves `DECISIVE` times less residual
-        than the stuck valve's, with a positive drain."""
+        CUSUM's change point): `_hypotheses`, decisive if its verdict is a leak."""
         t0 = self._onset[0][i] if since is None else since
-        rows = [h for h in self._history if h[0] >= t0 - 1e-12]
-        if len(rows) < FIT_SAMPLES:
-            rows = list(self._history)[-FIT_SAMPLES:]
-        if len(rows) < FIT_SAMPLES:
-            return 0.0, False
-        t = np.array([h[0] for h in rows])
-        y = np.array([h[1][i] for h in rows])
-        u = np.array([h[2][i] for h in rows])
-        basis = np.column_stack([np.ones_like(t), t - t[0]])
-        stuck = np.linalg.lstsq(basis, y, rcond=None)
-        leak = np.linalg.lstsq(basis, y - u, rcond=None)
-        rss_stuck = float(np.sum((basis @ stuck[0] - y) ** 2))
-        rss_leak = float(np.sum((basis @ leak[0] - (y - u)) ** 2))
-        drain = -float(leak[0][1])
-        return drain, drain > 0.0 and rss_stuck > DECISIVE * rss_leak
+        _, drain, verdict = self._hypotheses(i, t0)
+        return drain, verdict == "leak"
 
     def _declare_leak(
         self,
