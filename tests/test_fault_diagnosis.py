@@ -4,8 +4,7 @@ A paper-type scenario (θ ± π/4 at 0.5 Hz, K_d 50 ± 25 N m/rad, a 0.5 N m squ
 1 Hz), 0.6 s, one fault at 0.3 s per run. For each fault type: it is detected within 0.1 s
 with the right type and target, the action is the one the diagnosis declares, its estimate is
 close to the injected magnitude, nothing else is flagged, and the joint stays inside its
-limits (time outside ≤ 0.05 s) with a log that verifies — but for the gas leak, whose safe
-hold does not keep the cables taut (below). Without a fault nothing is flagged.
+limits (time outside ≤ 0.05 s) with a log that verifies. Without a fault nothing is flagged.
 """
 
 from __future__ import annotations
@@ -137,8 +136,6 @@ def test_each_fault_is_detected_within_a_tenth_of_a_second_and_accommodated(name
     if value is not None:
         assert first["estimate"] == pytest.approx(value, rel=rel)
     assert case.verified, case.resim_errors
-    if name == "gas_leak":  # see test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed
-        return
     outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
     assert max(outside.values(), default=0.0) <= 0.05, outside
     assert res.slack is None
@@ -154,18 +151,19 @@ def test_a_stuck_valve_is_fixed_in_the_plan():
     assert np.allclose(tab["q12_cmd"][after], estimate, rtol=1e-9, atol=1e-12)
 
 
-def test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed():
-    """A leak changes the model itself: the NMPC closes the valves and says so. At 0.5 /s the
-    leaking chamber's force falls fast enough that cable 2 goes slack 10 ms after the hold
-    (the rigid-cable plant then stops the log): the hold is declared, not a rescue."""
+def test_a_fast_leak_within_twice_what_a_valve_refills_is_accommodated():
+    """0.5 /s on accumulator 22: its drain (1.4 q_max) is beyond what valve q22 refills, but
+    within `LEAK_HOLD_FLOW` (2 q_max): the NMPC keeps controlling with the drain in its oil
+    estimate and the leaking gas's bound. With the former hold (valves closed at a drain
+    beyond q_max) cable 2 went slack 10 ms after it and the rigid-cable plant stopped the
+    log; accommodated the run goes to its end with no limit left."""
     _, case = run("gas_leak")
     tab = case.result.table
-    at = case.result.faults[0]["detected_at"]
-    ran = np.isfinite(tab["nmpc_safe_hold"])  # the row where the log stops has no step
-    after = (tab["t"] > at + 1e-9) & ran
-    assert after.any() and np.all(tab["nmpc_safe_hold"][after] == 1.0)
-    cmds = np.vstack([tab[f"{q}_cmd"] for q in ("q11", "q12", "q21", "q22")])
-    assert np.all(cmds[:, after] == 0.0)
+    assert tab["t"][-1] == pytest.approx(0.6)
+    assert np.nanmax(tab["nmpc_safe_hold"]) == 0.0
+    assert "accommodated" in case.result.detections[0]["action"]
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
 
 
 def test_a_dropped_gauge_costs_no_tracking():
@@ -507,3 +505,33 @@ def test_the_drift_test_finds_a_ramp_and_takes_no_step_for_one():
     assert onset == pytest.approx(0.1, abs=0.03)
     assert slope == pytest.approx(-0.2 * 3e-5, rel=0.4)
     assert _drift_test("step") is None
+
+
+def test_a_leak_that_unloads_a_cable_fast_is_accommodated_in_time():
+    """0.5 /s on accumulator 12 of the top design unloaded cable 1 within 40 ms of its onset,
+    before the flow residual said anything (the declared hold then could not help). The
+    drift test finds it in 25 ms; its drain (1.3 q_max) is accommodated, not held: the run
+    goes to its end, no limit left, nothing else flagged."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "12", "rate": 0.5}, duration=1.3)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "12")
+    assert first["detected_at"] - 1.0 <= 0.04 + 1e-9
+    assert "accommodated" in first["action"]
+    assert first["estimate"] == pytest.approx(0.5, rel=0.1)
+    assert case.result.table["t"][-1] == pytest.approx(1.3)
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
+
+
+def test_a_leak_fast_enough_to_pass_for_a_bias_is_not_one():
+    """2.5 /s on accumulator 21 of the top design: the first sample's fall (1.25 % of P,
+    ~69 kPa) passes the bias test. A bias is a step: with its offset removed the next sample
+    is quiet; this one falls on by as much, so the bias is revoked (before: a false bias of
+    −69 kPa), and the leak is found in 20 ms: a drain of 6 q_max, the declared hold."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "21", "rate": 2.5}, duration=1.3)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "21")
+    assert first["detected_at"] - 1.0 <= 0.03 + 1e-9
+    assert first["action"].startswith("safe hold")

@@ -123,7 +123,7 @@ HISTORY = 24
 #: leaking gas's bound); beyond it the valve cannot keep up with the drain: a declared safe
 #: hold. So is a gas left so small that its true volume, f v_model, cannot be kept above
 #: v_min anywhere below v_max (f ≤ v_min / v_max): no plan within the limits exists
-LEAK_HOLD_FLOW = 1.0
+LEAK_HOLD_FLOW = 2.0
 #: the slow drift test (a leak whose drain stays below the CUSUM's allowance). Per line, the
 #: oil the gauge implies less the commanded oil, s = y − ∫q_cmd, over the last `DRIFT_SAMPLES`
 #: samples since the line's evidence last restarted: a leak makes it fall in a ramp from its
@@ -210,6 +210,7 @@ class FaultDiagnosis:
         self._stuck_at: dict[int, float] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
+        self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
         self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
         # the slow drift test: per line, (t, s) since the evidence last restarted; the noise of
@@ -315,14 +316,28 @@ class FaultDiagnosis:
         jump = oil - stepped
         ratio = self._pressure_jump(jump, m)
         before, self._last_jump = self._last_jump, ratio
+        signed = np.sign(jump)
+        for i, (event, moved) in list(self._new_bias.items()):
+            # a bias is a step: with its offset removed the next sample is quiet. One that
+            # moves on, the same way, by more than half the threshold is a ramp (a fast leak):
+            # the bias is revoked, the reading given back its offset
+            del self._new_bias[i]
+            if ratio[i] > BIAS_QUIET_BEFORE and signed[i] == np.sign(moved):
+                self.bias[i] -= event.estimate
+                oil[i] += moved
+                self.events.remove(event)
+                ratio[i] = 0.0
+                self._last_jump[i] = 1.0  # no bias is taken from the ramp's next samples
         for i in np.flatnonzero(ratio > 1.0):
             if GAUGES[i] in self.out or before[i] > BIAS_QUIET_BEFORE:
                 continue
             bias = self._pressure_offset(i, m, oil[i], stepped[i])
             self.bias[i] += bias
+            self._new_bias[i] = None, float(oil[i] - stepped[i])
             oil[i] = stepped[i]
             self._drift_rows[i].clear()  # what the estimate of the offset left is a level
             self._event("gauge_bias", GAUGES[i], m.t, "bias estimated and removed", bias)
+            self._new_bias[i] = self.events[-1], self._new_bias[i][1]
         self._last_oil = oil.copy()
         # the drift observer: z follows the commanded flows and is pulled to the gauges at
         # L = 2 / WINDOW; L (y − z) is the flow the commands do not explain, averaged over
