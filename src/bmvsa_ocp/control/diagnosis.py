@@ -138,6 +138,7 @@ DRIFT_Z = 5.0
 #: `DRIFT_CLASSIFY` samples of history follow its onset
 DRIFT_RAMP_MIN = 3
 DRIFT_CLASSIFY = 8
+DRIFT_TIE_FLOW = 0.5
 #: the noise of s [m³] measured from its second differences (σ² = E (Δ²s)² / 6, forgotten over
 #: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
 DRIFT_NOISE_MEMORY = 1.0
@@ -524,7 +525,7 @@ class FaultDiagnosis:
             # for a leak once `DRIFT_CLASSIFY` samples follow its onset (a valve stuck that
             # close to its command barely matters); beyond it the CUSUM decides (a stuck
             # valve first, re-tested)
-            small = abs(slope) <= FLOW_RESIDUAL * self.flow_max
+            small = abs(slope) <= DRIFT_TIE_FLOW * self.flow_max
             if not small or slope > 0 or since_onset < DRIFT_CLASSIFY:
                 return
             verdict = "leak"
