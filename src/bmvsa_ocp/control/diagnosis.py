@@ -22,7 +22,10 @@ mark on the residuals between them:
   `BIAS_MARGIN` times what the largest unexplained flow (a valve stuck against its command,
   2 q_max) moves the pressure in one sample; and the sample before moved the gauge by less
   than half of that (a step, not a fast leak's ramp). The jump is mapped back to a pressure offset,
-  which is removed from that gauge's later readings (isolated).
+  which is removed from that gauge's later readings (isolated). A bias is a step: if the next
+  sample, with the offset removed, moves on the same way by more than half the threshold, it
+  was a ramp (a leak beyond ~1.6 /s on the top design moves a gauge that much every sample),
+  and the bias is revoked.
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
   at a rate the commanded flow does not explain, by more than an allowance for noise and for
   a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
@@ -34,15 +37,27 @@ mark on the residuals between them:
   `CUSUM_VOLUME` of oil the fixed flow does not explain, the hypothesis was wrong (a fixed
   flow explains a stuck valve; a leaking accumulator's valve, commanded at that flow, drains
   the line on top of the leak): it is a leak. Where the commands varied since the change
-  point, the history tells the two apart at once (`_leak_fit`: a stuck valve's implied oil
-  runs straight in time, a leaking line's y − ∫q_cmd does).
+  point, the history tells the two apart at once (`_hypotheses`: a stuck valve's implied oil
+  runs straight in time, a leaking line's y − ∫q_cmd does; the better line must leave less
+  residual by `DECISIVE` squared noise levels).
+- **slow drift** (a leak whose drain λ V_gas stays within the CUSUM's allowance, e.g. 0.05–0.1
+  /s): s = y − ∫q_cmd per line over the last `DRIFT_SAMPLES` samples. Noise scatters s, a
+  bias steps it, a leak makes it fall in a ramp from its onset. The best ramp from an unknown
+  onset (a hinge, (t − t_c)+, least squares over every change point) is a drift when its
+  slope exceeds an allowance by `DRIFT_Z` standard errors (from the noise of s measured on
+  its second differences) and it fits better than the best step. The allowance is the
+  model's own drift as the run measured it (`DRIFT_RATIO` × its decaying peak, measured
+  late), at least `DRIFT_MIN` q_max. The drift is then told a leak or a stuck valve as
+  above (a tie within `DRIFT_TIE_FLOW` q_max, falling: a leak).
 - **gas leak, accommodated**: the drain of the line's implied oil (what the model's gas law
   reads as oil leaving, λ V_gas) is re-fitted every sample and taken as a known outflow by
   the drift observer and the NMPC's oil estimate; the gas left f = C/C0 decays with it, and
   the NMPC keeps the leaking gas's true volume f v_model above v_min (its lower bound / f).
-  The valve refills the drain as long as it can: a drain beyond `LEAK_HOLD_FLOW` q_max, or
-  a gas left below v_min / v_max (no volume then keeps the true one above v_min), is a
-  declared safe hold (valves closed), and the controller says so.
+  A drain beyond what the valve refills is accommodated still, up to `LEAK_HOLD_FLOW` q_max:
+  the plan uses the other chambers too (at 0.5 /s, 1.3–1.4 q_max, the hold let a cable go
+  slack within 40 ms; accommodated, no limit is left). Beyond it, or with a gas left below
+  v_min / v_max (no volume then keeps the true one above v_min), a declared safe hold
+  (valves closed), and the controller says so.
 
 Every detection is an event (type, target, time, action, estimate); `sim/runner.py` matches
 them with the injected faults for metadata.json, and lists events that match none as false
@@ -88,7 +103,9 @@ BIAS_JUMP = 2e-2
 BIAS_MARGIN = 2.0
 #: ... and a step, not a ramp: the gauge's unexplained move in the sample before stays
 #: within this fraction of the threshold (a leak fast enough to move it past the threshold
-#: every sample would otherwise be "found" as a bias every sample)
+#: every sample would otherwise be "found" as a bias every sample); so does the sample after,
+#: with the offset removed, or the bias is revoked (2.5 /s on the top design's accumulator
+#: 21 moved P21 by −69 kPa in its first sample, a false bias before the leak was found)
 BIAS_QUIET_BEFORE = 0.5
 #: the flow residual: averaged over `WINDOW` [s]; what exceeds an allowance of `FLOW_RESIDUAL`
 #: q_max (with 5 kPa gauge noise the average's scatter is ~7 % of q_max at Table I) is summed
@@ -110,19 +127,25 @@ LEAK_FLOW = 1.05
 #: below it, the line's history since the change point tells the two apart where the commands
 #: varied: a stuck valve delivers one flow whatever is commanded (the implied oil y is a line
 #: in time), a leak drains the line on top of what its working valve delivers (y − ∫q_cmd is
-#: a line, falling). The hypothesis whose least-squares line leaves `DECISIVE` times less
-#: residual than the other's, over at least `FIT_SAMPLES` samples, is taken; a tie (steady
-#: commands, or noise larger than what the commands did) keeps the stuck valve, re-tested
+#: a line, falling). The hypothesis whose least-squares line, over at least `FIT_SAMPLES`
+#: samples, leaves less residual than the other's by `DECISIVE` squared noise levels (the
+#: measured noise of y − ∫q_cmd, or the better line's residual per degree of freedom if
+#: larger) is taken; a tie (steady commands, or noise larger than what the commands did)
+#: keeps the stuck valve, re-tested. (It was a ratio of 4 between the two residuals: with
+#: 5 kPa gauges both are noise, and 0.2–0.3 /s leaks were first taken for stuck valves.)
 FIT_SAMPLES = 5
 DECISIVE = 16.0
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
 #: a leak whose drain of the line's implied oil stays within this multiple of q_max is
-#: accommodated (the valve refills what the gas loses, the plan re-made with the drain and the
-#: leaking gas's bound); beyond it the valve cannot keep up with the drain: a declared safe
-#: hold. So is a gas left so small that its true volume, f v_model, cannot be kept above
-#: v_min anywhere below v_max (f ≤ v_min / v_max): no plan within the limits exists
+#: accommodated (the valve refills what it can, the plan re-made with the drain and the
+#: leaking gas's bound); beyond it a declared safe hold. So is a gas left so small that its
+#: true volume, f v_model, cannot be kept above v_min anywhere below v_max (f ≤ v_min /
+#: v_max): no plan within the limits exists. Measured: at 1 (a drain beyond what the valve
+#: refills was a hold) 0.5 /s leaks (1.3–1.4 q_max) slackened a cable within 10–40 ms of the
+#: hold; accommodated they keep every limit (Table I 22, top 12, 22). At 1 /s (2.7–2.9 q_max)
+#: the accommodated top design left v_min for 0.34 s, the hold nothing: 2 keeps the hold there
 LEAK_HOLD_FLOW = 2.0
 #: the slow drift test (a leak whose drain stays below the CUSUM's allowance). Per line, the
 #: oil the gauge implies less the commanded oil, s = y − ∫q_cmd, over the last `DRIFT_SAMPLES`
@@ -133,9 +156,12 @@ LEAK_HOLD_FLOW = 2.0
 #: best step (a step is a bias, not a leak)
 DRIFT_SAMPLES = 48
 DRIFT_Z = 5.0
-#: a ramp spans at least `DRIFT_RAMP_MIN` samples (over fewer it is a step); a drift beyond
-#: the CUSUM's allowance is left to the CUSUM; and a drift is classified (`_stuck_fit`) once
-#: `DRIFT_CLASSIFY` samples of history follow its onset
+#: a ramp spans at least `DRIFT_RAMP_MIN` samples (over fewer it is a step). A drift is
+#: classified by `_hypotheses` once `FIT_SAMPLES` samples follow its onset; if they cannot
+#: tell, a falling drift within `DRIFT_TIE_FLOW` q_max is a leak once `DRIFT_CLASSIFY` samples
+#: follow its onset (a valve stuck within that of its command under steady commands is the
+#: rarer case, and does less harm taken for a leak than a leak taken for a stuck valve); a
+#: larger one, or a rising one (no leak raises the implied oil), is left to the CUSUM
 DRIFT_RAMP_MIN = 3
 DRIFT_CLASSIFY = 8
 DRIFT_TIE_FLOW = 0.5
@@ -143,12 +169,15 @@ DRIFT_TIE_FLOW = 0.5
 #: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
 DRIFT_NOISE_MEMORY = 1.0
 DRIFT_NOISE_FLOOR = 1e-6
-#: the allowance on the slope: `DRIFT_RATIO` × the RMS slope [m³/s] over `DRIFT_REF` [s]
-#: windows that the noise does not explain (the model's own drift: a gas with heat transfer
-#: and C +10 % shows ~0.1 q_max), measured `DRIFT_DELAY` [s] late (so that a leak building up
-#: does not raise it before it is found) and forgotten over `DRIFT_MEMORY` [s]; at least
-#: `DRIFT_MIN` q_max. Until measured, the CUSUM's allowance (`FLOW_RESIDUAL`) stands in, with
-#: the weight of `DRIFT_PRIOR` [s] of samples
+#: the allowance on the slope: `DRIFT_RATIO` × the decaying peak (forgotten over
+#: `DRIFT_MEMORY` [s]) of the slope of s over `DRIFT_REF` [s] windows beyond what the noise
+#: explains (`DRIFT_NOISE_Z` of its standard errors), measured `DRIFT_DELAY` [s] late (a leak
+#: building up does not raise it before it is found); at least `DRIFT_MIN` q_max. Until first
+#: measured (0.24 s into a run) the CUSUM's allowance, `FLOW_RESIDUAL` q_max. It is the
+#: model's own drift: an exact model's is nil (the allowance stays at 0.02 q_max with 5 kPa
+#: gauges); the robust plant of problems/nmpc_vs_paper.yaml (heat transfer, C +10 %) drifts
+#: by up to ~0.2 q_max with the motion, and the allowance there is 0.1–0.25 q_max (a fixed
+#: 0.02 raised two false leaks in 10 s; the RMS instead of the peak, two as well)
 DRIFT_RATIO = 2.0
 DRIFT_REF = 0.12
 DRIFT_DELAY = 0.12
