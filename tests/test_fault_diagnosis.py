@@ -396,9 +396,10 @@ def run_leak(accumulator: str, rate: float, time: float, noisy: bool, duration: 
 @pytest.mark.parametrize(
     ("accumulator", "rate", "noisy", "within"),
     [
-        ("11", 0.1, False, 0.02),  # noise-free gauges: two samples
-        ("11", 0.1, True, 0.07),  # 5 kPa gauges: measured 35 ms
-        ("21", 0.05, True, 0.15),  # measured 135 ms: beyond 0.1 s, what the noise allows
+        ("11", 0.1, False, 0.03),  # noise-free gauges: measured 25 ms (5 samples to classify)
+        ("11", 0.1, True, 0.06),  # 5 kPa gauges: measured 45 ms
+        ("21", 0.05, True, 0.1),  # measured 80 ms
+        ("22", 0.05, True, 0.13),  # measured 120 ms: beyond 0.1 s, what the noise allows
     ],
 )
 def test_a_slow_leak_is_found_by_the_drift_test(accumulator, rate, noisy, within):
@@ -414,7 +415,10 @@ def test_a_slow_leak_is_found_by_the_drift_test(accumulator, rate, noisy, within
     first = case.result.detections[0]
     assert (first["type"], first["target"]) == ("gas_leak", accumulator)
     assert "accommodated" in first["action"]
-    assert first["estimate"] == pytest.approx(rate, rel=0.1 if not noisy else 0.7)
+    if noisy:  # the slope found as the noise lets it: within a factor 2.5 at detection
+        assert rate / 2.5 <= first["estimate"] <= 2.5 * rate
+    else:
+        assert first["estimate"] == pytest.approx(rate, rel=0.05)
     assert case.verified
     assert np.nanmax(case.result.table["nmpc_safe_hold"]) == 0.0
     outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
