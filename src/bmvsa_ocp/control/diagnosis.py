@@ -48,10 +48,7 @@ mark on the residuals between them:
   its second differences) and it fits better than the best step. The allowance is the
   model's own drift as the run measured it (`DRIFT_RATIO` × its decaying peak, measured
   late), at least `DRIFT_MIN` q_max. The drift is then told a leak or a stuck valve as
-  above (a tie within `DRIFT_TIE_FLOW` q_max, falling: a leak). A leak so declared is
-  re-tested every sample: once the commands have varied and the implied oil ran straight
-  (the two-line test decisive for a stuck valve, two windows on), it is a stuck valve after
-  all, and the drain is dropped for the fixed flow.
+  above (a tie within `DRIFT_TIE_FLOW` q_max, falling: a leak).
 - **gas leak, accommodated**: the drain of the line's implied oil (what the model's gas law
   reads as oil leaving, λ V_gas) is re-fitted every sample and taken as a known outflow by
   the drift observer and the NMPC's oil estimate; the gas left f = C/C0 decays with it, and
