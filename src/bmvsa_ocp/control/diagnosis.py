@@ -242,7 +242,6 @@ class FaultDiagnosis:
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
         self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
-        self._leak_at: dict[int, float] = {}  # ... and when it was declared [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
         # the slow drift test: per line, (t, s) since the evidence last restarted; the noise of
         # s (weighted sum of Δs²/2, its weight); the reference slopes waiting `DRIFT_DELAY`;
@@ -633,7 +632,6 @@ class FaultDiagnosis:
         self.drain[i] = drain
         onset = float(self._onset[0][i] if since is None else since)
         self._leak_onset[i] = onset
-        self._leak_at[i] = t
         self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
         self._restart_evidence(i, oil)
         action = (
@@ -649,20 +647,6 @@ class FaultDiagnosis:
         safe hold after all."""
         dt = self.sample_time
         for i in np.flatnonzero(leaking):
-            flow, _, verdict = self._hypotheses(i, self._leak_onset[i])
-            if verdict == "stuck" and self.hold is None and t - self._leak_at[i] >= 2 * WINDOW:
-                # the commands varied since, and the implied oil ran straight: a stuck valve
-                # after all (taken for a leak under steady commands); the drain is dropped
-                self.drain[i], self.gas_left[i] = 0.0, 1.0
-                self.stuck[i] = flow
-                self._stuck_at[i] = t
-                self._restart_evidence(i, oil)
-                action = (
-                    f"valve {VALVES[i]} fixed at its measured flow in the model (not a leak of "
-                    f"accumulator {ACCUMULATORS[i]}); re-planned"
-                )
-                self._event("valve_stuck", VALVES[i], t, action, flow)
-                continue
             drain, _ = self._leak_fit(i, since=self._leak_onset[i])
             if drain > 0:
                 self.drain[i] = drain
