@@ -429,7 +429,8 @@ def test_a_model_with_its_own_drift_raises_no_slow_leak():
     """The robust plant of problems/nmpc_vs_paper.yaml (a gas with heat transfer, τ_th 1 s,
     C +10 %, 5 kPa gauges): its y − ∫q_cmd drifts by up to ~0.2 q_max with the motion, as a
     leak of 0.05 /s would. The drift test's allowance follows the run's own drift (2 × its
-    decaying peak): nothing is flagged (a fixed 0.02 q_max flagged leaks at 4.3 and 5.3 s)."""
+    decaying peak): nothing is flagged (3 × the RMS of its slopes over 2 s flagged leaks at
+    4.3 and 5.3 s of the 10 s run)."""
     doc = {
         "name": "robust",
         "model": {"parameters": "lugo2019"},

@@ -176,8 +176,9 @@ DRIFT_NOISE_FLOOR = 1e-6
 #: measured (0.24 s into a run) the CUSUM's allowance, `FLOW_RESIDUAL` q_max. It is the
 #: model's own drift: an exact model's is nil (the allowance stays at 0.02 q_max with 5 kPa
 #: gauges); the robust plant of problems/nmpc_vs_paper.yaml (heat transfer, C +10 %) drifts
-#: by up to ~0.2 q_max with the motion, and the allowance there is 0.1–0.25 q_max (a fixed
-#: 0.02 raised two false leaks in 10 s; the RMS instead of the peak, two as well)
+#: by up to ~0.2 q_max with the motion, and the allowance there is 0.1–0.25 q_max (3 × the
+#: RMS of the slopes over 2 s instead of the peak fell to ~0.07 q_max in slow motion and
+#: raised two false leaks in 10 s, at 4.3 and 5.3 s)
 DRIFT_RATIO = 2.0
 DRIFT_REF = 0.12
 DRIFT_DELAY = 0.12
