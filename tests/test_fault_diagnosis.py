@@ -4,8 +4,7 @@ A paper-type scenario (θ ± π/4 at 0.5 Hz, K_d 50 ± 25 N m/rad, a 0.5 N m squ
 1 Hz), 0.6 s, one fault at 0.3 s per run. For each fault type: it is detected within 0.1 s
 with the right type and target, the action is the one the diagnosis declares, its estimate is
 close to the injected magnitude, nothing else is flagged, and the joint stays inside its
-limits (time outside ≤ 0.05 s) with a log that verifies — but for the gas leak, whose safe
-hold does not keep the cables taut (below). Without a fault nothing is flagged.
+limits (time outside ≤ 0.05 s) with a log that verifies. Without a fault nothing is flagged.
 """
 
 from __future__ import annotations
@@ -137,8 +136,6 @@ def test_each_fault_is_detected_within_a_tenth_of_a_second_and_accommodated(name
     if value is not None:
         assert first["estimate"] == pytest.approx(value, rel=rel)
     assert case.verified, case.resim_errors
-    if name == "gas_leak":  # see test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed
-        return
     outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
     assert max(outside.values(), default=0.0) <= 0.05, outside
     assert res.slack is None
@@ -154,18 +151,19 @@ def test_a_stuck_valve_is_fixed_in_the_plan():
     assert np.allclose(tab["q12_cmd"][after], estimate, rtol=1e-9, atol=1e-12)
 
 
-def test_a_gas_leak_declares_a_safe_hold_with_the_valves_closed():
-    """A leak changes the model itself: the NMPC closes the valves and says so. At 0.5 /s the
-    leaking chamber's force falls fast enough that cable 2 goes slack 10 ms after the hold
-    (the rigid-cable plant then stops the log): the hold is declared, not a rescue."""
+def test_a_fast_leak_within_twice_what_a_valve_refills_is_accommodated():
+    """0.5 /s on accumulator 22: its drain (1.4 q_max) is beyond what valve q22 refills, but
+    within `LEAK_HOLD_FLOW` (2 q_max): the NMPC keeps controlling with the drain in its oil
+    estimate and the leaking gas's bound. With the former hold (valves closed at a drain
+    beyond q_max) cable 2 went slack 10 ms after it and the rigid-cable plant stopped the
+    log; accommodated the run goes to its end with no limit left."""
     _, case = run("gas_leak")
     tab = case.result.table
-    at = case.result.faults[0]["detected_at"]
-    ran = np.isfinite(tab["nmpc_safe_hold"])  # the row where the log stops has no step
-    after = (tab["t"] > at + 1e-9) & ran
-    assert after.any() and np.all(tab["nmpc_safe_hold"][after] == 1.0)
-    cmds = np.vstack([tab[f"{q}_cmd"] for q in ("q11", "q12", "q21", "q22")])
-    assert np.all(cmds[:, after] == 0.0)
+    assert tab["t"][-1] == pytest.approx(0.6)
+    assert np.nanmax(tab["nmpc_safe_hold"]) == 0.0
+    assert "accommodated" in case.result.detections[0]["action"]
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
 
 
 def test_a_dropped_gauge_costs_no_tracking():
@@ -356,3 +354,189 @@ def test_small_faults_on_the_top_design_are_found_as_what_they_are(fault, kind, 
     assert (first["type"], first["target"]) == (kind, target)
     value = fault.get("offset", fault.get("bias"))
     assert first["estimate"] == pytest.approx(value, rel=0.1)
+
+
+@cache
+def run_leak(accumulator: str, rate: float, time: float, noisy: bool, duration: float):
+    """The paper-type scenario of `run` at Table I with a gas leak of `rate` on `accumulator`
+    from `time` (a leak slower than the CUSUM's allowance)."""
+    fault = {"type": "gas_leak", "accumulator": accumulator, "rate": rate, "time": time}
+    doc = {
+        "name": "slow_leak",
+        "model": {"parameters": "lugo2019"},
+        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
+        "scenario": {
+            "duration": duration,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": math.pi / 4,
+                "frequency": 0.5,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
+            "tau_ext": {
+                "type": "square",
+                "baseline": 0.0,
+                "amplitude": 0.5,
+                "frequency": 1.0,
+                "phase": 0.5,
+            },
+            "faults": [fault],
+        },
+        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
+        **({"sensors": NOISY} if noisy else {}),
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_slow_leak_")) / "slow_leak.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    return sim, run_controller(sim, ctrl)
+
+
+@pytest.mark.parametrize(
+    ("accumulator", "rate", "noisy", "within"),
+    [
+        ("11", 0.1, False, 0.03),  # noise-free gauges: measured 25 ms (5 samples to classify)
+        ("11", 0.1, True, 0.06),  # 5 kPa gauges: measured 45 ms
+        ("21", 0.05, True, 0.1),  # measured 80 ms
+        ("22", 0.05, True, 0.13),  # measured 120 ms: beyond 0.1 s, what the noise allows
+    ],
+)
+def test_a_slow_leak_is_found_by_the_drift_test(accumulator, rate, noisy, within):
+    """A leak whose drain λ V_gas (0.15–0.3 q_max at Table I) stays within the CUSUM's
+    allowance (0.25 q_max), which the flow residual never found (0.1 /s) or took first for a
+    stuck valve: the ramp of y − ∫q_cmd is found, as a leak of that accumulator, with its
+    rate, and accommodated; nothing else flagged, no limit left."""
+    sim, case = run_leak(accumulator, rate, 0.4, noisy, 0.9)
+    (record,) = case.result.faults
+    assert record["detected_at"] is not None
+    assert record["detected_at"] - record["active_from"] <= within + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    first = case.result.detections[0]
+    assert (first["type"], first["target"]) == ("gas_leak", accumulator)
+    assert "accommodated" in first["action"]
+    if noisy:  # the slope found as the noise lets it: within a factor 2.5 at detection
+        assert rate / 2.5 <= first["estimate"] <= 2.5 * rate
+    else:
+        assert first["estimate"] == pytest.approx(rate, rel=0.05)
+    assert case.verified
+    assert np.nanmax(case.result.table["nmpc_safe_hold"]) == 0.0
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) <= 0.05, outside
+
+
+def test_a_model_with_its_own_drift_raises_no_slow_leak():
+    """The robust plant of problems/nmpc_vs_paper.yaml (a gas with heat transfer, τ_th 1 s,
+    C +10 %, 5 kPa gauges): its y − ∫q_cmd drifts by up to ~0.2 q_max with the motion, as a
+    leak of 0.05 /s would. The drift test's allowance follows the run's own drift (2 × its
+    decaying peak): nothing is flagged (3 × the RMS of its slopes over 2 s flagged leaks at
+    4.3 and 5.3 s of the 10 s run)."""
+    doc = {
+        "name": "robust",
+        "model": {"parameters": "lugo2019"},
+        "plant": {
+            "integrator": "cvodes",
+            "tolerance": 1e-9,
+            "gas_law": "thermal",
+            "thermal_time_constant": 1.0,
+            "scale": {"gas_constant": 1.1, "piston_mass": 0.8},
+        },
+        "sensors": {
+            "encoder_resolution": 9.587e-5,
+            "pressure_noise": 5000.0,
+            "velocity": "difference",
+            "seed": 7,
+        },
+        "scenario": {
+            "duration": 6.0,
+            "theta_ref": {
+                "type": "sine",
+                "offset": math.pi / 2,
+                "amplitude": math.pi / 4,
+                "frequency": 0.1,
+            },
+            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.1},
+            "tau_ext": {
+                "type": "square",
+                "baseline": 0.0,
+                "amplitude": 0.5,
+                "frequency": 0.1,
+                "phase": 0.5,
+            },
+        },
+        "controllers": [
+            {
+                "name": "nmpc",
+                "type": "nmpc",
+                "sample_time": 0.005,
+                "nmpc": {"horizon": 20, "fault_diagnosis": True},
+            }
+        ],
+    }
+    path = Path(tempfile.mkdtemp(prefix="bmvsa_robust_")) / "robust.yaml"
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
+    (sim,) = load_simulations(path)
+    (ctrl,) = sim.controllers()
+    case = run_controller(sim, ctrl)
+    assert case.result.detections == []
+
+
+def _drift_test(kind: str) -> tuple | None:
+    """The slow drift test of line 11 on 40 samples of s = y − ∫q_cmd with 5 kPa-like noise
+    (σ = 1.2e-7 m³ at Table I): a ramp of 0.2 q_max from sample 20 ("ramp"), or a step of
+    the same final size at sample 20 ("step")."""
+    from bmvsa_ocp.control.diagnosis import FaultDiagnosis
+    from bmvsa_ocp.params import JointParameters
+
+    dt, q_max, sigma = 0.005, 3e-5, 1.2e-7
+    diag = FaultDiagnosis(JointParameters(), dt, q_max)
+    diag._noise[0] = [sigma**2 * 1e3, 1e3]  # the noise measured: σ² after 1000 samples
+    diag._model_drift[0] = 0.0  # an exact model
+    rng = np.random.default_rng(3)
+    drop = 0.2 * q_max * 20 * dt
+    for k in range(40):
+        after = max(k - 20, 0)
+        level = -0.2 * q_max * after * dt if kind == "ramp" else -drop * (k >= 20)
+        diag._drift_rows[0].append((k * dt, level + sigma * rng.standard_normal()))
+    return diag._ramp(0)
+
+
+def test_the_drift_test_finds_a_ramp_and_takes_no_step_for_one():
+    """A bias is a step in the reading, a leak a ramp in the implied oil: of the same size
+    (4 σ after 0.1 s) the ramp is found with its onset and slope, the step is not a ramp."""
+    found = _drift_test("ramp")
+    assert found is not None
+    onset, slope = found
+    assert onset == pytest.approx(0.1, abs=0.03)
+    assert slope == pytest.approx(-0.2 * 3e-5, rel=0.4)
+    assert _drift_test("step") is None
+
+
+def test_a_leak_that_unloads_a_cable_fast_is_accommodated_in_time():
+    """0.5 /s on accumulator 12 of the top design unloaded cable 1 within 40 ms of its onset,
+    before the flow residual said anything (the declared hold then could not help). The
+    drift test finds it in 25 ms; its drain (1.3 q_max) is accommodated, not held: the run
+    goes to its end, no limit left, nothing else flagged."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "12", "rate": 0.5}, duration=1.3)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "12")
+    assert first["detected_at"] - 1.0 <= 0.04 + 1e-9
+    assert "accommodated" in first["action"]
+    assert first["estimate"] == pytest.approx(0.5, rel=0.1)
+    assert case.result.table["t"][-1] == pytest.approx(1.3)
+    outside = {k: v["time_outside"] for k, v in case.limits.items() if k != "flow_max"}
+    assert max(outside.values(), default=0.0) == 0.0, outside
+
+
+def test_a_leak_fast_enough_to_pass_for_a_bias_is_not_one():
+    """2.5 /s on accumulator 21 of the top design: the first sample's fall (1.25 % of P,
+    ~69 kPa) passes the bias test. A bias is a step: with its offset removed the next sample
+    is quiet; this one falls on by as much, so the bias is revoked (before: a false bias of
+    −69 kPa), and the leak is found in 20 ms: a drain of 6 q_max, the declared hold."""
+    sim, case = run_on_top({"type": "gas_leak", "accumulator": "21", "rate": 2.5}, duration=1.3)
+    assert false_alarms(sim.faults, case.result.detections) == []
+    (first,) = case.result.detections
+    assert (first["type"], first["target"]) == ("gas_leak", "21")
+    assert first["detected_at"] - 1.0 <= 0.03 + 1e-9
+    assert first["action"].startswith("safe hold")

@@ -22,7 +22,10 @@ mark on the residuals between them:
   `BIAS_MARGIN` times what the largest unexplained flow (a valve stuck against its command,
   2 q_max) moves the pressure in one sample; and the sample before moved the gauge by less
   than half of that (a step, not a fast leak's ramp). The jump is mapped back to a pressure offset,
-  which is removed from that gauge's later readings (isolated).
+  which is removed from that gauge's later readings (isolated). A bias is a step: if the next
+  sample, with the offset removed, moves on the same way by more than half the threshold, it
+  was a ramp (a leak beyond ~1.6 /s on the top design moves a gauge that much every sample),
+  and the bias is revoked.
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
   at a rate the commanded flow does not explain, by more than an allowance for noise and for
   a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
@@ -34,15 +37,27 @@ mark on the residuals between them:
   `CUSUM_VOLUME` of oil the fixed flow does not explain, the hypothesis was wrong (a fixed
   flow explains a stuck valve; a leaking accumulator's valve, commanded at that flow, drains
   the line on top of the leak): it is a leak. Where the commands varied since the change
-  point, the history tells the two apart at once (`_leak_fit`: a stuck valve's implied oil
-  runs straight in time, a leaking line's y − ∫q_cmd does).
+  point, the history tells the two apart at once (`_hypotheses`: a stuck valve's implied oil
+  runs straight in time, a leaking line's y − ∫q_cmd does; the better line must leave less
+  residual by `DECISIVE` squared noise levels).
+- **slow drift** (a leak whose drain λ V_gas stays within the CUSUM's allowance, e.g. 0.05–0.1
+  /s): s = y − ∫q_cmd per line over the last `DRIFT_SAMPLES` samples. Noise scatters s, a
+  bias steps it, a leak makes it fall in a ramp from its onset. The best ramp from an unknown
+  onset (a hinge, (t − t_c)+, least squares over every change point) is a drift when its
+  slope exceeds an allowance by `DRIFT_Z` standard errors (from the noise of s measured on
+  its second differences) and it fits better than the best step. The allowance is the
+  model's own drift as the run measured it (`DRIFT_RATIO` × its decaying peak, measured
+  late), at least `DRIFT_MIN` q_max. The drift is then told a leak or a stuck valve as
+  above (a tie within `DRIFT_TIE_FLOW` q_max, falling: a leak).
 - **gas leak, accommodated**: the drain of the line's implied oil (what the model's gas law
   reads as oil leaving, λ V_gas) is re-fitted every sample and taken as a known outflow by
   the drift observer and the NMPC's oil estimate; the gas left f = C/C0 decays with it, and
   the NMPC keeps the leaking gas's true volume f v_model above v_min (its lower bound / f).
-  The valve refills the drain as long as it can: a drain beyond `LEAK_HOLD_FLOW` q_max, or
-  a gas left below v_min / v_max (no volume then keeps the true one above v_min), is a
-  declared safe hold (valves closed), and the controller says so.
+  A drain beyond what the valve refills is accommodated still, up to `LEAK_HOLD_FLOW` q_max:
+  the plan uses the other chambers too (at 0.5 /s, 1.3–1.4 q_max, the hold let a cable go
+  slack within 40 ms; accommodated, no limit is left). Beyond it, or with a gas left below
+  v_min / v_max (no volume then keeps the true one above v_min), a declared safe hold
+  (valves closed), and the controller says so.
 
 Every detection is an event (type, target, time, action, estimate); `sim/runner.py` matches
 them with the injected faults for metadata.json, and lists events that match none as false
@@ -88,7 +103,9 @@ BIAS_JUMP = 2e-2
 BIAS_MARGIN = 2.0
 #: ... and a step, not a ramp: the gauge's unexplained move in the sample before stays
 #: within this fraction of the threshold (a leak fast enough to move it past the threshold
-#: every sample would otherwise be "found" as a bias every sample)
+#: every sample would otherwise be "found" as a bias every sample); so does the sample after,
+#: with the offset removed, or the bias is revoked (2.5 /s on the top design's accumulator
+#: 21 moved P21 by −69 kPa in its first sample, a false bias before the leak was found)
 BIAS_QUIET_BEFORE = 0.5
 #: the flow residual: averaged over `WINDOW` [s]; what exceeds an allowance of `FLOW_RESIDUAL`
 #: q_max (with 5 kPa gauge noise the average's scatter is ~7 % of q_max at Table I) is summed
@@ -110,20 +127,64 @@ LEAK_FLOW = 1.05
 #: below it, the line's history since the change point tells the two apart where the commands
 #: varied: a stuck valve delivers one flow whatever is commanded (the implied oil y is a line
 #: in time), a leak drains the line on top of what its working valve delivers (y − ∫q_cmd is
-#: a line, falling). The hypothesis whose least-squares line leaves `DECISIVE` times less
-#: residual than the other's, over at least `FIT_SAMPLES` samples, is taken; a tie (steady
-#: commands, or noise larger than what the commands did) keeps the stuck valve, re-tested
+#: a line, falling). The hypothesis whose least-squares line, over at least `FIT_SAMPLES`
+#: samples, leaves less residual than the other's by `DECISIVE` squared noise levels (the
+#: measured noise of y − ∫q_cmd, or the better line's residual per degree of freedom if
+#: larger) is taken; a tie (steady commands, or noise larger than what the commands did)
+#: keeps the stuck valve, re-tested. (It was a ratio of 4 between the two residuals: with
+#: 5 kPa gauges both are noise, and 0.2–0.3 /s leaks were first taken for stuck valves.)
 FIT_SAMPLES = 5
-DECISIVE = 4.0
+DECISIVE = 16.0
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
 #: a leak whose drain of the line's implied oil stays within this multiple of q_max is
-#: accommodated (the valve refills what the gas loses, the plan re-made with the drain and the
-#: leaking gas's bound); beyond it the valve cannot keep up with the drain: a declared safe
-#: hold. So is a gas left so small that its true volume, f v_model, cannot be kept above
-#: v_min anywhere below v_max (f ≤ v_min / v_max): no plan within the limits exists
-LEAK_HOLD_FLOW = 1.0
+#: accommodated (the valve refills what it can, the plan re-made with the drain and the
+#: leaking gas's bound); beyond it a declared safe hold. So is a gas left so small that its
+#: true volume, f v_model, cannot be kept above v_min anywhere below v_max (f ≤ v_min /
+#: v_max): no plan within the limits exists. Measured: at 1 (a drain beyond what the valve
+#: refills was a hold) 0.5 /s leaks (1.3–1.4 q_max) slackened a cable within 10–40 ms of the
+#: hold; accommodated they keep every limit (Table I 22, top 12, 22). At 1 /s (2.7–2.9 q_max)
+#: the accommodated top design left v_min for 0.34 s, the hold nothing: 2 keeps the hold there
+LEAK_HOLD_FLOW = 2.0
+#: the slow drift test (a leak whose drain stays below the CUSUM's allowance). Per line, the
+#: oil the gauge implies less the commanded oil, s = y − ∫q_cmd, over the last `DRIFT_SAMPLES`
+#: samples since the line's evidence last restarted: a leak makes it fall in a ramp from its
+#: onset, a bias steps it, noise scatters it. The best ramp from an unknown onset (a hinge,
+#: least squares over every change point) is a drift when its slope exceeds an allowance by
+#: `DRIFT_Z` of its standard errors (from the measured noise of s) and it fits better than the
+#: best step (a step is a bias, not a leak)
+DRIFT_SAMPLES = 48
+DRIFT_Z = 5.0
+#: a ramp spans at least `DRIFT_RAMP_MIN` samples (over fewer it is a step). A drift is
+#: classified by `_hypotheses` once `FIT_SAMPLES` samples follow its onset; if they cannot
+#: tell, a falling drift within `DRIFT_TIE_FLOW` q_max is a leak once `DRIFT_CLASSIFY` samples
+#: follow its onset (a valve stuck within that of its command under steady commands is the
+#: rarer case, and does less harm taken for a leak than a leak taken for a stuck valve); a
+#: larger one, or a rising one (no leak raises the implied oil), is left to the CUSUM
+DRIFT_RAMP_MIN = 3
+DRIFT_CLASSIFY = 8
+DRIFT_TIE_FLOW = 0.5
+#: the noise of s [m³] measured from its second differences (σ² = E (Δ²s)² / 6, forgotten over
+#: `DRIFT_NOISE_MEMORY` [s]), at least `DRIFT_NOISE_FLOOR` of v0 (noise-free gauges)
+DRIFT_NOISE_MEMORY = 1.0
+DRIFT_NOISE_FLOOR = 1e-6
+#: the allowance on the slope: `DRIFT_RATIO` × the decaying peak (forgotten over
+#: `DRIFT_MEMORY` [s]) of the slope of s over `DRIFT_REF` [s] windows beyond what the noise
+#: explains (`DRIFT_NOISE_Z` of its standard errors), measured `DRIFT_DELAY` [s] late (a leak
+#: building up does not raise it before it is found); at least `DRIFT_MIN` q_max. Until first
+#: measured (0.24 s into a run) the CUSUM's allowance, `FLOW_RESIDUAL` q_max. It is the
+#: model's own drift: an exact model's is nil (the allowance stays at 0.02 q_max with 5 kPa
+#: gauges); the robust plant of problems/nmpc_vs_paper.yaml (heat transfer, C +10 %) drifts
+#: by up to ~0.2 q_max with the motion, and the allowance there is 0.1–0.25 q_max (3 × the
+#: RMS of the slopes over 2 s instead of the peak fell to ~0.07 q_max in slow motion and
+#: raised two false leaks in 10 s, at 4.3 and 5.3 s)
+DRIFT_RATIO = 2.0
+DRIFT_REF = 0.12
+DRIFT_DELAY = 0.12
+DRIFT_MEMORY = 10.0
+DRIFT_MIN = 0.02
+DRIFT_NOISE_Z = 3.0
 
 
 @dataclass
@@ -180,8 +241,16 @@ class FaultDiagnosis:
         self._stuck_at: dict[int, float] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
+        self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
         self._leak_onset: dict[int, float] = {}  # an accommodated leak's change point [s]
         self._history: deque = deque(maxlen=HISTORY)  # (t, implied oil, ∫ q_cmd dt)
+        # the slow drift test: per line, (t, s) since the evidence last restarted; the noise of
+        # s (weighted sum of Δs²/2, its weight); the reference slopes waiting `DRIFT_DELAY`;
+        # the model's drift (weighted sum of its squared slopes, its weight)
+        self._drift_rows: list[deque] = [deque(maxlen=DRIFT_SAMPLES) for _ in range(4)]
+        self._noise = np.zeros((4, 2))
+        self._ref_slopes: deque = deque(maxlen=max(1, round(DRIFT_DELAY / self.sample_time)))
+        self._model_drift = np.full(4, np.nan)  # its decaying peak [m³/s]; nan: not yet measured
 
     # ------------------------------------------------------------- screening
     def screen(self, m: Measurement, predicted: np.ndarray | None) -> Measurement:
@@ -278,13 +347,28 @@ class FaultDiagnosis:
         jump = oil - stepped
         ratio = self._pressure_jump(jump, m)
         before, self._last_jump = self._last_jump, ratio
+        signed = np.sign(jump)
+        for i, (event, moved) in list(self._new_bias.items()):
+            # a bias is a step: with its offset removed the next sample is quiet. One that
+            # moves on, the same way, by more than half the threshold is a ramp (a fast leak):
+            # the bias is revoked, the reading given back its offset
+            del self._new_bias[i]
+            if ratio[i] > BIAS_QUIET_BEFORE and signed[i] == np.sign(moved):
+                self.bias[i] -= event.estimate
+                oil[i] += moved
+                self.events.remove(event)
+                ratio[i] = 0.0
+                self._last_jump[i] = 1.0  # no bias is taken from the ramp's next samples
         for i in np.flatnonzero(ratio > 1.0):
             if GAUGES[i] in self.out or before[i] > BIAS_QUIET_BEFORE:
                 continue
             bias = self._pressure_offset(i, m, oil[i], stepped[i])
             self.bias[i] += bias
+            self._new_bias[i] = None, float(oil[i] - stepped[i])
             oil[i] = stepped[i]
+            self._drift_rows[i].clear()  # what the estimate of the offset left is a level
             self._event("gauge_bias", GAUGES[i], m.t, "bias estimated and removed", bias)
+            self._new_bias[i] = self.events[-1], self._new_bias[i][1]
         self._last_oil = oil.copy()
         # the drift observer: z follows the commanded flows and is pulled to the gauges at
         # L = 2 / WINDOW; L (y − z) is the flow the commands do not explain, averaged over
@@ -297,6 +381,7 @@ class FaultDiagnosis:
         if len(self._residuals) == self._residuals.maxlen:
             allowance = FLOW_RESIDUAL * self.flow_max
             self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance, oil)
+        self._slow_drift(m.t, oil, flows)
         return oil
 
     def _pressure_jump(self, jump: np.ndarray, m: Measurement) -> np.ndarray:
@@ -320,6 +405,7 @@ class FaultDiagnosis:
         what the line does once the fixed flow is in the model)."""
         self._cusum[i] = 0.0
         self._drift[i] = oil[i]
+        self._drift_rows[i].clear()
         for r in self._residuals:
             r[i] = 0.0
 
@@ -363,38 +449,180 @@ class FaultDiagnosis:
                 action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
                 self._event("valve_stuck", VALVES[i], t, action, apparent)
 
-    def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
-        """(drain [m³/s], decisive) of line i from its history since `since` (default: the
-        CUSUM's change point; at least `FIT_SAMPLES` samples). Both hypotheses are straight
-        lines fitted by least squares: stuck, the implied oil y = a + b t; leak, y − ∫q_cmd =
-        a + b t, whose −b is the drain (a leak only lowers the pressure, so the implied oil
-        falls: drain > 0). `decisive`: the leak's line leaves `DECISIVE` times less residual
-        than the stuck valve's, with a positive drain."""
-        t0 = self._onset[0][i] if since is None else since
-        rows = [h for h in self._history if h[0] >= t0 - 1e-12]
+    def _drift_noise(self, i: int) -> float:
+        """The measured noise σ [m³] of line i's s = y − ∫q_cmd (at least the floor)."""
+        total, weight = self._noise[i]
+        floor = DRIFT_NOISE_FLOOR * self.params.hpa_volume
+        return max(float(np.sqrt(total / weight)) if weight > 0 else 0.0, floor)
+
+    def drift_allowance(self, i: int) -> float:
+        """The slope [m³/s] of s the model's own drift may make on line i (`DRIFT_RATIO` ×
+        its measured RMS, at least `DRIFT_MIN` q_max)."""
+        peak = self._model_drift[i]
+        if np.isnan(peak):
+            return FLOW_RESIDUAL * self.flow_max
+        return max(DRIFT_RATIO * float(peak), DRIFT_MIN * self.flow_max)
+
+    def _slow_drift(self, t: float, oil: np.ndarray, flows: np.ndarray) -> None:
+        """The slow drift test of every line (`DRIFT_SAMPLES`): a ramp of s = y − ∫q_cmd
+        from an onset within the window, beyond the allowance by `DRIFT_Z` standard errors
+        and fitting better than a step, is a leak (falling) or a stuck valve."""
+        dt = self.sample_time
+        s = oil - self._commanded
+        forget = np.exp(-dt / DRIFT_NOISE_MEMORY)
+        keep = np.exp(-dt / DRIFT_MEMORY)
+        ref_n = max(3, round(DRIFT_REF / dt))
+        slopes, noise2 = np.full(4, np.nan), np.zeros(4)
+        for i in range(4):
+            rows = self._drift_rows[i]
+            if GAUGES[i] in self.out:
+                rows.clear()
+                continue
+            if len(rows) >= 2:  # second differences: a ramp (a leak) is no noise
+                bend = s[i] - 2 * rows[-1][1] + rows[-2][1]
+                sigma = self._drift_noise(i)
+                if self._noise[i, 1] > 10:  # nor is a jump (a bias, a glitch)
+                    bend = np.clip(bend, -10 * sigma, 10 * sigma)
+                self._noise[i] = forget * self._noise[i] + [bend**2 / 6.0, 1.0]
+            rows.append((t, s[i]))
+            if len(rows) >= ref_n:
+                tt = np.array([r[0] for r in list(rows)[-ref_n:]])
+                ss = np.array([r[1] for r in list(rows)[-ref_n:]])
+                tc = tt - tt.mean()
+                sxx = float(tc @ tc)
+                slope = float(tc @ (ss - ss.mean())) / sxx
+                slopes[i] = slope
+                noise2[i] = self._drift_noise(i) ** 2 / sxx
+        # the model's drift, measured late: a leak found within `DRIFT_DELAY` never raised it
+        if len(self._ref_slopes) == self._ref_slopes.maxlen:
+            late, late_noise = self._ref_slopes[0]
+            for i in np.flatnonzero(np.isfinite(late)):
+                drift = max(abs(late[i]) - DRIFT_NOISE_Z * np.sqrt(late_noise[i]), 0.0)
+                peak = self._model_drift[i]
+                self._model_drift[i] = drift if np.isnan(peak) else max(drift, keep * peak)
+        self._ref_slopes.append((slopes, noise2))
+        if self.hold:
+            return
+        for i in range(4):
+            if self.drain[i] > 0 or i in self.stuck or GAUGES[i] in self.out:
+                continue
+            found = self._ramp(i)
+            if found is not None:
+                self._declare_drift(i, t, oil, *found)
+                if self.hold:
+                    return
+
+    def _ramp(self, i: int) -> tuple[float, float] | None:
+        """(onset [s], slope [m³/s]) of line i's ramp if the slow drift test finds one."""
+        rows = self._drift_rows[i]
+        n = len(rows)
+        if n < FIT_SAMPLES + 1:
+            return None
+        t = np.array([r[0] for r in rows])
+        s = np.array([r[1] for r in rows])
+        sc = s - s.mean()
+        rss0 = float(sc @ sc)
+        # hinges (t − t_c)+ and steps 1[t ≥ t_c] for every change point c
+        hinge = np.maximum(t[None, :] - t[: n - DRIFT_RAMP_MIN, None], 0.0)
+        steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
+        best = []
+        for basis in (hinge, steps):
+            bc = basis - basis.mean(axis=1, keepdims=True)
+            sxx = np.einsum("ij,ij->i", bc, bc)
+            sxy = bc @ sc
+            gain = sxy**2 / sxx
+            k = int(np.argmax(gain))
+            best.append((rss0 - gain[k], sxy[k] / sxx[k], sxx[k], k))
+        (rss_ramp, slope, sxx, k), (rss_step, *_) = best
+        se = self._drift_noise(i) / np.sqrt(sxx)
+        if (abs(slope) - self.drift_allowance(i)) / se < DRIFT_Z or rss_ramp >= rss_step:
+            return None
+        return float(t[k]), float(slope)
+
+    def _declare_drift(self, i: int, t: float, oil: np.ndarray, onset: float, slope: float):
+        """Line i's s ramps from `onset` at `slope`: a leak if it falls and the history since
+        the onset says leak or cannot tell (`_leak_fit`); a stuck valve if it rises (no leak
+        raises the implied oil) or the history says stuck valve."""
+        # the samples after the onset (a hinge one sample early leaves the onset's own sample
+        # off a stuck valve's line)
+        after = onset + 0.5 * self.sample_time
+        since_onset = sum(h[0] >= after for h in self._history)
+        if since_onset < FIT_SAMPLES:
+            return  # too little history since the onset to tell a stuck valve from a leak
+        stuck_flow, _, verdict = self._hypotheses(i, after)
+        if verdict is None:
+            # a tie (steady commands): a drift within the CUSUM's allowance, falling, is taken
+            # for a leak once `DRIFT_CLASSIFY` samples follow its onset (a valve stuck that
+            # close to its command barely matters); beyond it the CUSUM decides (a stuck
+            # valve first, re-tested)
+            small = abs(slope) <= DRIFT_TIE_FLOW * self.flow_max
+            if not small or slope > 0 or since_onset < DRIFT_CLASSIFY:
+                return
+            verdict = "leak"
+        if verdict == "leak":
+            self._declare_leak(i, t, oil, since=onset, drain=-slope)
+            return
+        self.stuck[i] = stuck_flow
+        self._stuck_at[i] = t
+        self._restart_evidence(i, oil)
+        action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
+        self._event("valve_stuck", VALVES[i], t, action, stuck_flow)
+
+    def _hypotheses(self, i: int, since: float) -> tuple[float, float, str | None]:
+        """(stuck flow [m³/s], drain [m³/s], verdict) of line i from its history since
+        `since` (at least `FIT_SAMPLES` samples, the latest if fewer follow it). Both
+        hypotheses are straight lines fitted by least squares: stuck, the implied oil
+        y = a + q t (q the valve's flow); leak, y − ∫q_cmd = a − d t (d the drain: a leak
+        only lowers the pressure, so the implied oil falls). The verdict is the hypothesis
+        whose line leaves less residual by `DECISIVE` squared noise levels (the larger of the
+        measured noise of s and the better fit's own residual per degree of freedom), a leak
+        only with a positive drain; None when the data cannot tell (steady commands, or noise
+        larger than what the commands did)."""
+        rows = [h for h in self._history if h[0] >= since - 1e-12]
         if len(rows) < FIT_SAMPLES:
             rows = list(self._history)[-FIT_SAMPLES:]
         if len(rows) < FIT_SAMPLES:
-            return 0.0, False
+            return 0.0, 0.0, None
         t = np.array([h[0] for h in rows])
         y = np.array([h[1][i] for h in rows])
         u = np.array([h[2][i] for h in rows])
         basis = np.column_stack([np.ones_like(t), t - t[0]])
-        stuck = np.linalg.lstsq(basis, y, rcond=None)
-        leak = np.linalg.lstsq(basis, y - u, rcond=None)
-        rss_stuck = float(np.sum((basis @ stuck[0] - y) ** 2))
-        rss_leak = float(np.sum((basis @ leak[0] - (y - u)) ** 2))
-        drain = -float(leak[0][1])
-        return drain, drain > 0.0 and rss_stuck > DECISIVE * rss_leak
+        stuck = np.linalg.lstsq(basis, y, rcond=None)[0]
+        leak = np.linalg.lstsq(basis, y - u, rcond=None)[0]
+        rss_stuck = float(np.sum((basis @ stuck - y) ** 2))
+        rss_leak = float(np.sum((basis @ leak - (y - u)) ** 2))
+        drain = -float(leak[1])
+        level = max(self._drift_noise(i) ** 2, min(rss_stuck, rss_leak) / (len(t) - 2))
+        verdict = None
+        if rss_stuck - rss_leak > DECISIVE * level and drain > 0.0:
+            verdict = "leak"
+        elif rss_leak - rss_stuck > DECISIVE * level:
+            verdict = "stuck"
+        return float(stuck[1]), drain, verdict
 
-    def _declare_leak(self, i: int, t: float, oil: np.ndarray) -> None:
+    def _leak_fit(self, i: int, since: float | None = None) -> tuple[float, bool]:
+        """(drain [m³/s], decisive) of line i from its history since `since` (default: the
+        CUSUM's change point): `_hypotheses`, decisive if its verdict is a leak."""
+        t0 = self._onset[0][i] if since is None else since
+        _, drain, verdict = self._hypotheses(i, t0)
+        return drain, verdict == "leak"
+
+    def _declare_leak(
+        self,
+        i: int,
+        t: float,
+        oil: np.ndarray,
+        since: float | None = None,
+        drain: float | None = None,
+    ) -> None:
         """Line i's accumulator leaks. Its rate λ (C' = −λ C) from the drain of the implied oil
         the history shows, λ = drain / V_gas (a leak drains the implied oil at λ times the
         gas volume). A drain the valve can refill within `LEAK_HOLD_FLOW` q_max is
         accommodated: the drift observer and the NMPC's oil estimate take it as a known
         outflow, the valve (if it had been taken for stuck) is free again, and the NMPC keeps
         the leaking gas's true volume on its bound (`gas_left`). Beyond it: a safe hold."""
-        drain, _ = self._leak_fit(i)
+        if drain is None:
+            drain, _ = self._leak_fit(i, since)
         drain = max(drain, 0.0)
         rate = drain / self._volume(i, self._last_theta, float(oil[i]))
         if drain > LEAK_HOLD_FLOW * self.flow_max:
@@ -403,7 +631,8 @@ class FaultDiagnosis:
             return
         self.stuck.pop(i, None)
         self.drain[i] = drain
-        self._leak_onset[i] = onset = float(self._onset[0][i])
+        onset = float(self._onset[0][i] if since is None else since)
+        self._leak_onset[i] = onset
         self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
         self._restart_evidence(i, oil)
         action = (
