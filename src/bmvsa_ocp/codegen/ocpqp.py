@@ -9,7 +9,7 @@ The QP (N stages, nx states, nu inputs, ng soft rows; see ``c/ocpqp.h``)::
 
 `build_external` compiles the solver with its CasADi wrapper once per machine (cached under
 `bmvsa_ocp.ocp.jit.cache_directory`) and loads it with ``casadi.external``; `reference_solve`
-solves the same QP with qpOASES on its sparse form (explicit slacks), for the tests.
+solves the same QP with ProxQP or qpOASES on its sparse form (explicit slacks), for the tests.
 Data are dicts of 1-D arrays named as the external's inputs (`INPUTS`), each stage's block
 flattened column-major, blocks one after the other.
 """
@@ -244,26 +244,27 @@ def objective(data: dict, u: np.ndarray, x: np.ndarray, s: np.ndarray, eps: floa
     return float(total)
 
 
-def reference_solve(data: dict, eps: float = 0.0, solver: str = "qpoases") -> dict:
-    """Solve the QP with a CasADi conic (qpOASES by default, an active-set method: exact up
-    to rounding) on `sparse_form`; returns u, x (with x_0), s and the objective."""
+def reference_solve(data: dict, eps: float = 0.0, solver: str = "proxqp") -> dict:
+    """Solve the QP with a CasADi conic on `sparse_form`: ProxQP (augmented Lagrangian, an
+    independent method) at 1e-12 absolute tolerance by default, or ``"qpoases"`` (active
+    set, exact up to rounding; ~1 s at the real sizes). Returns u, x (with x_0), s and the
+    objective (x_0's terms included)."""
     sf = sparse_form(data, eps)
-    H = ca.DM(sf["H"])
-    A = ca.DM(sf["A"])
-    opts = {"printLevel": "none", "error_on_fail": True} if solver == "qpoases" else {}
-    if solver == "qpoases":
-        opts["enableRegularisation"] = True
+    H = ca.sparsify(ca.DM(sf["H"]))
+    A = ca.sparsify(ca.DM(sf["A"]))
+    if solver == "proxqp":
+        opts = {"proxqp": {"eps_abs": 1e-12, "eps_rel": 0.0, "max_iter": 100000}}
+    elif solver == "qpoases":
+        opts = {"printLevel": "none", "sparse": True}
+    else:
+        opts = {}
+    opts["error_on_fail"] = True
     qp = ca.conic("ref", solver, {"h": H.sparsity(), "a": A.sparsity()}, opts)
     sol = qp(h=H, g=sf["g"], a=A, lba=sf["lba"], uba=sf["uba"], lbx=sf["lbx"], ubx=sf["ubx"])
     z = np.asarray(sol["x"]).ravel()
     sx, su, ss = sf["slices"]
     x = np.concatenate([np.asarray(data["x0"], dtype=float), z[sx]])
-    return {
-        "u": z[su],
-        "x": x,
-        "s": z[ss],
-        "objective": float(sol["cost"]) + sf["c0"],
-    }
+    return {"u": z[su], "x": x, "s": z[ss], "objective": float(sol["cost"]) + sf["c0"]}
 
 
 def call(f: ca.Function, data: dict) -> dict:
