@@ -28,9 +28,15 @@ import numpy as np
 
 from bmvsa_ocp.ocp.jit import cache_directory
 
-#: the C sources: solver header, solver, CasADi wrapper
+#: the C sources: API header, plain (run-time sizes) solver, CasADi wrapper (fixed sizes),
+#: the solver body both include
 C_DIR = Path(__file__).resolve().parent / "c"
-SOURCES = (C_DIR / "ocpqp.h", C_DIR / "ocpqp.c", C_DIR / "ocpqp_casadi.c")
+SOURCES = (
+    C_DIR / "ocpqp.h",
+    C_DIR / "ocpqp.c",
+    C_DIR / "ocpqp_casadi.c",
+    C_DIR / "ocpqp_impl.h",
+)
 #: the external's inputs and outputs, in order
 INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu", "x0")
 OUTPUTS = ("u", "x", "s", "stats")

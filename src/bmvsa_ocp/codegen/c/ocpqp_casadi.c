@@ -1,8 +1,11 @@
 /* ocpqp_casadi.c: the OCP-QP solver of ocpqp.c as a CasADi external function.
  *
- * Compile together with ocpqp.c, with the function's name and fixed sizes as macros:
+ * Self-contained (it includes ocpqp_impl.h, the solver body, instantiated with the fixed
+ * sizes; ocpqp.h and ocpqp_impl.h must be on the include path, e.g. next to this file).
+ * Compile with the function's name and sizes as macros:
  *   gcc -O2 -fPIC -shared -DBMVSA_QP_NAME=bmvsa_ocpqp -DBMVSA_QP_N=20 -DBMVSA_QP_NX=6 \
- *       -DBMVSA_QP_NU=4 -DBMVSA_QP_NG=8 ocpqp_casadi.c ocpqp.c -lm -o libbmvsa_ocpqp.so
+ *       -DBMVSA_QP_NU=4 -DBMVSA_QP_NG=8 ocpqp_casadi.c -lm -o libbmvsa_ocpqp.so
+ * (adding ocpqp.c, the run-time-size plain API, is allowed: no clashing symbols).
  * and load with casadi.external("bmvsa_ocpqp", "libbmvsa_ocpqp.so").
  *
  * Implements CasADi's external C API (the symbols a code-generated function has):
@@ -16,8 +19,6 @@
  * The return value is 0 even if the QP solve failed (read stats[0]): a non-zero value would
  * make CasADi raise; define BMVSA_QP_FAIL_RETURN to return the status instead.
  */
-#include "ocpqp.h"
-
 #ifndef casadi_real
 #define casadi_real double
 #endif
@@ -55,6 +56,14 @@
 #endif
 #endif
 
+/* the solver body with these sizes fixed at compile time (all static: no symbol clash with
+ * ocpqp.c, which is not needed for the external but may be linked alongside) */
+#define QP_FIXED_N BMVSA_QP_N
+#define QP_FIXED_NX BMVSA_QP_NX
+#define QP_FIXED_NU BMVSA_QP_NU
+#define QP_FIXED_NG BMVSA_QP_NG
+#include "ocpqp_impl.h"
+
 #define QP_CAT2(a, b) a##b
 #define QP_CAT(a, b) QP_CAT2(a, b)
 #define QP_FN(suffix) QP_CAT(BMVSA_QP_NAME, suffix)
@@ -89,7 +98,7 @@ CASADI_SYMBOL_EXPORT int QP_FN()(const casadi_real** arg, casadi_real** res, cas
   (void)iw;
   (void)mem;
   double* const out[4] = {res[0], res[1], res[2], res[3]};
-  const int status = bmvsa_ocpqp_solve(&qp_dims, (const double* const*)arg, out, w);
+  const int status = qp_solve(&qp_dims, (const double* const*)arg, out, w, 0, 0);
 #ifdef BMVSA_QP_FAIL_RETURN
   return status;
 #else
@@ -121,7 +130,7 @@ CASADI_SYMBOL_EXPORT int QP_FN(_work)(casadi_int* sz_arg, casadi_int* sz_res, ca
   if (sz_arg) *sz_arg = 16;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = (casadi_int)bmvsa_ocpqp_work_size(&qp_dims);
+  if (sz_w) *sz_w = (casadi_int)layout(&qp_dims, 0, 0);
   return 0;
 }
 CASADI_SYMBOL_EXPORT int QP_FN(_work_bytes)(casadi_int* sz_arg, casadi_int* sz_res,
@@ -129,7 +138,7 @@ CASADI_SYMBOL_EXPORT int QP_FN(_work_bytes)(casadi_int* sz_arg, casadi_int* sz_r
   if (sz_arg) *sz_arg = 16 * sizeof(const casadi_real*);
   if (sz_res) *sz_res = 4 * sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = (casadi_int)(bmvsa_ocpqp_work_size(&qp_dims) * sizeof(casadi_real));
+  if (sz_w) *sz_w = (casadi_int)(layout(&qp_dims, 0, 0) * sizeof(casadi_real));
   return 0;
 }
 CASADI_SYMBOL_EXPORT int QP_FN(_checkout)(void) { return 0; }
