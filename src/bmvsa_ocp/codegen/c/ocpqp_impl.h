@@ -21,10 +21,29 @@
 #define DBG(...) ((void)0)
 #endif
 
+/* with fixed sizes, the short inner loops are unrolled completely (GCC >= 8 honours this at
+ * -O1/-O2, where it would not unroll on its own) so that the vectors stay in registers */
+#if defined(QP_FIXED_NX) && defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 8
+#define QP_UNROLL _Pragma("GCC unroll 16")
+#else
+#define QP_UNROLL
+#endif
+
 #if defined(__GNUC__)
 #define QP_INLINE __attribute__((always_inline)) inline
 #else
 #define QP_INLINE inline
+#endif
+
+/* fraction to the boundary, starting slacks and multipliers */
+#ifndef QP_TAU
+#define QP_TAU 0.995
+#endif
+#ifndef QP_T0
+#define QP_T0 1.0
+#endif
+#ifndef QP_LAM0
+#define QP_LAM0 1.0
 #endif
 
 #ifdef QP_FIXED_N
@@ -54,14 +73,14 @@
 /* Pointers into the caller's workspace. */
 typedef struct {
   double *x, *u, *s, *pi, *pin;
-  double *t, *lam, *act, *dt, *dlam, *dta, *dlama, *w, *y, *rc, *rp;
+  double *t, *tinv, *lam, *laminv, *act, *dt, *dlam, *dta, *dlama, *w, *y, *rc, *rp;
   double *lo_u, *hi_u, *lo_g, *hi_g;
   double *dx, *du, *ds, *dg;
   double *fx, *fu, *fs, *gs, *g, *re;
   double *wg, *dd, *gx, *gu;
   double *P, *p, *L, *K, *kv;
   double *At, *Bt, *Ct, *Dt, *Sdt; /* transposed copies of the data (A', B', C', D', S') */
-  double *Qt, *St, *Rt, *PA, *PB, *h;
+  double *Qt, *St, *Rt, *PA, *PB, *h, *WC, *WD;
   double *zero;
 } ws_t;
 
@@ -90,6 +109,8 @@ static size_t layout(const bmvsa_ocpqp_dims* d, double* base, ws_t* ws) {
   CARVE(pi, nx * N);
   CARVE(pin, nx * N);
   CARVE(t, m * N);
+  CARVE(tinv, m * N); /* act / t */
+  CARVE(laminv, m * N); /* act / lam */
   CARVE(lam, m * N);
   CARVE(act, m * N);
   CARVE(dt, m * N);
@@ -134,6 +155,8 @@ static size_t layout(const bmvsa_ocpqp_dims* d, double* base, ws_t* ws) {
   CARVE(PA, nx * nx);
   CARVE(PB, nx * nu);
   CARVE(h, nx);
+  CARVE(WC, ng * nx);
+  CARVE(WD, ng * nu);
   if (ng * nx * N > zmax) zmax = ng * nx * N;
   if (ng * nu * N > zmax) zmax = ng * nu * N;
   if (nx * nu * N > zmax) zmax = nx * nu * N;
@@ -148,28 +171,28 @@ static size_t layout(const bmvsa_ocpqp_dims* d, double* base, ws_t* ws) {
 /* y += M x, M m-by-n */
 QP_INLINE static void mv_add(int m, int n, const double* restrict M, const double* restrict x,
                              double* restrict y) {
-  for (int j = 0; j < n; ++j) {
+  QP_UNROLL for (int j = 0; j < n; ++j) {
     const double xj = x[j];
     const double* c = M + (size_t)j * m;
-    for (int i = 0; i < m; ++i) y[i] += c[i] * xj;
+    QP_UNROLL for (int i = 0; i < m; ++i) y[i] += c[i] * xj;
   }
 }
 
 /* y += a x */
 QP_INLINE static void axpy(int n, double a, const double* restrict x, double* restrict y) {
-  for (int i = 0; i < n; ++i) y[i] += a * x[i];
+  QP_UNROLL for (int i = 0; i < n; ++i) y[i] += a * x[i];
 }
 
 /* C = A B  (A m-by-k, B k-by-n) */
 QP_INLINE static void mm(int m, int k, int n, const double* restrict A,
                          const double* restrict B, double* restrict C) {
-  for (int j = 0; j < n; ++j) {
+  QP_UNROLL for (int j = 0; j < n; ++j) {
     double* cj = C + (size_t)j * m;
-    for (int i = 0; i < m; ++i) cj[i] = 0.0;
-    for (int l = 0; l < k; ++l) {
+    QP_UNROLL for (int i = 0; i < m; ++i) cj[i] = 0.0;
+    QP_UNROLL for (int l = 0; l < k; ++l) {
       const double b = B[l + (size_t)j * k];
       const double* al = A + (size_t)l * m;
-      for (int i = 0; i < m; ++i) cj[i] += al[i] * b;
+      QP_UNROLL for (int i = 0; i < m; ++i) cj[i] += al[i] * b;
     }
   }
 }
@@ -177,12 +200,12 @@ QP_INLINE static void mm(int m, int k, int n, const double* restrict A,
 /* C += A B  (A m-by-k, B k-by-n) */
 QP_INLINE static void mm_add(int m, int k, int n, const double* restrict A,
                              const double* restrict B, double* restrict C) {
-  for (int j = 0; j < n; ++j) {
+  QP_UNROLL for (int j = 0; j < n; ++j) {
     double* cj = C + (size_t)j * m;
-    for (int l = 0; l < k; ++l) {
+    QP_UNROLL for (int l = 0; l < k; ++l) {
       const double b = B[l + (size_t)j * k];
       const double* al = A + (size_t)l * m;
-      for (int i = 0; i < m; ++i) cj[i] += al[i] * b;
+      QP_UNROLL for (int i = 0; i < m; ++i) cj[i] += al[i] * b;
     }
   }
 }
@@ -386,18 +409,19 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
       const double wj = (4.0 * wl * wu + (wl + wu) * (wsl + eps)) / d;
       dd[j] = d;
       wg[j] = wj;
-      const double* cj = Ct + (size_t)j * nx; /* row j of C */
-      const double* dj = Dt + (size_t)j * nu; /* row j of D */
-      for (int c = 0; c < nu; ++c) {
-        const double f = wj * dj[c];
-        axpy(nu, f, dj, Rt + (size_t)c * nu);
-        axpy(nx, f, cj, G + (size_t)c * nx);
-      }
-      if (k > 0)
-        for (int c = 0; c < nx; ++c) {
-          const double f = wj * cj[c];
-          axpy(nx, f, cj, Qt + (size_t)c * nx);
-        }
+    }
+    /* + [C D]' diag(wg) [C D], as products with WC = diag(wg) C, WD = diag(wg) D */
+    {
+      const double* Ck = pb->C + (size_t)k * ng * nx;
+      const double* Dk = pb->D + (size_t)k * ng * nu;
+      double *WC = ws->WC, *WD = ws->WD;
+      for (int c = 0; c < nx; ++c)
+        for (int j = 0; j < ng; ++j) WC[j + (size_t)c * ng] = wg[j] * Ck[j + (size_t)c * ng];
+      for (int c = 0; c < nu; ++c)
+        for (int j = 0; j < ng; ++j) WD[j + (size_t)c * ng] = wg[j] * Dk[j + (size_t)c * ng];
+      mm_add(nu, ng, nu, Dt, WD, Rt);
+      mm_add(nx, ng, nu, Ct, WD, G);
+      if (k > 0) mm_add(nx, ng, nx, Ct, WC, Qt);
     }
     /* PB = P B;  Rbar = Rt + B'PB;  G = Sbar' = St' + A'PB */
     mm(nx, nx, nu, P1, Bk, PB);
@@ -538,7 +562,7 @@ static void direction(const prob_t* pb, ws_t* ws) {
     const double* ak = ws->act + (size_t)k * m;
     const double* rp = ws->rp + (size_t)k * m;
     const double* rc = ws->rc + (size_t)k * m;
-    const double* tk = ws->t + (size_t)k * m;
+    const double* ti = ws->tinv + (size_t)k * m;
     const double* lk = ws->lam + (size_t)k * m;
     double* dt = ws->dt + (size_t)k * m;
     double* dl = ws->dlam + (size_t)k * m;
@@ -553,21 +577,22 @@ static void direction(const prob_t* pb, ws_t* ws) {
     }
     for (int i = 0; i < m; ++i) {
       dt[i] = ak[i] * (dt[i] + rp[i]);
-      dl[i] = -ak[i] * (rc[i] + lk[i] * dt[i]) / tk[i];
+      dl[i] = -(rc[i] + lk[i] * dt[i]) * ti[i];
     }
   }
 }
 
-/* Largest a in (0, 1] with t + a dt >= 0 and lam + a dlam >= 0 (present rows only). */
-QP_INLINE static double max_step(size_t n, const double* act, const double* t, const double* dt,
-                       const double* l, const double* dl) {
-  double a = 1.0;
+/* Largest a in (0, 1] with v + a dv >= 0 for the present rows, from vinv = act / v (so 0
+ * for absent rows): a = 1 / max(1, max_i -dv_i vinv_i).  Branch-free (the data-dependent
+ * branches of the textbook ratio test cost more than the whole factorisation here). */
+QP_INLINE static double max_step(size_t n, const double* restrict dv,
+                                 const double* restrict vinv) {
+  double mx = 1.0;
   for (size_t i = 0; i < n; ++i) {
-    if (act[i] == 0.0) continue;
-    if (dt[i] < 0.0 && a * dt[i] < -t[i]) a = -t[i] / dt[i];
-    if (dl[i] < 0.0 && a * dl[i] < -l[i]) a = -l[i] / dl[i];
+    const double r = -dv[i] * vinv[i];
+    mx = r > mx ? r : mx;
   }
-  return a;
+  return 1.0 / mx;
 }
 
 QP_INLINE static const double* in_or_zero(const double* p, const double* zero) { return p ? p : zero; }
@@ -689,8 +714,8 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
     for (size_t i = 0; i < nI; ++i) {
       if (ws.act[i] == 0.0) continue;
       const double v = ws.rp[i] + 1.0;
-      ws.t[i] = v > 1.0 ? v : 1.0;
-      ws.lam[i] = 1.0;
+      ws.t[i] = v > QP_T0 ? v : QP_T0;
+      ws.lam[i] = QP_LAM0;
     }
   }
 
@@ -717,7 +742,11 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
     if (iter >= o.max_iter) break;
     ++iter;
     /* barrier weights and the Riccati factorisation */
-    for (size_t i = 0; i < nI; ++i) ws.w[i] = ws.act[i] * ws.lam[i] / ws.t[i];
+    for (size_t i = 0; i < nI; ++i) {
+      ws.tinv[i] = ws.act[i] / ws.t[i];
+      ws.laminv[i] = ws.act[i] / ws.lam[i];
+      ws.w[i] = ws.lam[i] * ws.tinv[i];
+    }
     if (factor(&pb, &ws, o.reg, o.reg_fallback, &n_fallback)) {
       status = BMVSA_OCPQP_NUMERICAL_FAILURE;
       break;
@@ -725,10 +754,14 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
     /* predictor */
     for (size_t i = 0; i < nI; ++i) {
       ws.rc[i] = ws.act[i] * ws.t[i] * ws.lam[i];
-      ws.y[i] = ws.act[i] * ws.lam[i] * ws.rp[i] / ws.t[i];
+      ws.y[i] = ws.lam[i] * ws.rp[i] * ws.tinv[i];
     }
     direction(&pb, &ws);
-    double alpha = max_step(nI, ws.act, ws.t, ws.dt, ws.lam, ws.dlam);
+    double alpha = max_step(nI, ws.dt, ws.tinv);
+    {
+      const double ad = max_step(nI, ws.dlam, ws.laminv);
+      if (ad < alpha) alpha = ad;
+    }
     double sigma = 0.0;
     if (m_act > 0 && mu > 0.0) {
       double mu_aff = 0.0;
@@ -750,21 +783,33 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
     for (size_t i = 0; i < nI; ++i) {
       const double rc = ws.act[i] * (ws.t[i] * ws.lam[i] + ws.dta[i] * ws.dlama[i] - sigma * mu);
       ws.rc[i] = rc;
-      ws.y[i] = ws.act[i] * (-ws.lam[i] + (rc + ws.lam[i] * ws.rp[i]) / ws.t[i]);
+      ws.y[i] = -ws.lam[i] + (rc + ws.lam[i] * ws.rp[i]) * ws.tinv[i]; /* lam = 0 if absent */
     }
     direction(&pb, &ws);
-    alpha = max_step(nI, ws.act, ws.t, ws.dt, ws.lam, ws.dlam);
-    alpha = alpha < 1.0 ? 0.995 * alpha : 1.0;
-    DBG("   sigma %.3e alpha %.3e\n", sigma, alpha);
+#ifndef QP_COMMON_STEP
+    double alpha_p = max_step(nI, ws.dt, ws.tinv);
+    double alpha_d = max_step(nI, ws.dlam, ws.laminv);
+    alpha_p = alpha_p < 1.0 ? QP_TAU * alpha_p : 1.0;
+    alpha_d = alpha_d < 1.0 ? QP_TAU * alpha_d : 1.0;
+#else
+    alpha = max_step(nI, ws.dt, ws.tinv);
+    {
+      const double ad = max_step(nI, ws.dlam, ws.laminv);
+      if (ad < alpha) alpha = ad;
+    }
+    alpha = alpha < 1.0 ? QP_TAU * alpha : 1.0;
+    const double alpha_p = alpha, alpha_d = alpha;
+#endif
+    DBG("   sigma %.3e alpha %.3e %.3e\n", sigma, alpha_p, alpha_d);
     /* update */
-    for (size_t i = (size_t)nx; i < (size_t)nx * (N + 1); ++i) ws.x[i] += alpha * ws.dx[i];
-    for (size_t i = 0; i < (size_t)nu * N; ++i) ws.u[i] += alpha * ws.du[i];
-    for (size_t i = 0; i < (size_t)ng * N; ++i) ws.s[i] += alpha * ws.ds[i];
-    for (size_t i = 0; i < (size_t)nx * N; ++i) ws.pi[i] += alpha * (ws.pin[i] - ws.pi[i]);
+    for (size_t i = (size_t)nx; i < (size_t)nx * (N + 1); ++i) ws.x[i] += alpha_p * ws.dx[i];
+    for (size_t i = 0; i < (size_t)nu * N; ++i) ws.u[i] += alpha_p * ws.du[i];
+    for (size_t i = 0; i < (size_t)ng * N; ++i) ws.s[i] += alpha_p * ws.ds[i];
+    for (size_t i = 0; i < (size_t)nx * N; ++i) ws.pi[i] += alpha_d * (ws.pin[i] - ws.pi[i]);
     for (size_t i = 0; i < nI; ++i) {
       if (ws.act[i] == 0.0) continue;
-      ws.t[i] += alpha * ws.dt[i];
-      ws.lam[i] += alpha * ws.dlam[i];
+      ws.t[i] += alpha_p * ws.dt[i];
+      ws.lam[i] += alpha_d * ws.dlam[i];
       /* guard against an exact zero from rounding */
       if (!(ws.t[i] > 0.0)) ws.t[i] = 1e-300;
       if (!(ws.lam[i] > 0.0)) ws.lam[i] = 1e-300;
