@@ -216,16 +216,15 @@ QP_INLINE static void transpose(int m, int n, const double* M, double* T) {
     for (int i = 0; i < m; ++i) T[j + (size_t)i * n] = M[i + (size_t)j * m];
 }
 
-/* In-place lower Cholesky of the n-by-n matrix M (only the lower triangle is read);
- * returns 0 on success, 1 if a pivot is not positive and finite. */
+/* In-place lower Cholesky of the n-by-n matrix M (only the lower triangle is read), the
+ * diagonal of the factor stored as its reciprocal (the solves multiply); returns 0 on success, 1 if a pivot is not positive and finite. */
 QP_INLINE static int chol(int n, double* M) {
   for (int j = 0; j < n; ++j) {
     double djj = M[j + (size_t)j * n];
     for (int l = 0; l < j; ++l) djj -= M[j + (size_t)l * n] * M[j + (size_t)l * n];
     if (!(djj > 0.0) || !(djj < INFINITY)) return 1;
-    djj = sqrt(djj);
-    M[j + (size_t)j * n] = djj;
-    const double inv = 1.0 / djj;
+    const double inv = 1.0 / sqrt(djj);
+    M[j + (size_t)j * n] = inv; /* the diagonal is stored inverted */
     for (int i = j + 1; i < n; ++i) {
       double v = M[i + (size_t)j * n];
       for (int l = 0; l < j; ++l) v -= M[i + (size_t)l * n] * M[j + (size_t)l * n];
@@ -235,30 +234,40 @@ QP_INLINE static int chol(int n, double* M) {
   return 0;
 }
 
-/* x := L^{-1} x, L lower n-by-n */
+/* x := L^{-1} x, L lower n-by-n with its diagonal stored inverted (chol) */
 QP_INLINE static void trsv_ln(int n, const double* L, double* x) {
-  for (int i = 0; i < n; ++i) {
+  QP_UNROLL for (int i = 0; i < n; ++i) {
     double v = x[i];
-    for (int l = 0; l < i; ++l) v -= L[i + (size_t)l * n] * x[l];
-    x[i] = v / L[i + (size_t)i * n];
+    QP_UNROLL for (int l = 0; l < i; ++l) v -= L[i + (size_t)l * n] * x[l];
+    x[i] = v * L[i + (size_t)i * n];
   }
 }
 
-/* x := L^{-T} x, L lower n-by-n */
+/* x := L^{-T} x, L as for trsv_ln */
 QP_INLINE static void trsv_lt(int n, const double* L, double* x) {
-  for (int i = n - 1; i >= 0; --i) {
+  QP_UNROLL for (int i = n - 1; i >= 0; --i) {
     double v = x[i];
-    for (int l = i + 1; l < n; ++l) v -= L[l + (size_t)i * n] * x[l];
-    x[i] = v / L[i + (size_t)i * n];
+    QP_UNROLL for (int l = i + 1; l < n; ++l) v -= L[l + (size_t)i * n] * x[l];
+    x[i] = v * L[i + (size_t)i * n];
   }
 }
 
-QP_INLINE static double maxabs(size_t n, const double* v, double cur) {
-  for (size_t i = 0; i < n; ++i) {
-    const double a = fabs(v[i]);
-    if (a > cur || a != a) cur = a; /* NaN propagates */
+QP_INLINE static double maxabs(size_t n, const double* restrict v, double cur) {
+  double m0 = cur, m1 = cur, chk = 0.0; /* chk: non-finite if any entry is */
+  size_t i = 0;
+  for (; i + 2 <= n; i += 2) {
+    const double a0 = fabs(v[i]), a1 = fabs(v[i + 1]);
+    m0 = a0 > m0 ? a0 : m0;
+    m1 = a1 > m1 ? a1 : m1;
+    chk += a0 + a1;
   }
-  return cur;
+  for (; i < n; ++i) {
+    const double a0 = fabs(v[i]);
+    m0 = a0 > m0 ? a0 : m0;
+    chk += a0;
+  }
+  m0 = m1 > m0 ? m1 : m0;
+  return chk - chk == 0.0 ? m0 : NAN;
 }
 
 /* ---- the solver ---- */
@@ -405,9 +414,9 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
       for (int i = 0; i < nx * nx; ++i) Qt[i] = pb->Q[(size_t)k * nx * nx + i];
     for (int j = 0; j < ng; ++j) {
       const double wl = wk[2 * nu + j], wu = wk[2 * nu + ng + j], wsl = wk[2 * nu + 2 * ng + j];
-      const double d = wl + wu + wsl + eps;
-      const double wj = (4.0 * wl * wu + (wl + wu) * (wsl + eps)) / d;
-      dd[j] = d;
+      const double dinv = 1.0 / (wl + wu + wsl + eps);
+      const double wj = (4.0 * wl * wu + (wl + wu) * (wsl + eps)) * dinv;
+      dd[j] = dinv; /* 1 / d */
       wg[j] = wj;
     }
     /* + [C D]' diag(wg) [C D], as products with WC = diag(wg) C, WD = diag(wg) D */
@@ -454,7 +463,7 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
         const double* ml = Mt + (size_t)l * nx;
         axpy(nx, -f, ml, mi);
       }
-      const double inv = 1.0 / Lk[i + (size_t)i * nu];
+      const double inv = Lk[i + (size_t)i * nu]; /* 1 / L_ii */
       for (int r = 0; r < nx; ++r) mi[r] *= inv;
     }
     if (k > 0) {
@@ -497,7 +506,7 @@ static void direction(const prob_t* pb, ws_t* ws) {
     for (int j = 0; j < ng; ++j) {
       gs[j] = ws->fs[(size_t)k * ng + j] + yk[o + j] + yk[o + ng + j] + yk[o + 2 * ng + j];
       gg[j] = (yk[o + j] - yk[o + ng + j]) -
-              (wk[o + j] - wk[o + ng + j]) * gs[j] / ws->dd[(size_t)k * ng + j];
+              (wk[o + j] - wk[o + ng + j]) * gs[j] * ws->dd[(size_t)k * ng + j];
     }
     for (int i = 0; i < nu; ++i) gu[i] = ws->fu[(size_t)k * nu + i] + yk[i] - yk[nu + i];
     mv_add(nu, ng, ws->Dt + (size_t)k * ng * nu, gg, gu);
@@ -557,7 +566,7 @@ static void direction(const prob_t* pb, ws_t* ws) {
     const double* wk = ws->w + (size_t)k * m;
     const int o = 2 * nu;
     for (int j = 0; j < ng; ++j)
-      dsk[j] = (-ws->gs[(size_t)k * ng + j] - (wk[o + j] - wk[o + ng + j]) * dg[j]) /
+      dsk[j] = (-ws->gs[(size_t)k * ng + j] - (wk[o + j] - wk[o + ng + j]) * dg[j]) *
                ws->dd[(size_t)k * ng + j];
     const double* ak = ws->act + (size_t)k * m;
     const double* rp = ws->rp + (size_t)k * m;
@@ -587,12 +596,23 @@ static void direction(const prob_t* pb, ws_t* ws) {
  * branches of the textbook ratio test cost more than the whole factorisation here). */
 QP_INLINE static double max_step(size_t n, const double* restrict dv,
                                  const double* restrict vinv) {
-  double mx = 1.0;
-  for (size_t i = 0; i < n; ++i) {
-    const double r = -dv[i] * vinv[i];
-    mx = r > mx ? r : mx;
+  double m0 = 1.0, m1 = 1.0, m2 = 1.0, m3 = 1.0; /* four chains: max has a 4-cycle latency */
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    const double r0 = -dv[i] * vinv[i], r1 = -dv[i + 1] * vinv[i + 1];
+    const double r2 = -dv[i + 2] * vinv[i + 2], r3 = -dv[i + 3] * vinv[i + 3];
+    m0 = r0 > m0 ? r0 : m0;
+    m1 = r1 > m1 ? r1 : m1;
+    m2 = r2 > m2 ? r2 : m2;
+    m3 = r3 > m3 ? r3 : m3;
   }
-  return 1.0 / mx;
+  for (; i < n; ++i) {
+    const double r = -dv[i] * vinv[i];
+    m0 = r > m0 ? r : m0;
+  }
+  m0 = m1 > m0 ? m1 : m0;
+  m2 = m3 > m2 ? m3 : m2;
+  return 1.0 / (m2 > m0 ? m2 : m0);
 }
 
 QP_INLINE static const double* in_or_zero(const double* p, const double* zero) { return p ? p : zero; }
