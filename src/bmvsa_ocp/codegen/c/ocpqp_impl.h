@@ -491,7 +491,7 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
 
 /* Vector pass and recovery: from ws->y (the inequalities' linear terms) and ws->rc, the
  * Newton direction dx, du, ds, pin (new pi), dt, dlam. */
-static void direction(const prob_t* pb, ws_t* ws) {
+static void direction(const prob_t* pb, ws_t* ws, int with_pi) {
   const int N = QP_DIM_N(pb), nx = QP_DIM_NX(pb), nu = QP_DIM_NU(pb), ng = QP_DIM_NG(pb);
   const int m = 2 * nu + 3 * ng;
   /* condensed linear terms */
@@ -555,8 +555,10 @@ static void direction(const prob_t* pb, ws_t* ws) {
     for (int i = 0; i < nx; ++i) dx1[i] = ws->re[(size_t)k * nx + i];
     mv_add(nx, nx, pb->A + (size_t)k * nx * nx, dxk, dx1);
     mv_add(nx, nu, pb->B + (size_t)k * nx * nu, duk, dx1);
-    for (int i = 0; i < nx; ++i) pin[i] = ws->p[(size_t)(k + 1) * nx + i];
-    mv_add(nx, nx, ws->P + (size_t)(k + 1) * nx * nx, dx1, pin);
+    if (with_pi) { /* the affine (predictor) step does not need the multipliers */
+      for (int i = 0; i < nx; ++i) pin[i] = ws->p[(size_t)(k + 1) * nx + i];
+      mv_add(nx, nx, ws->P + (size_t)(k + 1) * nx * nx, dx1, pin);
+    }
     /* slacks and inequalities */
     double* dg = ws->dg + (size_t)k * ng;
     double* dsk = ws->ds + (size_t)k * ng;
@@ -776,7 +778,7 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
       ws.rc[i] = ws.act[i] * ws.t[i] * ws.lam[i];
       ws.y[i] = ws.lam[i] * ws.rp[i] * ws.tinv[i];
     }
-    direction(&pb, &ws);
+    direction(&pb, &ws, 0);
     double alpha = max_step(nI, ws.dt, ws.tinv);
     {
       const double ad = max_step(nI, ws.dlam, ws.laminv);
@@ -796,16 +798,20 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
      * stay bounded (~1/mu_min) once the residuals have stalled at rounding level */
     if (sigma * mu < mu_min) sigma = mu > 0.0 ? mu_min / mu : 0.0;
     if (sigma > 1.0) sigma = 1.0;
-    for (size_t i = 0; i < nI; ++i) {
-      ws.dta[i] = ws.dt[i];
-      ws.dlama[i] = ws.dlam[i];
+    { /* keep the affine step: swap the buffers (no copy) */
+      double* tmp = ws.dta;
+      ws.dta = ws.dt;
+      ws.dt = tmp;
+      tmp = ws.dlama;
+      ws.dlama = ws.dlam;
+      ws.dlam = tmp;
     }
     for (size_t i = 0; i < nI; ++i) {
       const double rc = ws.act[i] * (ws.t[i] * ws.lam[i] + ws.dta[i] * ws.dlama[i] - sigma * mu);
       ws.rc[i] = rc;
       ws.y[i] = -ws.lam[i] + (rc + ws.lam[i] * ws.rp[i]) * ws.tinv[i]; /* lam = 0 if absent */
     }
-    direction(&pb, &ws);
+    direction(&pb, &ws, 1);
 #ifndef QP_COMMON_STEP
     double alpha_p = max_step(nI, ws.dt, ws.tinv);
     double alpha_d = max_step(nI, ws.dlam, ws.laminv);
@@ -826,13 +832,12 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
     for (size_t i = 0; i < (size_t)nu * N; ++i) ws.u[i] += alpha_p * ws.du[i];
     for (size_t i = 0; i < (size_t)ng * N; ++i) ws.s[i] += alpha_p * ws.ds[i];
     for (size_t i = 0; i < (size_t)nx * N; ++i) ws.pi[i] += alpha_d * (ws.pin[i] - ws.pi[i]);
-    for (size_t i = 0; i < nI; ++i) {
-      if (ws.act[i] == 0.0) continue;
-      ws.t[i] += alpha_p * ws.dt[i];
-      ws.lam[i] += alpha_d * ws.dlam[i];
+    for (size_t i = 0; i < nI; ++i) { /* absent rows: dt = dlam = 0, t = 1, lam = 0 stay */
+      const double t = ws.t[i] + alpha_p * ws.dt[i];
+      const double l = ws.lam[i] + alpha_d * ws.dlam[i];
       /* guard against an exact zero from rounding */
-      if (!(ws.t[i] > 0.0)) ws.t[i] = 1e-300;
-      if (!(ws.lam[i] > 0.0)) ws.lam[i] = 1e-300;
+      ws.t[i] = t > 0.0 ? t : 1e-300;
+      ws.lam[i] = l > 0.0 ? l : 1e-300 * ws.act[i];
     }
   }
 
