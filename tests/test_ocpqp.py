@@ -4,6 +4,7 @@ of the NMPC's sizes (N = 20, nx = 6, nu = 4, ng = 8) and small ones."""
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 import subprocess
 
@@ -175,3 +176,51 @@ def test_library_is_cached_by_content(tmp_path, monkeypatch):
     assert first.stat().st_mtime_ns == mtime
     assert ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small", max_iter=3) != first
     assert all(p.exists() for p in ocpqp.SOURCES)
+
+
+def test_quadratic_slack_weight_option():
+    """eps > 0 (compile-time option): the slacks' cost is rho's + eps s^2 / 2."""
+    eps = 1e-2
+    f = ocpqp.build_external(*SMALL, name="bmvsa_ocpqp_eps", eps=eps)
+    data = ocpqp.random_qp(*SMALL, seed=4, u_bound=0.3, g_bound=0.2)
+    sol = ocpqp.call(f, data)
+    ref = ocpqp.reference_solve(data, eps=eps)
+    assert sol["stats"][0] == 0
+    sc = scale_of(ref)
+    for key in ("u", "x", "s"):
+        np.testing.assert_allclose(sol[key], ref[key], rtol=0, atol=1e-6 * sc, err_msg=key)
+    assert ocpqp.objective(data, sol["u"], sol["x"], sol["s"], eps) == pytest.approx(
+        ref["objective"], rel=1e-8
+    )
+
+
+def test_plain_c_api_with_null_inputs(small):
+    """The run-time-size API of ocpqp.h (ctypes): a NULL input means zeros, as in CasADi;
+    same result as the fixed-size external."""
+    so = ctypes.CDLL(str(ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small")))
+
+    class Dims(ctypes.Structure):
+        _fields_ = [(n, ctypes.c_int) for n in ("N", "nx", "nu", "ng")]
+
+    N, nx, nu, ng = SMALL
+    dims = Dims(*SMALL)
+    so.bmvsa_ocpqp_work_size.restype = ctypes.c_size_t
+    work = np.zeros(so.bmvsa_ocpqp_work_size(ctypes.byref(dims)))
+    data = ocpqp.random_qp(*SMALL, seed=6, u_bound=0.3, g_bound=0.2)
+    data["S"] = np.zeros_like(data["S"])
+    arrays = [np.ascontiguousarray(data[k], dtype=float) for k in ocpqp.INPUTS]
+    ptr = ctypes.POINTER(ctypes.c_double)
+    args = [a.ctypes.data_as(ptr) for a in arrays]
+    args[ocpqp.INPUTS.index("S")] = ptr()  # NULL
+    outs = [np.zeros(nu * N), np.zeros(nx * (N + 1)), np.zeros(ng * N), np.zeros(3)]
+    status = so.bmvsa_ocpqp_solve(
+        ctypes.byref(dims),
+        (ptr * 16)(*args),
+        (ptr * 4)(*[o.ctypes.data_as(ptr) for o in outs]),
+        work.ctypes.data_as(ptr),
+    )
+    direct = ocpqp.call(small, data)
+    assert status == 0
+    np.testing.assert_allclose(outs[0], direct["u"], atol=1e-9)
+    np.testing.assert_allclose(outs[1], direct["x"], atol=1e-9)
+    assert outs[3][0] == 0

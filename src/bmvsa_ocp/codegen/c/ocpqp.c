@@ -53,16 +53,28 @@
  * mu_aff = (t + a dt)'(lam + a dlam)/m, sigma = (mu_aff/mu)^3, corrector with
  * r_c = t.*lam + dt_aff.*dlam_aff - sigma mu; separate primal (x, u, s, t) and dual
  * (lam, pi) step lengths, each min(1, 0.995 * the largest feasible one) (measured: 13.2
- * iterations on average instead of 14.5 with one common step on the benchmark's QPs).  Start: u = 0 clipped to its bounds, x simulated,
- * s = 0, pi = 0, t = max(G z + c, 1), lam = 1.
+ * iterations on average instead of 14.5 with one common step on the benchmark's QPs).
+ * Start: u = 0 clipped to its bounds, x simulated (so r_e = 0), s = 0, pi = 0,
+ * t = max(G z + c, 1), lam = 1.
  *
  * Termination: ||r_d||_inf <= tol * sd, max(||r_e||_inf, ||r_p||_inf) <= tol * sp and
- * the complementarity gap t'lam = m mu <= tol * sd (it bounds the objective's error), with sd = max(1, |q|, |r|, |rho|, |Q|, |R|, |S|) (the cost's scale) and
+ * the complementarity gap t'lam = m mu <= tol * sd (it bounds the objective's error), with
+ * sd = max(1, |q|, |r|, |rho|, |Q|, |R|, |S|) (the cost's scale) and
  * sp = max(1, |b|, |x0|, finite bounds) (the constraints' scale), all max-norms.  The
  * reported residual is max(||r_d||/sd, ||r_e, r_p||/sp, t'lam/sd).  The centring target
  * sigma mu is kept >= 0.1 tol sd / m: this bounds the barrier weights lam/t, which keeps the
  * condensed Riccati recursion accurate (without it, asking for a tolerance below what
  * rounding allows drives mu to 1e-20 and the reduced Hessians lose definiteness).
+ * Status 2 (numerical failure): a non-finite residual (NaN/inf in the data or the
+ * iterates) or a reduced Hessian that is not positive definite even with the fallback
+ * regularisation (seen only when asking for tol ~1e-15, below rounding level).
+ *
+ * Implementation.  The body is in ocpqp_impl.h; this file instantiates it with run-time
+ * sizes, ocpqp_casadi.c with compile-time sizes (about 2x faster: constant trip counts,
+ * fully unrolled inner loops).  Workspace: only the caller's `work` (layout() carves it);
+ * no allocation, no static mutable data, no I/O.  Data matrices are copied transposed once
+ * per solve so that every product is in column (axpy) form; the Cholesky factors keep their
+ * diagonal inverted, so the solves do not divide.
  * ---------------------------------------------------------------------------------------
  */
 #include "ocpqp.h"
