@@ -160,6 +160,22 @@ def test_status_reports_a_numerical_failure(small):
     assert ocpqp.call(small, data)["stats"][0] == 2
 
 
+def test_status_reports_a_failed_factorisation(small):
+    """A non-convex QP (R = -10 I, nothing bounded): the reduced Hessian is indefinite even
+    with the fallback regularisation."""
+    data = ocpqp.random_qp(*SMALL, seed=1, u_bound=None, g_bound=None)
+    data["R"] = np.tile((-10.0 * np.eye(SMALL[2])).ravel(), SMALL[0])
+    assert ocpqp.call(small, data)["stats"][0] == 2
+
+
+def test_singular_input_weight_converges(small):
+    """R = 0, S = 0 (PSD, singular): the small regularisation suffices."""
+    data = ocpqp.random_qp(*SMALL, seed=1, u_bound=0.3, g_bound=0.2)
+    data["R"][:] = 0.0
+    data["S"][:] = 0.0
+    assert_matches(data, ocpqp.call(small, data), ocpqp.reference_solve(data), rtol=1e-5)
+
+
 def test_iteration_count_is_reported_and_converged_status(small):
     data = ocpqp.random_qp(*SMALL, seed=3, u_bound=0.3, g_bound=0.2)
     stats = ocpqp.call(small, data)["stats"]
