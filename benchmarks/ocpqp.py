@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> None:
         except RuntimeError as err:
             print(f"{solver}: failed ({str(err).splitlines()[0]})")
             continue
-        dev = max(np.abs(u - v).max() for u, v in zip(res["u"], u_c, strict=True))
+        dev = max(np.abs(u - v).max() for u, v in zip(res["u"], u_c[:count], strict=True))
         print(
             summary(f"CasADi {solver} ({count} QPs, Python call incl.)", res["us"])
             + f"   max |u - u_C| {dev:.1e}"
