@@ -10,6 +10,14 @@ The QP (N stages, nx states, nu inputs, ng soft rows; see ``c/ocpqp.h``)::
 `build_external` compiles the solver with its CasADi wrapper once per machine (cached under
 `bmvsa_ocp.ocp.jit.cache_directory`) and loads it with ``casadi.external``; `reference_solve`
 solves the same QP with ProxQP or qpOASES on its sparse form (explicit slacks), for the tests.
+
+The library holds the CasADi entry ``NAME`` (sizes fixed at compile time, the fast path) and
+the plain C API of ``c/ocpqp.h`` (``bmvsa_ocpqp_solve``, run-time sizes). Embedding the
+external in a code-generated CasADi graph: the generated C declares and calls ``NAME``,
+``NAME_checkout``, ``NAME_release``, ``NAME_incref``, ``NAME_decref`` (and bakes in the
+work size ``NAME_work`` reported when it was generated); compile it together with
+``c/ocpqp_casadi.c`` (which includes ``ocpqp_impl.h`` and ``ocpqp.h``) and the same
+``-DBMVSA_QP_NAME=... -DBMVSA_QP_N=... -DBMVSA_QP_NX=... -DBMVSA_QP_NU=... -DBMVSA_QP_NG=...``.
 Data are dicts of 1-D arrays named as the external's inputs (`INPUTS`), each stage's block
 flattened column-major, blocks one after the other.
 """
