@@ -31,7 +31,7 @@ def small():
 
 
 def scale_of(ref: dict) -> float:
-    return max(1.0, np.abs(ref["u"]).max(), np.abs(ref["x"]).max(), np.abs(ref["s"]).max())
+    return float(np.abs(np.concatenate([[1.0], ref["u"], ref["x"], ref["s"]])).max())
 
 
 def assert_matches(data: dict, sol: dict, ref: dict, rtol: float = 1e-6):
@@ -83,10 +83,18 @@ def test_active_bounds_and_soft_rows_match_qpoases(real, seed):
     assert 5 <= sol["stats"][1] <= 25
 
 
-def test_small_constrained_matches_qpoases(small):
+def test_small_constrained_matches_the_reference(small):
     for seed in range(3):
         data = ocpqp.random_qp(*SMALL, seed=seed, u_bound=0.3, g_bound=0.2)
         assert_matches(data, ocpqp.call(small, data), ocpqp.reference_solve(data))
+
+
+@pytest.mark.parametrize("sizes", [(1, 2, 1, 1), (3, 2, 1, 0)])
+def test_edge_sizes(sizes):
+    """One stage; no soft rows (zero-length inputs)."""
+    f = ocpqp.build_external(*sizes, name="bmvsa_ocpqp_{}_{}_{}_{}".format(*sizes))
+    data = ocpqp.random_qp(*sizes, seed=0, u_bound=0.3, g_bound=0.2)
+    assert_matches(data, ocpqp.call(f, data), ocpqp.reference_solve(data))
 
 
 def test_one_sided_and_absent_bounds(small):
@@ -184,13 +192,15 @@ def test_iteration_count_is_reported_and_converged_status(small):
     assert stats[2] <= 1e-9
 
 
-def test_library_is_cached_by_content(tmp_path, monkeypatch):
-    monkeypatch.setenv("BMVSA_OCP_CACHE", str(tmp_path))
+def test_library_is_cached_by_content(small):
+    """A second build is the cached file (not rebuilt); other flags give another file."""
     first = ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small")
     mtime = first.stat().st_mtime_ns
     assert ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small") == first
     assert first.stat().st_mtime_ns == mtime
-    assert ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_small", max_iter=3) != first
+    capped = ocpqp.build_library(*SMALL, name="bmvsa_ocpqp_capped", max_iter=1)
+    assert capped != first
+    assert capped.parent == first.parent == ocpqp.cache_directory() / "ocpqp"
     assert all(p.exists() for p in ocpqp.SOURCES)
 
 
