@@ -455,10 +455,10 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
     }
     if (fail) return 1;
     /* M' = G L^{-T}: column i of M' = (G[:, i] - sum_{l<i} M'[:, l] L[i, l]) / L[i, i] */
-    for (int i = 0; i < nu; ++i) {
+    QP_UNROLL for (int i = 0; i < nu; ++i) {
       double* mi = Mt + (size_t)i * nx;
       for (int r = 0; r < nx; ++r) mi[r] = G[r + (size_t)i * nx];
-      for (int l = 0; l < i; ++l) {
+      QP_UNROLL for (int l = 0; l < i; ++l) {
         const double f = Lk[i + (size_t)l * nu];
         const double* ml = Mt + (size_t)l * nx;
         axpy(nx, -f, ml, mi);
@@ -472,8 +472,8 @@ static int factor(const prob_t* pb, ws_t* ws, double reg, double reg_fb, int* n_
       mm(nx, nx, nx, P1, Ak, PA);
       for (int i = 0; i < nx * nx; ++i) Pk[i] = Qt[i];
       mm_add(nx, nx, nx, At, PA, Pk);
-      for (int c = 0; c < nx; ++c)
-        for (int l = 0; l < nu; ++l) {
+      QP_UNROLL for (int c = 0; c < nx; ++c)
+        QP_UNROLL for (int l = 0; l < nu; ++l) {
           const double f = Mt[c + (size_t)l * nx];
           const double* ml = Mt + (size_t)l * nx;
           axpy(nx, -f, ml, Pk + (size_t)c * nx);
