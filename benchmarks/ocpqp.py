@@ -3,11 +3,13 @@ the NMPC's sizes (N = 20, nx = 6, nu = 4, ng = 8, input bounds and soft rows act
 CasADi's own conics on the same QPs in their sparse form.
 
 The C solver is timed in C: a small driver (written below, compiled with the solver, called
-once through ctypes) times each solve with clock_gettime around `bmvsa_ocpqp_solve`, so no
-Python or CasADi call overhead is included. Each flag set (the -O1 / -O2 the integrator uses,
-and -O3 -march=native for information) is timed over the same problem set. CasADi's conics
-(hpipm: Riccati interior point on the interleaved stage layout, tolerances 1e-9, speed mode;
-qrqp: active set, sparse QR, cold start) are timed through their Python call
+once through ctypes) times each solve with clock_gettime around the call, so no Python or
+CasADi call overhead is included; the thread's CPU time is printed too (on a loaded machine
+the wall-clock p99 shows the scheduler, not the solver). Each flag set (the -O1 / -O2 the
+integrator uses, and -O3 -march=native for information) is timed over the same problem set,
+through the plain API (run-time sizes) and the CasADi entry (sizes fixed at compile time).
+CasADi's conics (hpipm: Riccati interior point on the interleaved stage layout, tolerances
+1e-9, speed mode; qrqp: active set, sparse QR, cold start) are timed through their Python call
 (time.perf_counter around the call, best of --reps; that overhead, tens of µs, is included),
 on a subset of the problems, with the largest deviation of their u from the C solver's.
 
@@ -44,22 +46,27 @@ DRIVER = r"""
 /* the CasADi entry point of ocpqp_casadi.c (sizes fixed at compile time) */
 int bmvsa_ocpqp(const double** arg, double** res, long long int* iw, double* w, int mem);
 /* Solve problem (i mod nprob) for i < nsolve, through the plain API (mode 0: run-time sizes)
- * or the CasADi entry (mode 1: fixed sizes); the time of each solve in ns into t[i], its
+ * or the CasADi entry (mode 1: fixed sizes); the wall time of each solve in ns into t[i],
+ * the thread's CPU time into tc[i] (what another process's load does not inflate), its
  * iteration count into it[i], its status into st[i]. */
 int bench(int mode, const bmvsa_ocpqp_dims* d, int nprob, const double** data, int nsolve,
-          double* t, double* it, double* st, double* work, double* u, double* x, double* s) {
+          double* t, double* it, double* st, double* work, double* u, double* x, double* s,
+          double* tc) {
   double stats[3];
   double* out[4] = {u, x, s, stats};
   for (int i = 0; i < nsolve; ++i) {
     const double** di = data + 16 * (i % nprob);
-    struct timespec a, b;
+    struct timespec a, b, ca, cb;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ca);
     clock_gettime(CLOCK_MONOTONIC, &a);
     if (mode == 0)
       bmvsa_ocpqp_solve(d, di, out, work);
     else
       bmvsa_ocpqp(di, out, 0, work, 0);
     clock_gettime(CLOCK_MONOTONIC, &b);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cb);
     t[i] = (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
+    tc[i] = (double)(cb.tv_sec - ca.tv_sec) * 1e9 + (double)(cb.tv_nsec - ca.tv_nsec);
     it[i] = stats[1];
     st[i] = stats[0];
   }
@@ -112,12 +119,12 @@ def time_c(so: ctypes.CDLL, mode: int, qps: list[dict], solves: int) -> dict:
     ptr = ctypes.POINTER(ctypes.c_double)
     data = (ptr * len(keep))(*[a.ctypes.data_as(ptr) for a in keep])
     N, nx, nu, ng = SIZES
-    t, it, st = np.zeros(solves), np.zeros(solves), np.zeros(solves)
+    t, it, st, tc = np.zeros(solves), np.zeros(solves), np.zeros(solves), np.zeros(solves)
     u, x, s = np.zeros(nu * N), np.zeros(nx * (N + 1)), np.zeros(ng * N)
-    bufs = [a.ctypes.data_as(ptr) for a in (t, it, st, work, u, x, s)]
+    bufs = [a.ctypes.data_as(ptr) for a in (t, it, st, work, u, x, s, tc)]
     so.bench(mode, ctypes.byref(dims), len(qps), data, min(solves, 50), *bufs)  # warm-up
     so.bench(mode, ctypes.byref(dims), len(qps), data, solves, *bufs)
-    return {"us": t / 1e3, "iters": it.copy(), "status": st.copy()}
+    return {"us": t / 1e3, "cpu_us": tc / 1e3, "iters": it.copy(), "status": st.copy()}
 
 
 def interleaved_form(data: dict) -> dict:
@@ -249,6 +256,7 @@ def main(argv: list[str] | None = None) -> None:
                 name = f"C {' '.join(flags)} {what}"
                 note = f"  NOT CONVERGED: {bad}" if bad else ""
                 print(summary(name, res["us"], res["iters"]) + note)
+                print(summary("   (thread CPU time)", res["cpu_us"]))
     # u of the C solver, for the agreement check (one solve per QP, through CasADi)
     ext = ocpqp.build_external(*SIZES)
     u_c = [ocpqp.call(ext, qp)["u"] for qp in qps[: a.casadi]]
