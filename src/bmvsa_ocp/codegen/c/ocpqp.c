@@ -55,11 +55,16 @@
  * (lam, pi) step lengths, each min(1, 0.995 * the largest feasible one) (measured: 13.2
  * iterations on average instead of 14.5 with one common step on the benchmark's QPs).
  * Start: u = 0 clipped to its bounds, x simulated (so r_e = 0), s = 0, pi = 0,
- * t = max(G z + c, 1), lam = 1.
+ * t = max(G z + c, 0.1), lam = 1 for the input bounds and rho/2 for each of the three
+ * inequalities of a soft row (their multipliers sum to rho when the row is violated).
+ * Measured on the NMPC's real QPs (rho = 50 >> the cost's other terms): median 7 / 10
+ * iterations (paper / stress cases) against 18 / 24 with t = max(Gz + c, 1), lam = 1.
  *
  * Termination: ||r_d||_inf <= tol * sd, max(||r_e||_inf, ||r_p||_inf) <= tol * sp and
  * the complementarity gap t'lam = m mu <= tol * sd (it bounds the objective's error), with
- * sd = max(1, |q|, |r|, |rho|, |Q|, |R|, |S|) (the cost's scale) and
+ * sd = max(1, |q|, |r|, |Q|, |R|, |S|) (the cost's scale; rho left out: with rho = 50 on
+ * a cost of scale 1e-2 it made the tolerance 50x looser and u, whose curvature is ~1e-7 in
+ * the real QPs, undetermined by ~10%) and
  * sp = max(1, |b|, |x0|, finite bounds) (the constraints' scale), all max-norms.  The
  * reported residual is max(||r_d||/sd, ||r_e, r_p||/sp, t'lam/sd).  The centring target
  * sigma mu is kept >= 0.1 tol sd / m: this bounds the barrier weights lam/t, which keeps the

@@ -35,12 +35,25 @@
 #define QP_INLINE inline
 #endif
 
-/* fraction to the boundary, starting slacks and multipliers */
+/* fraction to the boundary, starting slacks and multipliers (tuning knobs, also settable
+ * as -DBMVSA_OCPQP_TAU=..., _T0, _LAM0, _START_RHO) */
+#if defined(BMVSA_OCPQP_TAU) && !defined(QP_TAU)
+#define QP_TAU BMVSA_OCPQP_TAU
+#endif
+#if defined(BMVSA_OCPQP_T0) && !defined(QP_T0)
+#define QP_T0 BMVSA_OCPQP_T0
+#endif
+#if defined(BMVSA_OCPQP_LAM0) && !defined(QP_LAM0)
+#define QP_LAM0 BMVSA_OCPQP_LAM0
+#endif
+#if defined(BMVSA_OCPQP_START_RHO) && !defined(QP_START_RHO)
+#define QP_START_RHO BMVSA_OCPQP_START_RHO
+#endif
 #ifndef QP_TAU
 #define QP_TAU 0.995
 #endif
 #ifndef QP_T0
-#define QP_T0 1.0
+#define QP_T0 0.1
 #endif
 #ifndef QP_LAM0
 #define QP_LAM0 1.0
@@ -699,7 +712,7 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
   sp = maxabs((size_t)nx, pb.x0, sp);
   sd = maxabs((size_t)nx * (N + 1), pb.q, sd);
   sd = maxabs((size_t)nu * N, pb.r, sd);
-  sd = maxabs((size_t)ng * N, pb.rho, sd);
+  /* not rho: an exact-penalty weight says nothing about how well u must be determined */
   sd = maxabs((size_t)nx * nx * (N + 1), pb.Q, sd);
   sd = maxabs((size_t)nu * nu * N, pb.R, sd);
   sd = maxabs((size_t)nu * nx * N, pb.S, sd);
@@ -738,6 +751,20 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
       const double v = ws.rp[i] + 1.0;
       ws.t[i] = v > QP_T0 ? v : QP_T0;
       ws.lam[i] = QP_LAM0;
+    }
+#ifndef QP_START_RHO
+#define QP_START_RHO 0.5
+#endif
+    {
+    /* soft rows: the three multipliers of a row sum to rho at the solution */
+    for (int k = 0; k < N; ++k)
+      for (int j = 0; j < ng; ++j) {
+        const double l0 = QP_START_RHO * pb.rho[(size_t)k * ng + j];
+        const size_t o = (size_t)k * m + 2 * nu + j;
+        ws.lam[o] = ws.act[o] * l0;
+        ws.lam[o + ng] = ws.act[o + ng] * l0;
+        ws.lam[o + 2 * ng] = l0;
+      }
     }
   }
 
