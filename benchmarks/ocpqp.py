@@ -17,6 +17,7 @@ Usage (from the repository root)::
 
     python benchmarks/ocpqp.py                  # 2000 solves per flag set, 200 distinct QPs
     python benchmarks/ocpqp.py --solves 500 --casadi 20
+    python benchmarks/ocpqp.py --npz real_qps.npz --problems 400   # QPs dumped from the NMPC
 """
 
 from __future__ import annotations
@@ -239,14 +240,25 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--problems", type=int, default=200, help="distinct random QPs")
     ap.add_argument("--casadi", type=int, default=40, help="QPs solved by hpipm (qrqp: <= 10)")
     ap.add_argument("--reps", type=int, default=3, help="CasADi calls per QP (best kept)")
+    ap.add_argument(
+        "--npz",
+        help="QPs from this file instead of random ones (np.savez of arrays named as the "
+        "external's inputs, one row per QP, e.g. dumped from the NMPC's closed loop)",
+    )
     a = ap.parse_args(argv)
     env = environment()
     print(
         f"CasADi {env['casadi']}, {env['platform']}, {env['cpu_count']} CPUs, "
         f"load {env['load_average_start']}"
     )
-    qps = problems(a.problems)
-    print(f"{a.problems} random QPs, N={SIZES[0]} nx={SIZES[1]} nu={SIZES[2]} ng={SIZES[3]}")
+    if a.npz:
+        stored = np.load(a.npz)
+        count = min(a.problems, stored["x0"].shape[0])
+        qps = [{k: stored[k][i] for k in ocpqp.INPUTS} for i in range(count)]
+        print(f"{count} QPs from {a.npz}")
+    else:
+        qps = problems(a.problems)
+        print(f"{a.problems} random QPs, N={SIZES[0]} nx={SIZES[1]} nu={SIZES[2]} ng={SIZES[3]}")
     with tempfile.TemporaryDirectory() as tmp:
         for flags in (["-O1"], ["-O2"], ["-O3", "-march=native"]):
             so = compile_driver(flags, Path(tmp))
