@@ -62,9 +62,10 @@
  *
  * Termination: ||r_d||_inf <= tol * sd, max(||r_e||_inf, ||r_p||_inf) <= tol * sp and
  * the complementarity gap t'lam = m mu <= tol * sd (it bounds the objective's error), with
- * sd = max(1, |q|, |r|, |Q|, |R|, |S|) (the cost's scale; rho left out: with rho = 50 on
- * a cost of scale 1e-2 it made the tolerance 50x looser and u, whose curvature is ~1e-7 in
- * the real QPs, undetermined by ~10%) and
+ * sd = max(|q|, |r|, |Q|, |R|, |S|, 1e-6 |rho|) (the cost's scale, 1 if that is 0; rho left
+ * out: with rho = 50 on a cost of scale 1e-2 it made the tolerance 50x looser and u, whose
+ * curvature is ~1e-7 in the real QPs, undetermined by ~10%; no floor at 1, so that scaling
+ * the cost scales the tolerance) and
  * sp = max(1, |b|, |x0|, finite bounds) (the constraints' scale), all max-norms.  The
  * reported residual is max(||r_d||/sd, ||r_e, r_p||/sp, t'lam/sd).  The centring target
  * sigma mu is kept >= 0.1 tol sd / m: this bounds the barrier weights lam/t, which keeps the

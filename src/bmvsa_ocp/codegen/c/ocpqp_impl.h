@@ -681,7 +681,7 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
   const double* ubu = in_or_zero(data[BMVSA_OCPQP_ubu], ws.zero);
 
   /* present bounds, scales */
-  double sp = 1.0, sd = 1.0;
+  double sp = 1.0, sd = 0.0;
   int m_act = 0;
   for (int k = 0; k < N; ++k) {
     double* ak = ws.act + (size_t)k * m;
@@ -716,6 +716,11 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
   sd = maxabs((size_t)nx * nx * (N + 1), pb.Q, sd);
   sd = maxabs((size_t)nu * nu * N, pb.R, sd);
   sd = maxabs((size_t)nu * nx * N, pb.S, sd);
+  { /* scale-invariant (no floor at 1); a cost of rho alone falls back on rho's scale */
+    const double rho_max = maxabs((size_t)ng * N, pb.rho, 0.0);
+    if (sd < 1e-6 * rho_max) sd = 1e-6 * rho_max;
+    if (!(sd > 0.0)) sd = 1.0;
+  }
 
   /* starting point */
   for (int i = 0; i < nx; ++i) ws.x[i] = pb.x0[i];
