@@ -115,6 +115,36 @@ def test_badly_scaled_input_weight(real, seed):
     assert_matches(data, sol, ocpqp.reference_solve(data))
 
 
+@pytest.mark.parametrize("factor", [1e-2, 1e2])
+def test_cost_scaling_changes_neither_solution_nor_convergence(real, factor):
+    """The cost (Q, S, R, q, r, rho) times a factor: the same minimiser, converged in a
+    similar number of iterations (the start and the tolerance follow the cost's scale)."""
+    data = ocpqp.random_qp(*REAL, seed=8)
+    base = ocpqp.call(real, data)
+    keys = ("Q", "S", "R", "q", "r", "rho")
+    scaled = ocpqp.call(real, {k: v * factor if k in keys else v for k, v in data.items()})
+    assert scaled["stats"][0] == 0
+    assert scaled["stats"][1] <= base["stats"][1] + 5
+    sc = max(1.0, np.abs(base["u"]).max())
+    np.testing.assert_allclose(scaled["u"], base["u"], rtol=0, atol=1e-6 * sc)
+
+
+def test_real_like_scales(real):
+    """Scales of the NMPC's QPs: a cost of ~1e-2, flows' weight R ~ 1e-7 (relative), rho = 50
+    (the penalty dominates): converges, to the reference's objective, well inside the cap
+    (25 iterations; 50, the cap, with the start t = max(Gz + c, 1), lam = 1)."""
+    data = ocpqp.random_qp(*REAL, seed=9, r_scale=1e-5)
+    for k in ("Q", "S", "R", "q", "r"):
+        data[k] = 1e-2 * data[k]
+    data["rho"] = np.full_like(data["rho"], 50.0)
+    sol = ocpqp.call(real, data)
+    ref = ocpqp.reference_solve(data, solver="qpoases")
+    assert sol["stats"][0] == 0
+    assert sol["stats"][1] <= 30
+    obj = ocpqp.objective(data, sol["u"], sol["x"], sol["s"])
+    assert obj <= ref["objective"] + 1e-9 * max(1.0, abs(ref["objective"]))
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_only_the_slacks_make_it_feasible(real, seed):
     data = ocpqp.random_qp(*REAL, seed=seed)
