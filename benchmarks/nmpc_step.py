@@ -7,17 +7,21 @@ controller option:
 
     ipopt_d2        NMPC, IPOPT to convergence each step, on the default's transcription
                     (Radau degree 2, limits at the interval boundaries): the baseline
-    default         the library default (`NmpcSettings()`): SQP real-time iterations with
-                    qrqp, Radau degree 2, JIT-compiled (cached) functions
+    default         the library default (`NmpcSettings()`): one Gauss-Newton SQP iteration a
+                    sample on the stage-wise QP (`solver: rti_riccati`, ocp/riccati_rti.py:
+                    the collocation states eliminated per interval, the Riccati interior point
+                    of codegen/c/ocpqp.c), Radau degree 2, the steady step compiled
+                    (codegen/compiled.py)
     position        the default with objective position (θ held on θ_d: the servo of before)
-    python_step     the default with its whole step in Python around the JIT-compiled solver
-                    (`compiled_step: false`; the default runs a steady sample as one call of
-                    the compiled step, codegen/compiled.py)
+    python_step     the default with its whole step in Python (`compiled_step: false`: the
+                    same graph evaluated by CasADi, the QP solver the same compiled C)
+    sqp_rti         the default before rti_riccati: one sqpmethod iteration with qrqp and the
+                    exact, eigen-clipped Hessian (compiled step); sqp_rti_python its Python step
     default_nojit   the default without JIT (and so without the compiled step)
-    rti_2iter       two SQP iterations per sample instead of the default's one
+    rti_2iter       sqp_rti with two SQP iterations per sample instead of one
     no_governor     the default without its reference governor (the stiffness reference is
                     tracked as given, also beyond the reachable range)
-    rti_all_points  limits at every collocation point, not only the boundaries
+    rti_all_points  sqp_rti with limits at every collocation point, not only the boundaries
     rti_d1, rti_d3  the default at Radau degree 1 (implicit Euler) and 3
     ipopt_d3        IPOPT, degree 3 (the issue's reference OCP class)
     fatrop_d2       fatrop on the stage-wise layout, degree 2
@@ -27,11 +31,9 @@ controller option:
                     a dense QP with one slack per soft row over the horizon (row: 88
                     variables) or per row and point (point: 240), by qpOASES or DAQP (or
                     DAQP, and qpOASES for a QP DAQP does not solve)
-    riccati         the real-time iteration on the stage-wise QP (`solver: rti_riccati`,
-                    ocp/riccati_rti.py): one Gauss-Newton SQP step, the collocation states
-                    eliminated per interval, the QP solved by the Riccati interior point of
-                    codegen/c/ocpqp.c; compiled step as the default's
-    riccati_python  the same with its step in Python (`compiled_step: false`)
+    khz_20ms        the default at 1 kHz with a uniform horizon (20 intervals: 20 ms)
+    khz_100ms       the default at 1 kHz, 20 intervals growing geometrically to 100 ms
+                    (`horizon_duration: 0.1`); khz_100ms_sqp_rti the same with sqp_rti
     paper           the paper's controller (variant "paper", 1 ms): the non-NMPC reference line
 
 Every NMPC runs at 5 ms with a horizon of 20 intervals and the estimated disturbance (momentum
@@ -104,9 +106,9 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     "position": {"objective": "position"},
     "python_step": {"compiled_step": False},
     "default_nojit": {"jit": False},
-    "rti_2iter": {"sqp_iterations": 2},
+    "rti_2iter": {"solver": "sqp_rti", "sqp_iterations": 2},
     "no_governor": {"governor": False},
-    "rti_all_points": {"path_points": "all"},
+    "rti_all_points": {"solver": "sqp_rti", "path_points": "all"},
     "rti_d1": {"degree": 1},
     "rti_d3": {"degree": 3},
     "ipopt_d3": {"solver": "ipopt", "degree": 3, "jit": False},
@@ -122,8 +124,10 @@ OPTIONS: dict[str, dict[str, Any] | None] = {
     # 1 kHz: a uniform horizon of 20 samples (20 ms), and 20 intervals growing to 100 ms
     "khz_20ms": {"sample_time": 1e-3},
     "khz_100ms": {"sample_time": 1e-3, "horizon_duration": 0.1},
-    "riccati": {"solver": "rti_riccati"},
-    "riccati_python": {"solver": "rti_riccati", "compiled_step": False},
+    "khz_100ms_sqp_rti": {"solver": "sqp_rti", "sample_time": 1e-3, "horizon_duration": 0.1},
+    # the default before rti_riccati: sqpmethod with qrqp, exact Hessian (compiled step)
+    "sqp_rti": {"solver": "sqp_rti"},
+    "sqp_rti_python": {"solver": "sqp_rti", "compiled_step": False},
     "paper": None,
 }
 QUICK_OPTIONS = ("ipopt_d2", "default", "rti_d1", "paper")

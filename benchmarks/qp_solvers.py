@@ -60,7 +60,8 @@ CASES = {
     "top_low": ROOT / "problems" / "robustness_matrix.yaml",
     "bottom_low": ROOT / "problems" / "robustness_matrix.yaml",
 }
-#: variant → NmpcSettings fields over the file's NMPC (the library default)
+#: variant → NmpcSettings fields over the file's NMPC, with solver sqp_rti (whose QP solver
+#: this compares; the library default is rti_riccati since)
 VARIANTS: dict[str, dict[str, Any]] = {
     "qrqp": {},
     "hpipm": {"qpsol": "hpipm"},
@@ -122,7 +123,7 @@ def build(sim, variant: str) -> NmpcController:
     """The file's NMPC with the variant's settings."""
     spec = next(c for c in sim.spec.controllers if c.type == "nmpc")
     base = sim.controller(spec)
-    settings = replace(base.s, **VARIANTS[variant])
+    settings = replace(base.s, solver="sqp_rti", **VARIANTS[variant])  # sqp_rti's QP solvers
     if settings == base.s:
         return base
     return NmpcController(

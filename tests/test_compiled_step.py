@@ -141,8 +141,8 @@ def test_a_failed_compiled_step_falls_back_as_the_python_step(monkeypatch):
         return result
 
     monkeypatch.setattr(compiled_module.CompiledStep, "__call__", not_finite_at_times)
-    sim, fast = _controller("stress", compiled_step=True)
-    _, slow = _controller("stress", compiled_step=False)
+    sim, fast = _controller("stress", compiled_step=True, solver="sqp_rti")
+    _, slow = _controller("stress", compiled_step=False, solver="sqp_rti")
     rec_fast = _run(sim, fast, 0.3, _failing_at(times))
     rec_slow = _run(sim, slow, 0.3, _failing_at(times))
     assert sum(rec_fast.failed) == 3 and fast.failures == 3
@@ -172,7 +172,7 @@ def test_the_compiled_step_says_when_its_result_is_not_finite():
     [
         {"compiled_step": False},
         {"fault_diagnosis": True},
-        {"sqp_iterations": 2},
+        {"solver": "sqp_rti", "sqp_iterations": 2},
         {"jit": False},
     ],
 )

@@ -19,6 +19,7 @@ import yaml
 
 from bmvsa_ocp import cli
 from bmvsa_ocp.control.nmpc import NmpcController, NmpcSettings, horizon_intervals
+from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.sim.runner import run_controller
 from bmvsa_ocp.sim.scenario import load_simulations
 
@@ -138,3 +139,27 @@ def test_a_faster_sample_keeps_the_governors_gas_margin():
     ]
     np.testing.assert_array_equal(sets[0].stiffness_max, sets[1].stiffness_max)
     np.testing.assert_array_equal(sets[0].stiffness_min, sets[1].stiffness_min)
+
+
+@pytest.mark.skipif(not jit.compiler_available(), reason="needs gcc")
+def test_the_growing_horizon_runs_compiled_as_in_python():
+    """At 1 kHz with the growing 100 ms horizon the default NMPC's steady samples run as the
+    compiled step (its shift moves one sample, its references sit at the growing nodes, its
+    parameters hold the mesh), with the Python step's commands and signals: 0.2 s of the
+    paper case. (sqp_rti takes the Python step there: its compiled commands differed from
+    the JIT-compiled solver's by up to 8e-4 of q_max, measured.)"""
+    solver = "rti_riccati"
+    from test_compiled_step import FILE, _assert_same_loop, _run
+
+    (sim,) = [s for s in load_simulations(FILE) if s.name == "paper"]
+    spec = next(spec for spec in sim.spec.controllers if spec.name == "nmpc")
+    runs = {}
+    for compiled in (True, False):
+        nmpc = {"horizon_duration": 0.1, "solver": solver, "compiled_step": compiled}
+        c = sim.controller(
+            spec.model_copy(update={"sample_time": 1e-3, "nmpc": spec.nmpc.model_copy(update=nmpc)})
+        )
+        runs[compiled] = (_run(sim, c, 0.2), c)
+    (fast, c_fast), (slow, _) = runs[True], runs[False]
+    assert c_fast.dc.variable_mesh and c_fast.compiled_steps == len(fast.q) - 1
+    _assert_same_loop(fast, slow, c_fast.limits.flow_max)

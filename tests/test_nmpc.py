@@ -144,7 +144,7 @@ def test_solver_failure_falls_back_and_the_loop_goes_on(monkeypatch):
     """Force failures at some steps: the controller applies the shifted previous plan, logs
     the event and counts it; the simulation completes. (The Python step, whose solve is
     forced to fail: the compiled step's failures, tests/test_compiled_step.py.)"""
-    ctrl = nmpc(PAPER, compiled_step=False)
+    ctrl = nmpc(PAPER, solver="sqp_rti", compiled_step=False)
     real_solve = ctrl.dc.solve
     calls = {"n": 0}
 
@@ -396,7 +396,7 @@ def test_consecutive_failures_end_in_a_declared_safe_hold(monkeypatch, mode):
     """Every step fails after the 20th: the shifted plan is applied for `fallback_steps`
     samples, then the valves close (the oil held) and the log says so; a solver that raises
     is a failed step like any other (the Python step, whose solve is forced to fail)."""
-    ctrl = nmpc(PAPER, fallback_steps=5, compiled_step=False)
+    ctrl = nmpc(PAPER, solver="sqp_rti", fallback_steps=5, compiled_step=False)
     monkeypatch.setattr(ctrl.dc, "solve", _failing_from(ctrl, 20, mode))
     t = closed_loop(ctrl, PAPER, 0.3).table
     failed = np.flatnonzero(t["nmpc_fallback"] > 0)

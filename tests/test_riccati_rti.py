@@ -56,11 +56,11 @@ def test_stage_qp_step_is_the_condensed_step(reference_controller):
 
 def test_riccati_iteration_refuses_a_transcription_it_does_not_take():
     """Limits at every collocation point (rows the stage QP has no place for) are refused with
-    the reason, as is a horizon of growing intervals."""
+    the reason, as are more SQP iterations than one."""
     with pytest.raises(ValueError, match="boundaries only"):
         nmpc(PAPER, solver="rti_riccati", path_points="all", jit=False)
-    with pytest.raises(ValueError, match="uniform intervals"):
-        nmpc(PAPER, solver="rti_riccati", horizon_duration=0.2, jit=False)
+    with pytest.raises(ValueError, match="sqp_iterations"):
+        nmpc(PAPER, solver="rti_riccati", sqp_iterations=2, jit=False)
 
 
 @NEEDS_CC
@@ -85,3 +85,30 @@ def test_without_a_compiler_the_stage_qp_is_solved_by_qrqp(monkeypatch, caplog):
         c = nmpc(PAPER, solver="rti_riccati", jit=False)
     assert c._rti.qp.name() == "reference_ocpqp"
     assert "no C compiler" in caplog.text
+
+
+@pytest.mark.parametrize("mode", ["status", "raise"])
+def test_a_failed_stage_qp_falls_back_to_the_plan(monkeypatch, mode):
+    """The stage QP fails (its status, or the solver raises) at every 10th Python step: the
+    controller applies the shifted plan, logs the fallback and plans again at the next
+    sample; the loop goes on with the joint tracked."""
+    ctrl = nmpc(PAPER, compiled_step=False)
+    real = ctrl._rti.step
+    calls = {"n": 0}
+
+    def flaky(*args):
+        calls["n"] += 1
+        if calls["n"] % 10 == 0:
+            if mode == "raise":
+                raise RuntimeError("forced QP error")
+            w, stats = real(*args)
+            return w * np.nan, {**stats, "success": False, "status": 1}
+        return real(*args)
+
+    monkeypatch.setattr(ctrl._rti, "step", flaky)
+    res = closed_loop(ctrl, PAPER, 0.3)
+    t = res.table
+    failed = np.flatnonzero(t["nmpc_fallback"] > 0)
+    assert res.failures == len(failed) == 6 and np.all(np.diff(failed) == 10)
+    assert not np.any(t["nmpc_safe_hold"] > 0)
+    assert np.sqrt(np.mean((t["theta"] - t["theta_ref"]) ** 2)) < 0.01

@@ -174,8 +174,8 @@ def check_supported(c: NmpcController) -> None:
         problems.append("the stage-wise layout")
     if s.fault_diagnosis:
         problems.append("fault diagnosis (its screening of the measurement is Python's)")
-    if c.dc.variable_mesh:
-        problems.append("a horizon of growing intervals (horizon_duration)")
+    if c.dc.variable_mesh and s.solver != "rti_riccati":
+        problems.append("a horizon of growing intervals with sqp_rti (rti_riccati takes it)")
     if problems:
         raise ValueError(f"{c.name}: no C step for " + "; ".join(problems))
 
@@ -184,9 +184,9 @@ def _interpolation(c: NmpcController) -> tuple[np.ndarray, int]:
     """The linear map from the references at the N+1 nodes to the samples the OCP reads
     (boundaries, then collocation samples: `DirectCollocation._sampled`), as `np.interp` of
     `NmpcController._reference` computes them, and the number of boundary samples."""
-    dc, dt = c.dc, c.sample_time
-    flat = dc._grids(c._data.duration)[3]
-    nodes = dt * np.arange(dc.N + 1)
+    dc = c.dc
+    flat = dc._grids(c._data.duration, c._data.interval_fractions)[3]
+    nodes = c._node_offsets  # dt k on a uniform horizon, the growing intervals' ends otherwise
     eye = np.eye(dc.N + 1)
     M = np.column_stack([np.interp(flat, nodes, eye[i]) for i in range(dc.N + 1)])
     return M, dc.N + 1  # (samples × nodes)
@@ -275,7 +275,7 @@ def governor_function(c: NmpcController, constants: str = "baked") -> ca.Functio
         dk_max = 2 * k * free * flow_max / volume * h
         return th + dth, k + ca.fmin(ca.fmax(k_target - k, -dk_max), dk_max)
 
-    nodes = [t0 + float(x) for x in dt * np.arange(N + 1)]  # t0 + dt * arange, as numpy
+    nodes = [t0 + float(x) for x in c._node_offsets]  # t0 + the node offsets, as numpy
     target = [govern(req[0, i], req[1, i]) for i in range(N + 1)]
     t_prev, th_prev, k_prev = state[0], state[1], state[2]
     restart = ca.logic_or(t0 - t_prev > 1.5 * dt, t0 < t_prev)
@@ -305,14 +305,18 @@ def codegen_collocation(c: NmpcController) -> DirectCollocation:
         return c.dc
     solver, opts = _solver_setup(replace(c.s, jit=False))
     s = c.s
-    return DirectCollocation(
+    dc = DirectCollocation(
         c.dc.structure,
         s.horizon,
         CollocationScheme(s.points, s.degree),
         solver,
         opts,
         path_points=s.path_points,
+        mesh="variable" if c.dc.variable_mesh else "uniform",
     )
+    if c.dc.variable_mesh:  # the warm start moves one sample, as the controller's
+        dc.set_shift(c.sample_time, c._data.duration, c._data.interval_fractions)
+    return dc
 
 
 def _observer_numbers(c: NmpcController) -> dict[str, np.ndarray]:
@@ -524,6 +528,7 @@ def step_function(
         weights,
         num["soft_weight"],
         c._data.duration,
+        *([_inverse_fractions(dc, c._data)] if dc.variable_mesh else []),
         ca.repmat(tau_hat, nd * (N + 1), 1),
         ca.repmat(tau_hat, nd * d * N, 1),
         ca.vec(vals[:, :nb]),
@@ -589,6 +594,12 @@ def step_function(
         ["t", "meas", "ref", "mem", *(["constants"] if num.inputs() else [])],
         names_out,
     )
+
+
+def _inverse_fractions(dc: DirectCollocation, data) -> np.ndarray:
+    """1 / f_k of a variable mesh, as `DirectCollocation.parameters` puts them."""
+    f = dc.interval_fractions(data.interval_fractions)
+    return np.full(dc.N, float(dc.N)) if f is None else 1.0 / f
 
 
 def _slack_max(dc: DirectCollocation, W):

@@ -8,14 +8,17 @@ and solve the tracking OCP of `ocp/problems.py` over N intervals of one sample e
 volumes, stroke and cable tension are exact-penalty (L1) soft constraints, so that a
 disturbance or mismatch never makes a step infeasible; flows are hard bounds.
 
-Solvers: `ipopt` (the reference, interior point, full convergence each step), `fatrop`
-(structure-exploiting interior point on the stage-wise layout of `DirectCollocation`),
-`sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample with a sparse QP —
-qrqp, the default, or hpipm on the stage-wise layout, osqp, highs … — warm-started from the
-shifted solution; the default) and `rti_condensed` (the same real-time iteration on the same
-NLP with a Gauss-Newton Hessian, the collocation states and the boundary states eliminated
-interval by interval, so that the QP is dense in the 80 flows and the soft rows' slacks:
-`ocp/condensed.py`, qpsol qpoases or daqp; measured in benchmarks/README.md, issue 12).
+Solvers: `rti_riccati` (the default: one Gauss-Newton SQP iteration per sample on the same
+NLP, the collocation states eliminated interval by interval so that the QP is an optimal-
+control QP in the 6 node states and the 4 flows, solved by a Riccati interior point in C,
+`ocp/riccati_rti.py`, `codegen/c/ocpqp.c`), `ipopt` (the reference, interior point, full
+convergence each step), `fatrop` (structure-exploiting interior point on the stage-wise layout
+of `DirectCollocation`), `sqp_rti` (SQP real-time iteration: one sqpmethod iteration per sample
+with the exact, eigen-clipped Hessian and a sparse QP — qrqp, or hpipm on the stage-wise
+layout, osqp, highs … — warm-started from the shifted primal and dual solution) and
+`rti_condensed` (the Gauss-Newton iteration with the boundary states eliminated too, so that
+the QP is dense in the 80 flows and the soft rows' slacks: `ocp/condensed.py`, qpsol qpoases or
+daqp). Measured in benchmarks/README.md (issue 12).
 A failed step (solver status, a non-finite solution, or a solver that raises) falls back to
 the shifted previous plan's next input, is logged and counted; after `fallback_steps` consecutive
 failures, or without any plan (a failed first solve), the controller goes to a declared safe
@@ -140,7 +143,12 @@ class NmpcSettings:
     #: (theta, stiffness, flow, rate, co_contraction); None: `DEFAULT_WEIGHTS` of the objective
     weights: tuple[float, float, float, float, float] | None = None
     soft_weight: float = SOFT_WEIGHT
-    solver: str = "sqp_rti"
+    #: `rti_riccati` (the default): one Gauss-Newton SQP iteration a sample on the stage-wise
+    #: QP, solved by the Riccati interior point of codegen/c/ocpqp.c (ocp/riccati_rti.py);
+    #: `sqp_rti`: one SQP iteration with the exact, eigen-clipped Hessian and a sparse QP
+    #: (`qpsol`); `rti_condensed`: a Gauss-Newton iteration on the dense QP in the flows;
+    #: `ipopt`, `fatrop`: to convergence
+    solver: str = "rti_riccati"
     #: QP solver of `sqp_rti`: qrqp (active set, sparse QR; the default) or a structure-exploiting
     #: one on the stage-wise layout (`STRUCTURED_QPSOLS`: hpipm), or any CasADi conic plugin;
     #: of `rti_condensed`: a dense one, qpoases or daqp (`ocp.condensed.CONDENSED_QPSOLS`)
@@ -360,8 +368,10 @@ class NmpcController:
         # the horizon's intervals: uniform (one sample each), or growing (`horizon_duration`)
         lengths = horizon_intervals(self.sample_time, self.s.horizon, self.s.horizon_duration)
         uniform = bool(np.all(lengths == self.sample_time))
-        if not uniform and self.s.solver in ("rti_condensed", "rti_riccati"):
-            raise ValueError(f"horizon_duration: {self.s.solver} takes uniform intervals")
+        if self.s.solver == "rti_riccati" and self.s.sqp_iterations != 1:
+            raise ValueError("sqp_iterations: rti_riccati takes one (solver: sqp_rti for more)")
+        if not uniform and self.s.solver == "rti_condensed":
+            raise ValueError("horizon_duration: rti_condensed takes uniform intervals")
         duration = float(lengths.sum()) if not uniform else self.s.horizon * self.sample_time
         fractions = None if uniform else lengths / lengths.sum()
         #: the horizon's node times after the sample's [s]
@@ -779,7 +789,7 @@ class NmpcController:
         step = self._compiled
         if self._memory is None:
             self._memory = memory_of(self)
-        nodes = m.t + self.sample_time * np.arange(self.dc.N + 1)  # as `_govern`
+        nodes = m.t + self._node_offsets  # as `_govern`
         step.ref[0::2] = self.reference.theta(nodes)
         step.ref[1::2] = self.reference.stiffness(nodes)
         result = step(m.t, [m.theta, m.omega, *m.pressures], self._memory)
@@ -919,17 +929,21 @@ class NmpcController:
             log.warning("%s: solver raised at t = %.4g s: %s", self.name, self._prev_t, exc)
             return None
 
-    def _solve_condensed(self, start: WarmStart) -> CollocationSolution:
+    def _solve_condensed(self, start: WarmStart) -> CollocationSolution | None:
         """One condensed real-time iteration (`ocp/condensed.py`) from the shifted plan; a QP
         the dense solver does not solve is a failed step."""
         b = self._bounds
         p = self.dc.parameters(self._data)
         t0 = time.perf_counter()
         args = (start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg)
-        if isinstance(self._rti, CondensedRti):
-            w, stats = self._rti.step(*args, self.s.condensed_warm)
-        else:
-            w, stats = self._rti.step(*args)
+        try:
+            if isinstance(self._rti, CondensedRti):
+                w, stats = self._rti.step(*args, self.s.condensed_warm)
+            else:
+                w, stats = self._rti.step(*args)
+        except RuntimeError as exc:  # a solver that raises: a failed step like any other
+            log.warning("%s: QP solver raised at t = %.4g s: %s", self.name, self._prev_t, exc)
+            return None
         ok = bool(stats.get("success", False))
         raw = {"x": w, "lam_x": start.lam_x0, "lam_g": start.lam_g0}
         return CollocationSolution(

@@ -78,6 +78,7 @@ class NlpBlocks:
         ]
 
     def rows(self, block: str, k: int, n: int) -> list[int]:
+        """The constraint rows of `block`'s k-th group of `n` rows."""
         start = self.dc.block_slice(block).start
         return list(range(start + k * n, start + (k + 1) * n))
 

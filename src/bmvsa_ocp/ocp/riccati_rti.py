@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 QP_INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu")
 QP_INPUTS = (*QP_INPUTS, "x0")
 QP_OUTPUTS = ("u", "x", "s", "stats")
+#: the least width of a flow's box in the QP (scaled flows, of order 1)
+FIXED_FLOW_WIDTH = 1e-8
 
 
 def check_transcription(dc: DirectCollocation) -> None:
@@ -53,10 +55,9 @@ def check_transcription(dc: DirectCollocation) -> None:
         or dc.free_initial
         or dc.stagewise
         or dc.structure.free_time
-        or dc.variable_mesh
     ):
         raise ValueError(
-            "the Riccati iteration takes a fixed, uniform horizon with soft path rows at the "
+            "the Riccati iteration takes a fixed horizon with soft path rows at the "
             f"boundaries only and no other rows (this one has {names})"
         )
     keys = [k for k, (a, b) in sorted(dc._offsets.items(), key=lambda kv: kv[1][0]) if b > a]
@@ -197,7 +198,13 @@ class RiccatiRti:
             "lg": lb_s - c,
             "ug": ub_s - c,
             "rho": gf[o["SL"][0] : o["SL"][1]],
-            "lbu": lbx[o["U"][0] : o["U"][1]] - wu,
+            # a flow fixed by its bounds (a stuck valve, `control.diagnosis`) keeps a box of
+            # FIXED_FLOW_WIDTH: an interior point has no interior in a zero-width one
+            # (measured: the iteration cap at every sample of a stuck q11 on the top design)
+            "lbu": ca.fmin(
+                lbx[o["U"][0] : o["U"][1]], ubx[o["U"][0] : o["U"][1]] - FIXED_FLOW_WIDTH
+            )
+            - wu,
             "ubu": ubx[o["U"][0] : o["U"][1]] - wu,
             "x0": x0,
         }

@@ -299,6 +299,13 @@ class NmpcSpec(BaseModel):
             )
         if self.solver != "rti_condensed" and self.qpsol == "daqp+qpoases":
             raise ValueError("qpsol daqp+qpoases is rti_condensed's (solver: rti_condensed)")
+        if self.solver == "rti_riccati":
+            for name in ("qpsol", "sqp_iterations"):
+                if getattr(self, name) != getattr(_NMPC, name):
+                    raise ValueError(
+                        f"{name} is sqp_rti's: solver rti_riccati takes one iteration a sample "
+                        "on its own stage QP (set solver: sqp_rti to choose them)"
+                    )
         return self
 
     def settings(self, sample_time: float, objective: str) -> NmpcSettings:
