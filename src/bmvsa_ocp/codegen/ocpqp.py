@@ -378,6 +378,9 @@ def append_sources(text: str, dims: tuple[int, int, int, int], name: str = "bmvs
         f"#define BMVSA_QP_NX {nx}",
         f"#define BMVSA_QP_NU {nu}",
         f"#define BMVSA_QP_NG {ng}",
+        # a QP that did not converge fails the step (its return code): the compiled step is
+        # then redone by the Python path, and `bmvsa_nmpc_step` returns nonzero, valves closed
+        "#define BMVSA_QP_FAIL_RETURN 1",
     ]
     parts = [text, "\n/* ---- bmvsa-ocp: the stage QP's solver (codegen/c), appended ---- */"]
     # at the standalone library's optimisation level, whatever the generated code's: the same
