@@ -254,10 +254,10 @@ MAKEFILE = """\
 #   make            libbmvsa_nmpc.a and the replay program
 #   ./replay log.csv [REPEATS]
 # The generated solver (bmvsa_nmpc_casadi.c, {gen_kib} KiB of straight-line derivative code) is
-# compiled at GENFLAGS: at -O2 gcc takes minutes on it, at -O1 seconds (docs/codegen.md).
+# compiled at GENFLAGS: {genflags_note} (docs/codegen.md).
 CC = gcc
 CFLAGS = -O2 -std=c99 -Wall
-GENFLAGS = -O1
+GENFLAGS = {genflags}
 AR = ar
 
 all: libbmvsa_nmpc.a replay

@@ -116,6 +116,18 @@ def _estimator_fields(c) -> dict:
     }
 
 
+def _generated_flags(c) -> dict:
+    """The generated file's optimisation level and why (measured on this machine, paper log):
+    rti_riccati's 1.7 MB at -O2 in 28 s, 8 % faster than at -O1 (13 s), the same commands;
+    sqp_rti's 3.7 MB at -O2 took 83 s and ran no faster."""
+    if c.s.solver == "rti_riccati":
+        return {
+            "genflags": "-O2",
+            "genflags_note": "-O2 compiles in about 30 s, 8 % faster than -O1",
+        }
+    return {"genflags": "-O1", "genflags_note": "at -O2 gcc takes minutes on it, at -O1 seconds"}
+
+
 def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, duration) -> dict:
     cg = ca.CodeGenerator(f"{CASADI_FILE}.c", {"with_header": True})
     cg.add(step)
@@ -166,7 +178,9 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
     (tmp / "bmvsa_nmpc.c").write_text(c_sources.WRAPPER.format(memory0=lines, **fields))
     (tmp / "replay.c").write_text(c_sources.REPLAY)
     gen_kib = (tmp / f"{CASADI_FILE}.c").stat().st_size // 1024
-    (tmp / "Makefile").write_text(c_sources.MAKEFILE.format(name=c.name, gen_kib=gen_kib))
+    (tmp / "Makefile").write_text(
+        c_sources.MAKEFILE.format(name=c.name, gen_kib=gen_kib, **_generated_flags(c))
+    )
     write_log(tmp / "log.csv", log, c.dc.N, commands)
     return {
         "controller": c.name,
