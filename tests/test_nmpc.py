@@ -275,7 +275,7 @@ def test_hpipm_real_time_iteration_keeps_the_limits_and_tracks_like_qrqp():
     and θ, K_joint tracked like qrqp's within 5 % RMS."""
     duration = 2.5
     runs = {
-        q: closed_loop(nmpc(STRESS, qpsol=q, jit=False), STRESS, duration)
+        q: closed_loop(nmpc(STRESS, solver="sqp_rti", qpsol=q, jit=False), STRESS, duration)
         for q in ("qrqp", "hpipm")
     }
     assert_keeps_limits_and_tracks_like(runs["hpipm"], runs["qrqp"], rel=0.05)

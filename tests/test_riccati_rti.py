@@ -56,11 +56,13 @@ def test_stage_qp_step_is_the_condensed_step(reference_controller):
 
 def test_riccati_iteration_refuses_a_transcription_it_does_not_take():
     """Limits at every collocation point (rows the stage QP has no place for) are refused with
-    the reason, as are more SQP iterations than one."""
+    the reason, as are more SQP iterations than one and a QP solver of sqp_rti's."""
     with pytest.raises(ValueError, match="boundaries only"):
         nmpc(PAPER, solver="rti_riccati", path_points="all", jit=False)
     with pytest.raises(ValueError, match="sqp_iterations"):
         nmpc(PAPER, solver="rti_riccati", sqp_iterations=2, jit=False)
+    with pytest.raises(ValueError, match="qpsol 'hpipm' is sqp_rti's"):
+        nmpc(PAPER, qpsol="hpipm", jit=False)
 
 
 @NEEDS_CC

@@ -807,6 +807,8 @@ def _nmpc_file(tmp_path, nmpc: dict):
         ({"solver": "rti_condensed"}, "solver rti_condensed solves a dense QP"),
         ({"qpsol": "daqp+qpoases"}, "qpsol daqp+qpoases is rti_condensed's"),
         ({"solver": "rti_condensed", "qpsol": "qpoases", "condensed_slacks": "all"}, "row"),
+        ({"qpsol": "hpipm"}, "qpsol is sqp_rti's: solver rti_riccati"),
+        ({"sqp_iterations": 2}, "sqp_iterations is sqp_rti's: solver rti_riccati"),
     ],
 )
 def test_the_condensed_iterations_settings_are_checked(tmp_path, capsys, nmpc, message):

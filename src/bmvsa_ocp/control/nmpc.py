@@ -370,6 +370,11 @@ class NmpcController:
         uniform = bool(np.all(lengths == self.sample_time))
         if self.s.solver == "rti_riccati" and self.s.sqp_iterations != 1:
             raise ValueError("sqp_iterations: rti_riccati takes one (solver: sqp_rti for more)")
+        if self.s.solver == "rti_riccati" and self.s.qpsol != "qrqp":
+            raise ValueError(
+                f"qpsol {self.s.qpsol!r} is sqp_rti's QP solver: rti_riccati solves its stage QP "
+                "itself (solver: sqp_rti to choose one)"
+            )
         if not uniform and self.s.solver == "rti_condensed":
             raise ValueError("horizon_duration: rti_condensed takes uniform intervals")
         duration = float(lengths.sum()) if not uniform else self.s.horizon * self.sample_time
