@@ -49,10 +49,11 @@ NOISY = {
 }
 
 
-@cache
-def run(name: str, noisy: bool = False, duration: float = 0.6):
-    """One closed loop of the default NMPC with fault `name` at 0.3 s."""
-    fault = FAULTS[name]
+def _paper_type_run(name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None):
+    """One closed loop of an NMPC (its `nmpc` block, if given) at Table I on the paper-type
+    scenario (θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m square moment at 1 Hz) with
+    these `faults`, the gauges and encoder `NOISY` if `noisy`."""
+    controller = {"name": "nmpc", "type": "nmpc", "sample_time": 0.005}
     doc = {
         "name": name,
         "model": {"parameters": "lugo2019"},
@@ -73,18 +74,9 @@ def run(name: str, noisy: bool = False, duration: float = 0.6):
                 "frequency": 1.0,
                 "phase": 0.5,
             },
-            "faults": [] if fault is None else [{**fault, "time": FAULT_TIME}],
+            "faults": faults,
         },
-        # on by default where faults are injected; asked for here so that the fault-free
-        # runs check for false alarms
-        "controllers": [
-            {
-                "name": "nmpc",
-                "type": "nmpc",
-                "sample_time": 0.005,
-                "nmpc": {"fault_diagnosis": True},
-            }
-        ],
+        "controllers": [{**controller, **({"nmpc": nmpc} if nmpc else {})}],
         **({"sensors": NOISY} if noisy else {}),
     }
     path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_")) / f"{name}.yaml"
@@ -92,6 +84,16 @@ def run(name: str, noisy: bool = False, duration: float = 0.6):
     (sim,) = load_simulations(path)
     (ctrl,) = sim.controllers()
     return sim, run_controller(sim, ctrl)
+
+
+@cache
+def run(name: str, noisy: bool = False, duration: float = 0.6):
+    """One closed loop of the default NMPC with fault `name` at 0.3 s."""
+    fault = FAULTS[name]
+    faults = [] if fault is None else [{**fault, "time": FAULT_TIME}]
+    # on by default where faults are injected; asked for here so that the fault-free runs
+    # check for false alarms
+    return _paper_type_run(name, faults, duration, noisy, {"fault_diagnosis": True})
 
 
 def test_without_a_fault_nothing_is_flagged():
@@ -361,36 +363,7 @@ def run_leak(accumulator: str, rate: float, time: float, noisy: bool, duration: 
     """The paper-type scenario of `run` at Table I with a gas leak of `rate` on `accumulator`
     from `time` (a leak slower than the CUSUM's allowance)."""
     fault = {"type": "gas_leak", "accumulator": accumulator, "rate": rate, "time": time}
-    doc = {
-        "name": "slow_leak",
-        "model": {"parameters": "lugo2019"},
-        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
-        "scenario": {
-            "duration": duration,
-            "theta_ref": {
-                "type": "sine",
-                "offset": math.pi / 2,
-                "amplitude": math.pi / 4,
-                "frequency": 0.5,
-            },
-            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
-            "tau_ext": {
-                "type": "square",
-                "baseline": 0.0,
-                "amplitude": 0.5,
-                "frequency": 1.0,
-                "phase": 0.5,
-            },
-            "faults": [fault],
-        },
-        "controllers": [{"name": "nmpc", "type": "nmpc", "sample_time": 0.005}],
-        **({"sensors": NOISY} if noisy else {}),
-    }
-    path = Path(tempfile.mkdtemp(prefix="bmvsa_slow_leak_")) / "slow_leak.yaml"
-    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
-    (sim,) = load_simulations(path)
-    (ctrl,) = sim.controllers()
-    return sim, run_controller(sim, ctrl)
+    return _paper_type_run("slow_leak", [fault], duration, noisy, None)
 
 
 @pytest.mark.parametrize(

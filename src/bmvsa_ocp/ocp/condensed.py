@@ -38,6 +38,27 @@ CONDENSED_QPSOLS = ("daqp", "qpoases", "daqp+qpoases")
 SLACK_MODES = ("point", "row")
 
 
+def check_layout(dc: DirectCollocation, what: str) -> None:
+    """Raise ValueError (naming `what`) for a transcription a Gauss-Newton condensing cannot
+    take: one needs a least-squares cost, a fixed horizon, and no rows but the initial state,
+    the defects, the continuity and the soft path rows at the boundaries."""
+    if dc.residuals is None:
+        raise ValueError(f"{what} needs a least-squares cost (stage_residuals)")
+    names = [b.name for b in dc.constraint_layout()]
+    if (
+        names != ["initial", "defect", "continuity", "path", "soft_lower", "soft_upper"]
+        or dc.n_hard
+        or dc.n_int
+        or dc.free_initial
+        or dc.stagewise
+        or dc.structure.free_time
+    ):
+        raise ValueError(
+            f"{what} takes a fixed-horizon transcription with soft path rows at the "
+            f"boundaries only and no other rows (this one has {names})"
+        )
+
+
 class NlpBlocks:
     """The blocks of `dc`'s NLP that a condensing reads, interval by interval: index helpers
     (`X(k)`, `C(k)`, `U(k)`, `S(k)`: the primal entries of node k's state, interval k's
@@ -123,21 +144,7 @@ class CondensedRti:
             raise ValueError(f"condensed QP solver: one of {CONDENSED_QPSOLS}, not {qpsol!r}")
         if slacks not in SLACK_MODES:
             raise ValueError(f"slacks must be one of {SLACK_MODES}, got {slacks!r}")
-        if dc.residuals is None:
-            raise ValueError("the condensed iteration needs a least-squares cost (stage_residuals)")
-        names = [b.name for b in dc.constraint_layout()]
-        if (
-            names != ["initial", "defect", "continuity", "path", "soft_lower", "soft_upper"]
-            or dc.n_hard
-            or dc.n_int
-            or dc.free_initial
-            or dc.stagewise
-            or dc.structure.free_time
-        ):
-            raise ValueError(
-                "the condensed iteration takes a fixed-horizon transcription with soft path rows "
-                f"at the boundaries only and no other rows (this one has {names})"
-            )
+        check_layout(dc, "the condensed iteration")
         self.dc, self.qpsol, self.slacks = dc, qpsol, slacks
         self.eps = slack_regularisation
         self._build(jit_compile, qp_options or {})

@@ -29,37 +29,23 @@ import logging
 import casadi as ca
 import numpy as np
 
+from bmvsa_ocp.codegen import ocpqp
+from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.ocp.collocation import DirectCollocation
-from bmvsa_ocp.ocp.condensed import CondensedRti, NlpBlocks
+from bmvsa_ocp.ocp.condensed import CondensedRti, NlpBlocks, check_layout
 
 log = logging.getLogger(__name__)
 
 #: the QP's inputs and outputs (codegen/c/ocpqp_casadi.c), in order
-QP_INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu")
-QP_INPUTS = (*QP_INPUTS, "x0")
-QP_OUTPUTS = ("u", "x", "s", "stats")
+QP_INPUTS, QP_OUTPUTS = ocpqp.INPUTS, ocpqp.OUTPUTS
 #: the least width of a flow's box in the QP (scaled flows, of order 1)
 FIXED_FLOW_WIDTH = 1e-8
 
 
 def check_transcription(dc: DirectCollocation) -> None:
-    """Raise ValueError for a transcription this iteration does not take (as the condensed
-    one: fixed horizon, soft rows at the boundaries, a least-squares cost, no other rows)."""
-    names = [b.name for b in dc.constraint_layout()]
-    if dc.residuals is None:
-        raise ValueError("the Riccati iteration needs a least-squares cost (stage_residuals)")
-    if (
-        names != ["initial", "defect", "continuity", "path", "soft_lower", "soft_upper"]
-        or dc.n_hard
-        or dc.n_int
-        or dc.free_initial
-        or dc.stagewise
-        or dc.structure.free_time
-    ):
-        raise ValueError(
-            "the Riccati iteration takes a fixed horizon with soft path rows at the "
-            f"boundaries only and no other rows (this one has {names})"
-        )
+    """Raise ValueError for a transcription this iteration does not take: what the condensed
+    one refuses (`condensed.check_layout`), and a primal of other blocks than X, XC, U, SL."""
+    check_layout(dc, "the Riccati iteration")
     keys = [k for k, (a, b) in sorted(dc._offsets.items(), key=lambda kv: kv[1][0]) if b > a]
     if keys != ["X", "XC", "U", "SL"]:
         raise ValueError(f"the Riccati iteration takes the primal X, XC, U, SL, not {keys}")
@@ -237,25 +223,7 @@ def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.F
     `QP_OUTPUTS`, solved by a CasADi conic (`qpsol`) on its sparse form: the reference the
     compiled solver is tested against. Its stats are zeros: a solve the conic fails raises
     (in a compiled graph: a non-zero return code)."""
-    sym = {
-        "A": (nx * nx * N),
-        "B": (nx * nu * N),
-        "b": (nx * N),
-        "Q": (nx * nx * (N + 1)),
-        "S": (nu * nx * N),
-        "R": (nu * nu * N),
-        "q": (nx * (N + 1)),
-        "r": (nu * N),
-        "C": (ns * nx * N),
-        "D": (ns * nu * N),
-        "lg": (ns * N),
-        "ug": (ns * N),
-        "rho": (ns * N),
-        "lbu": (nu * N),
-        "ubu": (nu * N),
-        "x0": nx,
-    }
-    d = {n: ca.MX.sym(n, size) for n, size in sym.items()}
+    d = {n: ca.MX.sym(n, size) for n, size in ocpqp.input_sizes(N, nx, nu, ns).items()}
 
     def blk(name, k, rows, cols):
         return ca.reshape(d[name][k * rows * cols : (k + 1) * rows * cols], rows, cols)
@@ -331,9 +299,6 @@ def riccati_qp(dc: DirectCollocation) -> ca.Function:
     (`codegen.ocpqp.build_external`, cached per machine); without gcc, with a warning, the
     same QP by CasADi's qrqp on its sparse form (`reference_qp`: the same plan to the
     solvers' tolerance, slower)."""
-    from bmvsa_ocp.codegen import ocpqp
-    from bmvsa_ocp.ocp import jit
-
     if not jit.compiler_available():
         log.warning("no C compiler (gcc): the stage QP is solved by qrqp (slower)")
         return reference_qp(dc.N, dc.nx, dc.nu, dc.n_soft)
