@@ -528,7 +528,7 @@ def step_function(
         weights,
         num["soft_weight"],
         c._data.duration,
-        *([_inverse_fractions(dc, c._data)] if dc.variable_mesh else []),
+        *([dc.inverse_fractions(c._data.interval_fractions)] if dc.variable_mesh else []),
         ca.repmat(tau_hat, nd * (N + 1), 1),
         ca.repmat(tau_hat, nd * d * N, 1),
         ca.vec(vals[:, :nb]),
@@ -594,12 +594,6 @@ def step_function(
         ["t", "meas", "ref", "mem", *(["constants"] if num.inputs() else [])],
         names_out,
     )
-
-
-def _inverse_fractions(dc: DirectCollocation, data) -> np.ndarray:
-    """1 / f_k of a variable mesh, as `DirectCollocation.parameters` puts them."""
-    f = dc.interval_fractions(data.interval_fractions)
-    return np.full(dc.N, float(dc.N)) if f is None else 1.0 / f
 
 
 def _slack_max(dc: DirectCollocation, W):

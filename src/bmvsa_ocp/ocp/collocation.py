@@ -967,6 +967,12 @@ class DirectCollocation:
         colloc = vals[:, nb:].T.ravel()  # [k, j] interval-major, then row: (k, j, row) order
         return boundary, colloc
 
+    def inverse_fractions(self, fractions=None) -> np.ndarray:
+        """1 / f_k of a variable mesh, as the parameter vector holds them (N on the uniform
+        grid)."""
+        f = self.interval_fractions(fractions)
+        return np.full(self.N, float(self.N)) if f is None else 1.0 / f
+
     def parameters(self, data: OcpData) -> np.ndarray:
         """The NLP parameter vector for `data`."""
         f = self.interval_fractions(data.interval_fractions)
@@ -977,9 +983,7 @@ class DirectCollocation:
             np.asarray(data.params, dtype=float).ravel(),
             np.asarray(data.weights, dtype=float).ravel(),
             np.array([data.soft_weight, data.duration], dtype=float),
-            (np.full(self.N, float(self.N)) if f is None else 1.0 / f)
-            if self.variable_mesh
-            else np.zeros(0),
+            self.inverse_fractions(data.interval_fractions) if self.variable_mesh else np.zeros(0),
             Db,
             Dc,
             Rb,
