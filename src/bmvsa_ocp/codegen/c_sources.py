@@ -254,11 +254,12 @@ MAKEFILE = """\
 #   make            libbmvsa_nmpc.a and the replay program
 #   ./replay log.csv [REPEATS]
 # The generated solver (bmvsa_nmpc_casadi.c, {gen_kib} KiB of straight-line derivative code) is
-# compiled at GENFLAGS: {genflags_note} (docs/codegen.md).
+# compiled at GENFLAGS: {genflags_note} (docs/codegen.md).{extra_note}
 CC = gcc
 CFLAGS = -O2 -std=c99 -Wall
-GENFLAGS = {genflags}
+GENFLAGS = {genflags}{extra_flags}
 AR = ar
+OBJECTS = bmvsa_nmpc.o bmvsa_nmpc_casadi.o{extra_objects}
 
 all: libbmvsa_nmpc.a replay
 
@@ -267,9 +268,9 @@ bmvsa_nmpc_casadi.o: bmvsa_nmpc_casadi.c bmvsa_nmpc_casadi.h
 
 bmvsa_nmpc.o: bmvsa_nmpc.c bmvsa_nmpc.h bmvsa_nmpc_casadi.h
 \t$(CC) $(CFLAGS) -c bmvsa_nmpc.c -o $@
-
-libbmvsa_nmpc.a: bmvsa_nmpc.o bmvsa_nmpc_casadi.o
-\t$(AR) rcs $@ bmvsa_nmpc.o bmvsa_nmpc_casadi.o
+{extra_rules}
+libbmvsa_nmpc.a: $(OBJECTS)
+\t$(AR) rcs $@ $(OBJECTS)
 
 replay: replay.c bmvsa_nmpc.h libbmvsa_nmpc.a
 \t$(CC) $(CFLAGS) replay.c -L. -lbmvsa_nmpc -lm -o $@
@@ -279,3 +280,19 @@ clean:
 
 .PHONY: all clean
 """
+
+#: what the Makefile adds for the stage QP's solver (rti_riccati): a translation unit of its
+#: own at its own flags (each entry formatted with `file`, its name, `stem` without ".c", and
+#: `qpflags`: those of the package's solver on the machine generating)
+QP_MAKEFILE = {
+    "extra_note": (
+        "\n# The stage QP's solver ({file}, hand-written: codegen/c in the package) is"
+        "\n# compiled at QPFLAGS: -O2 with the vectoriser, for the build machine's instruction"
+        "\n# set; for another target give its own, e.g. make QPFLAGS='-O2 -ftree-vectorize"
+        "\n# -mcpu=cortex-a72'."
+    ),
+    "extra_flags": "\nQPFLAGS = {qpflags}",
+    "extra_objects": " {stem}.o",
+    "extra_rules": "\n{stem}.o: {file}\n\t$(CC) $(QPFLAGS) -std=c99 -c {file} -o $@\n",
+}
+NO_EXTRA = {"extra_note": "", "extra_flags": "", "extra_objects": "", "extra_rules": ""}

@@ -1,10 +1,11 @@
 """The NMPC's steady step as one call of compiled code from Python (issue 12, item 1).
 
 `CompiledStep.build(controller)` takes the step Function of `codegen.step` — governor,
-estimator, tightening, parameter vector, shift, one SQP iteration with qrqp, the command and
-the next memory — with the design's numbers as an input vector (`constants="input"`), so
-that one compiled artifact serves every design of a structure, and compiles it — generated
-C with the qrqp edit of `codegen/patch.py`, as the C code of `bmvsa-ocp codegen` — into the
+estimator, tightening, parameter vector, shift, one SQP iteration (the stage QP's Riccati
+interior point, or qrqp for sqp_rti), the command and the next memory — with the design's
+numbers as an input vector (`constants="input"`), so that one compiled artifact serves every
+design of a structure, and compiles it — generated C built as `codegen.patch.step_build`
+says, as the C code of `bmvsa-ocp codegen` — into the
 per-machine cache of `ocp/jit.py` (`jit.compiled`: a second controller of the same
 structure, in this process or a later one, loads it). `NmpcController.step` calls it on a
 steady sample (`NmpcSettings.compiled_step`); everything else stays in its Python path.
@@ -102,10 +103,10 @@ class CompiledStep:
         function = step_function(controller, constants="input", signals=True)
         if function.name_out() != list(STEP_OUTPUTS):
             raise AssertionError(f"step outputs {function.name_out()}, expected {STEP_OUTPUTS}")
-        edit, edit_name = patch.step_edit(controller)
-        path = str(jit.library_path(function, edit_name))
+        build = patch.step_build(controller)
+        path = str(jit.library_path(function, build.edit_name, build.sources))
         if path not in _LOADED:
-            _LOADED[path] = jit.compiled(function, edit, edit_name)
+            _LOADED[path] = jit.compiled(function, build.edit, build.edit_name, build.sources)
         constants = StepConstants(design_numbers(controller)).vector()
         return cls(_LOADED[path], constants, memory_layout(controller))
 

@@ -128,13 +128,27 @@ def _generated_flags(c) -> dict:
     return {"genflags": "-O1", "genflags_note": "at -O2 gcc takes minutes on it, at -O1 seconds"}
 
 
+def _extra_rules(build: patch.StepBuild) -> dict:
+    """The Makefile's lines for the step's hand-written translation unit (the stage QP's
+    solver), at the flags the package compiles it with here; none for sqp_rti."""
+    if not build.sources:
+        return c_sources.NO_EXTRA
+    (extra,) = build.sources  # one: the rules below are written for it
+    names = {"file": extra.file_name, "stem": extra.file_name.removesuffix(".c")}
+    names["qpflags"] = " ".join(extra.flags)
+    return {k: v.format(**names) for k, v in c_sources.QP_MAKEFILE.items()}
+
+
 def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, duration) -> dict:
     cg = ca.CodeGenerator(f"{CASADI_FILE}.c", {"with_header": True})
     cg.add(step)
     cg.generate(str(tmp) + "/")
     source = tmp / f"{CASADI_FILE}.c"
-    edit, _ = patch.step_edit(c)
-    source.write_text(edit(source.read_text()))
+    build = patch.step_build(c)
+    if build.edit is not None:
+        source.write_text(build.edit(source.read_text()))
+    for extra in build.sources:
+        (tmp / extra.file_name).write_text(extra.text)
     sizes = {
         key: int(step.sz_arg() if key == "arg" else getattr(step, f"sz_{key}")())
         for key in ("arg", "res", "iw", "w")
@@ -163,7 +177,7 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
         fn=CASADI_NAME,
         iteration=(
             "one Gauss-Newton SQP iteration on the stage-wise QP (the Riccati interior point "
-            "of ocpqp.c, appended to bmvsa_nmpc_casadi.c)"
+            "of ocpqp.c, bmvsa_ocpqp.c)"
             if c.s.solver == "rti_riccati"
             else "one SQP iteration (qrqp)"
         ),
@@ -179,7 +193,9 @@ def _write(tmp: Path, c, step: ca.Function, log: MeasurementLog, sim, file, dura
     (tmp / "replay.c").write_text(c_sources.REPLAY)
     gen_kib = (tmp / f"{CASADI_FILE}.c").stat().st_size // 1024
     (tmp / "Makefile").write_text(
-        c_sources.MAKEFILE.format(name=c.name, gen_kib=gen_kib, **_generated_flags(c))
+        c_sources.MAKEFILE.format(
+            name=c.name, gen_kib=gen_kib, **_generated_flags(c), **_extra_rules(build)
+        )
     )
     write_log(tmp / "log.csv", log, c.dc.N, commands)
     return {

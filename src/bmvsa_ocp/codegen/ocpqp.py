@@ -24,6 +24,7 @@ flattened column-major, blocks one after the other.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
@@ -35,7 +36,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from bmvsa_ocp.ocp.jit import cache_directory
+from bmvsa_ocp.ocp.jit import ExtraSource, cache_directory
 
 #: the C sources: API header, plain (run-time sizes) solver, CasADi wrapper (fixed sizes),
 #: the solver body both include
@@ -49,7 +50,12 @@ SOURCES = (
 #: the external's inputs and outputs, in order
 INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu", "x0")
 OUTPUTS = ("u", "x", "s", "stats")
-CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99")
+#: how the solver is compiled wherever it is (its external, the compiled step, the default of
+#: the codegen folder's Makefile): -O2 with the loop vectoriser, for the machine it runs on
+#: (`arch_flags`). Measured on the paper log's C replay: 195 µs median against 255 µs at
+#: plain -O2 (benchmarks/README.md).
+OPT_FLAGS = ("-O2", "-ftree-vectorize")
+CFLAGS = ("-fPIC", "-shared", "-std=c99")
 #: a bound at least this large in magnitude (or non-finite) is absent
 BIG_BOUND = 1e19
 
@@ -89,6 +95,38 @@ def _defines(N: int, nx: int, nu: int, ng: int, name: str, options: dict) -> lis
     return flags
 
 
+@functools.cache
+def arch_flags() -> tuple[str, ...]:
+    """``("-march=native",)`` if gcc takes it here (the kernels then use the machine's vector
+    units: AVX2/FMA or AVX-512 where there are), else nothing."""
+    if shutil.which("gcc") is None:
+        return ()
+    probe = subprocess.run(
+        ["gcc", "-march=native", "-Q", "--help=target"], capture_output=True, text=True
+    )
+    return ("-march=native",) if probe.returncode == 0 else ()
+
+
+@functools.cache
+def native_arch() -> str:
+    """What ``-march=native`` means on this machine (gcc's resolved -march and the target
+    switches it turns on), for the cache keys of what is compiled with `arch_flags`: a cache
+    shared by two kinds of processor keeps one library per kind."""
+    if not arch_flags():
+        return ""
+    probe = subprocess.run(
+        ["gcc", "-march=native", "-Q", "--help=target"], capture_output=True, text=True
+    )
+    enabled = [line.split()[0] for line in probe.stdout.splitlines() if "[enabled]" in line]
+    march = [line.split()[-1] for line in probe.stdout.splitlines() if "-march=" in line]
+    return hashlib.sha256(" ".join(march[:1] + enabled).encode()).hexdigest()[:16]
+
+
+def compile_flags() -> list[str]:
+    """The solver's optimisation and architecture flags (`OPT_FLAGS`, `arch_flags`)."""
+    return [*OPT_FLAGS, *arch_flags()]
+
+
 def build_library(N: int, nx: int, nu: int, ng: int, name: str = "bmvsa_ocpqp", **options) -> Path:
     """Compile solver + wrapper into a shared library in the cache (if not there yet) and
     return its path. `options` become compile-time settings, e.g. ``max_iter=1``, ``tol=1e-8``,
@@ -96,11 +134,11 @@ def build_library(N: int, nx: int, nu: int, ng: int, name: str = "bmvsa_ocpqp", 
     sizes and the flags, so an edit of the sources gives a new library."""
     if shutil.which("gcc") is None:
         raise RuntimeError("gcc is needed to build the OCP-QP external")
-    flags = [*CFLAGS, *_defines(N, nx, nu, ng, name, options)]
+    flags = [*compile_flags(), *CFLAGS, *_defines(N, nx, nu, ng, name, options)]
     digest = hashlib.sha256()
     for path in SOURCES:
         digest.update(path.read_bytes())
-    digest.update(" ".join(flags).encode())
+    digest.update(" ".join([*flags, native_arch()]).encode())
     folder = cache_directory() / "ocpqp"
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}_{digest.hexdigest()[:16]}.so"
@@ -345,14 +383,6 @@ def random_qp(
     }
 
 
-def edit_name(dims: tuple[int, int, int, int]) -> str:
-    """The name of `append_sources` for these sizes in a compiled library's cache key: the
-    sizes and a hash of what it appends (an edit of the sources or of the preamble compiles
-    a new library)."""
-    digest = hashlib.sha256(append_sources("", dims).encode()).hexdigest()[:16]
-    return f"ocpqp{tuple(dims)}-{digest}"
-
-
 def _inlined(path: Path, done: set[str]) -> str:
     """The text of `path` with its local `#include "…"` lines replaced by the included files'
     text (each file once; the headers have guards anyway)."""
@@ -365,14 +395,15 @@ def _inlined(path: Path, done: set[str]) -> str:
     return re.sub(r'^#include "([^"]+)"[^\n]*$', include, path.read_text(), flags=re.MULTILINE)
 
 
-def append_sources(text: str, dims: tuple[int, int, int, int], name: str = "bmvsa_ocpqp") -> str:
-    """Generated C `text` that calls the solver as the external `name` (a step graph with
-    `build_external`'s Function in it), with the external's translation unit appended
-    (ocpqp_casadi.c, its local includes inlined) and its sizes and name as macros, so that
-    the one file compiles alone (`jit.compiled`, the `bmvsa-ocp codegen` folder); gcc
-    compiles it at `CFLAGS`' level (a pragma), not at the generated code's -O1."""
+def qp_source(dims: tuple[int, int, int, int], name: str = "bmvsa_ocpqp") -> str:
+    """The solver as one self-contained C translation unit: the external's wrapper
+    (ocpqp_casadi.c, its local includes inlined) with its sizes and name as macros. Generated
+    C that calls the solver as the external `name` (a step graph with `build_external`'s
+    Function in it) is linked with it (`qp_extra_source` for `jit.compiled`, the
+    `bmvsa-ocp codegen` folder's ``bmvsa_nmpc_qp.c``), each compiled at its own flags."""
     N, nx, nu, ng = dims
     defines = [
+        "/* bmvsa-ocp: the stage QP's solver (codegen/c), for the generated step */",
         f"#define BMVSA_QP_NAME {name}",
         f"#define BMVSA_QP_N {N}",
         f"#define BMVSA_QP_NX {nx}",
@@ -382,10 +413,11 @@ def append_sources(text: str, dims: tuple[int, int, int, int], name: str = "bmvs
         # then redone by the Python path, and `bmvsa_nmpc_step` returns nonzero, valves closed
         "#define BMVSA_QP_FAIL_RETURN 1",
     ]
-    parts = [text, "\n/* ---- bmvsa-ocp: the stage QP's solver (codegen/c), appended ---- */"]
-    # at the standalone library's optimisation level, whatever the generated code's: the same
-    # machine code as `build_external`'s (the compiled and the Python-called step agree)
-    level = next(flag for flag in CFLAGS if flag.startswith("-O"))[2:]
-    parts += ["#if defined(__GNUC__) && !defined(__clang__)", f'#pragma GCC optimize("O{level}")']
-    parts += ["#endif", *defines, _inlined(C_DIR / "ocpqp_casadi.c", set())]
-    return "\n".join(parts) + "\n"
+    return "\n".join([*defines, _inlined(C_DIR / "ocpqp_casadi.c", set())]) + "\n"
+
+
+def qp_extra_source(dims: tuple[int, int, int, int]) -> ExtraSource:
+    """`qp_source` as a translation unit of a compiled library (`jit.compiled`), at the
+    external's flags (`compile_flags`: the same machine code as the Python path's solver, so
+    the compiled and the Python step agree), keyed by this machine's `native_arch`."""
+    return ExtraSource("bmvsa_ocpqp.c", qp_source(dims), tuple(compile_flags()), native_arch())

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
+
+from bmvsa_ocp.ocp.jit import ExtraSource
 
 #: what is replaced, each exactly once in the generated source (CasADi 3.7–3.8's qrqp)
 _FACTORIZE = """  casadi_qrqp_kkt(d);
@@ -89,15 +92,27 @@ def reuse_factorization(text: str, size: int) -> str:
     return text[: match.start()] + _HELPER.format(size=size) + text[match.start() :]
 
 
-def step_edit(controller) -> tuple[Callable[[str], str], str]:
-    """The edit of the generated C of `controller`'s step and its name (part of the compiled
-    library's cache key): qrqp's reused factorization for `sqp_rti`, the stage QP's solver
-    sources appended for `rti_riccati` (`codegen.ocpqp.append_sources`)."""
+@dataclass(frozen=True)
+class StepBuild:
+    """How a controller's step graph becomes a library: the edit of its generated C and the
+    edit's name (part of the cache key), and the hand-written translation units linked with
+    it (`jit.compiled`; the `bmvsa-ocp codegen` folder writes them beside the generated
+    file)."""
+
+    edit: Callable[[str], str] | None
+    edit_name: str
+    sources: tuple[ExtraSource, ...] = ()
+
+
+def step_build(controller) -> StepBuild:
+    """The build of `controller`'s step: qrqp's reused factorization for `sqp_rti`; for
+    `rti_riccati` the generated C unedited, linked with the stage QP's solver
+    (`codegen.ocpqp.qp_extra_source`), which the graph calls as an external."""
     dc = controller.dc
     if controller.s.solver == "rti_riccati":
         from bmvsa_ocp.codegen import ocpqp
 
         dims = (dc.N, dc.nx, dc.nu, dc.n_soft)
-        return partial(ocpqp.append_sources, dims=dims), ocpqp.edit_name(dims)
+        return StepBuild(None, "", (ocpqp.qp_extra_source(dims),))
     size = dc.n_var + dc._n_g  # qrqp's KKT matrix
-    return partial(reuse_factorization, size=size), f"reuse_factorization({size})"
+    return StepBuild(partial(reuse_factorization, size=size), f"reuse_factorization({size})")

@@ -192,16 +192,17 @@ def _interpolation(c: NmpcController) -> tuple[np.ndarray, int]:
     return M, dc.N + 1  # (samples × nodes)
 
 
-def _interp(x, xp, fp, slopes, last):
-    """`np.interp(x, xp, fp)` for x in [xp[0], xp[-1]], symbolic, with numpy's arithmetic:
-    slope (fp[j+1] − fp[j]) / (xp[j+1] − xp[j]) times (x − xp[j]), plus fp[j]; `slopes` as
-    numpy computes them, `last` = fp at xp's largest point. A table padded at its end with
-    copies of its last point (slope 0) gives the same value: x < xp[j+1] is false there."""
-    out = last
-    for j in range(xp.numel() - 2, -1, -1):
-        inside = slopes[j] * (x - xp[j]) + fp[j]
-        out = ca.if_else(x < xp[j + 1], inside, out)
-    return out
+def _interp(x, xp, fp, slopes):
+    """`np.interp(x, xp, fp)` for the column x in [xp[0], xp[-1]], symbolic (MX), with numpy's
+    arithmetic: the interval j is the first with x < xp[j+1] (`casadi.low`, which returns the
+    last one when there is none), the value slope (fp[j+1] − fp[j]) / (xp[j+1] − xp[j]) times
+    (x − xp[j]), plus fp[j], with `slopes` as numpy computes them. A table padded at its end
+    with copies of its last point (slope 0) gives fp's last value at xp's largest point, as
+    numpy does. One lookup and three products per entry: the generated C is a loop, not a
+    chain of comparisons over the whole table (measured: 28 000 lines of C for the governor
+    that way, and its code out of the cache at every step)."""
+    j = ca.low(xp, x)
+    return slopes.get_nz(False, j) * (x - xp.get_nz(False, j)) + fp.get_nz(False, j)
 
 
 def _padded(values: np.ndarray, size: int, fill: float) -> np.ndarray:
@@ -211,14 +212,14 @@ def _padded(values: np.ndarray, size: int, fill: float) -> np.ndarray:
 
 def governor_numbers(c: NmpcController) -> dict[str, np.ndarray]:
     """The governor's numbers (its design's, not its structure's): the feasible set's table
-    of K_lo(θ), K_hi(θ) and their slopes, padded to `THETA_POINTS` rows so that every design
-    has the same graph, its angle range, and the rate limits' constants. Empty without a
-    governor."""
+    of K_lo(θ), K_hi(θ) and their slopes, padded to `THETA_POINTS` + 1 rows so that every
+    design has the same graph (and every table one padded row: `_interp` at the largest
+    angle), its angle range, and the rate limits' constants. Empty without a governor."""
     if c.feasible is None:
         return {}
     f, rates = c.feasible, c.rates
     grid, k_min, k_max = f._feasible_grid
-    n, last = THETA_POINTS, grid.size - 1
+    n, last = THETA_POINTS + 1, grid.size - 1
     out = {"theta_range": np.array(f.theta_range), "grid": _padded(grid, n, grid[-1])}
     for name, fp in (("k_min", k_min), ("k_max", k_max)):
         slopes = (fp[1:] - fp[:-1]) / (grid[1:] - grid[:-1])  # as np.interp
@@ -238,32 +239,31 @@ def governor_numbers(c: NmpcController) -> dict[str, np.ndarray]:
 
 
 def governor_function(c: NmpcController, constants: str = "baked") -> ca.Function:
-    """`NmpcController._govern` as an SX Function: (t0, requested [θ; K] at the N+1 nodes,
+    """`NmpcController._govern` as an MX Function: (t0, requested [θ; K] at the N+1 nodes,
     state [t, θ, K]) -> (governed [θ; K] at the nodes, next state), with the same operations
     as `FeasibleReferences.govern`, `bounds_at` and `RateLimits.follow`. Without a governor
     (`governor: false`) the references pass as they are and the state is kept. With
     `constants="input"` the governor's numbers (`governor_numbers`, in that order) are a
-    fourth input."""
+    fourth input. The table lookups act on all nodes at once (`_interp`); only the rate
+    limiter runs node by node, each node's step starting from the last."""
     N, dt = c.dc.N, c.sample_time
-    t0 = ca.SX.sym("t0")
-    req = ca.SX.sym("ref", 2, N + 1)
-    state = ca.SX.sym("state", 3)
-    num = StepConstants(governor_numbers(c), constants, ca.SX)
+    t0 = ca.MX.sym("t0")
+    req = ca.MX.sym("ref", 2, N + 1)
+    state = ca.MX.sym("state", 3)
+    num = StepConstants(governor_numbers(c), constants, ca.MX)
     if c.feasible is None:
         return ca.Function("governor", [t0, req, state], [req, state])  # no numbers to take
     lo_th, hi_th = num["theta_range"][0], num["theta_range"][1]
-    grid = num["grid"]
-    k_min = (num["k_min"], num["k_min_slope"], num["k_min"][grid.numel() - 1])
-    k_max = (num["k_max"], num["k_max_slope"], num["k_max"][grid.numel() - 1])
+    table = {k: ca.MX(num[k]) for k in ("grid", "k_min", "k_min_slope", "k_max", "k_max_slope")}
 
-    def bounds_at(theta):
-        th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
-        return _interp(th, grid, *k_min), _interp(th, grid, *k_max)
+    def bounds_at(theta):  # θ a column, already in the angle range
+        grid = table["grid"]
+        lo = _interp(theta, grid, table["k_min"], table["k_min_slope"])
+        return lo, _interp(theta, grid, table["k_max"], table["k_max_slope"])
 
-    def govern(theta, stiffness):
-        th = ca.fmin(ca.fmax(theta, lo_th), hi_th)
-        lo, hi = bounds_at(th)
-        return th, ca.fmin(ca.fmax(stiffness, lo), ca.fmax(lo, hi))
+    def clip_stiffness(theta, stiffness):
+        lo, hi = bounds_at(theta)
+        return ca.fmin(ca.fmax(stiffness, lo), ca.fmax(lo, hi))
 
     rates = num["rates"]
     w_max, w_full, radius, area, gas, flow_max = (rates[i] for i in range(6))
@@ -276,25 +276,26 @@ def governor_function(c: NmpcController, constants: str = "baked") -> ca.Functio
         return th + dth, k + ca.fmin(ca.fmax(k_target - k, -dk_max), dk_max)
 
     nodes = [t0 + float(x) for x in c._node_offsets]  # t0 + the node offsets, as numpy
-    target = [govern(req[0, i], req[1, i]) for i in range(N + 1)]
+    theta_target = ca.fmin(ca.fmax(req[0, :].T, lo_th), hi_th)
+    stiffness_target = clip_stiffness(theta_target, req[1, :].T)
+    targets = [(theta_target[i], stiffness_target[i]) for i in range(N + 1)]
     t_prev, th_prev, k_prev = state[0], state[1], state[2]
     restart = ca.logic_or(t0 - t_prev > 1.5 * dt, t0 < t_prev)
-    th1, k1 = follow_step(th_prev, k_prev, t0 - t_prev, *target[0])
-    th = [ca.if_else(restart, target[0][0], th1)]
-    k = [ca.if_else(restart, target[0][1], k1)]
+    th1, k1 = follow_step(th_prev, k_prev, t0 - t_prev, *targets[0])
+    th = [ca.if_else(restart, targets[0][0], th1)]
+    k = [ca.if_else(restart, targets[0][1], k1)]
     for i in range(1, N + 1):
-        a, b = follow_step(th[-1], k[-1], nodes[i] - nodes[i - 1], *target[i])
+        a, b = follow_step(th[-1], k[-1], nodes[i] - nodes[i - 1], *targets[i])
         th.append(a)
         k.append(b)
-    governed_k = []
-    for th_i, k_i in zip(th, k, strict=True):
-        lo, hi = bounds_at(th_i)
-        governed_k.append(ca.fmin(ca.fmax(k_i, lo), ca.fmax(lo, hi)))
-    governed = ca.vertcat(ca.horzcat(*th), ca.horzcat(*governed_k))
+    theta, stiffness = ca.vertcat(*th), ca.vertcat(*k)
+    governed_k = clip_stiffness(  # the angles clipped for the lookup, as `bounds_at` does
+        ca.fmin(ca.fmax(theta, lo_th), hi_th), stiffness
+    )
     return ca.Function(
         "governor",
         [t0, req, state, *num.inputs()],
-        [governed, ca.vertcat(t0, th[0], governed_k[0])],
+        [ca.horzcat(theta, governed_k).T, ca.vertcat(t0, th[0], governed_k[0])],
     )
 
 

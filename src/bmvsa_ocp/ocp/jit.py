@@ -30,7 +30,8 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -40,6 +41,22 @@ log = logging.getLogger(__name__)
 #: compiler flags: -O1 compiles about as fast as -O0 for these sizes and runs as fast as -O2
 #: (measured, benchmarks/README.md)
 JIT_FLAGS = ("-O1",)
+
+
+@dataclass(frozen=True)
+class ExtraSource:
+    """A hand-written C translation unit linked into a compiled library beside the generated
+    one (`compiled`), compiled at its own `flags`; `machine` names what the flags depend on
+    beyond `_environment` (e.g. what ``-march=native`` resolves to), for the cache key."""
+
+    file_name: str
+    text: str
+    flags: tuple[str, ...]
+    machine: str = ""
+
+    def key(self) -> dict:
+        digest = hashlib.sha256(self.text.encode()).hexdigest()[:16]
+        return {"file": self.file_name, "text": digest, "flags": self.flags, "on": self.machine}
 
 
 def cache_directory() -> Path:
@@ -191,24 +208,34 @@ def _function_key(function: ca.Function, build: dict) -> str:
     return digest.hexdigest()[:32]
 
 
-def _build_options(edit_name: str) -> dict:
-    return {"compiler": "gcc", "flags": list(JIT_FLAGS), "edit": edit_name}
+def _build_options(edit_name: str, sources: Sequence[ExtraSource]) -> dict:
+    options = {"compiler": "gcc", "flags": list(JIT_FLAGS), "edit": edit_name}
+    if sources:
+        options["sources"] = [source.key() for source in sources]
+    return options
 
 
-def library_path(function: ca.Function, edit_name: str = "") -> Path:
-    """The cache entry (a shared library) of `compiled(function, …, edit_name)`, whether it
-    exists yet or not."""
-    key = _function_key(function, _build_options(edit_name))
+def library_path(
+    function: ca.Function, edit_name: str = "", sources: Sequence[ExtraSource] = ()
+) -> Path:
+    """The cache entry (a shared library) of `compiled(function, …, edit_name, sources)`,
+    whether it exists yet or not."""
+    key = _function_key(function, _build_options(edit_name, sources))
     return cache_directory() / f"{function.name()}-{key}.so"
 
 
 def compiled(
-    function: ca.Function, edit: Callable[[str], str] | None = None, edit_name: str = ""
+    function: ca.Function,
+    edit: Callable[[str], str] | None = None,
+    edit_name: str = "",
+    sources: Sequence[ExtraSource] = (),
 ) -> ca.Function:
     """`function` compiled to machine code: its whole graph (every nested Function and
     solver) generated as C by CasADi, the source passed through `edit` (named `edit_name`
     in the key; e.g. `codegen.patch.reuse_factorization`), compiled by gcc at `JIT_FLAGS`
-    into a shared library in the cache, and loaded (`casadi.external`). A library of this
+    and linked with the hand-written `sources` (each at its own flags; e.g. the stage QP's
+    solver, which the graph calls as an external) into a shared library in the cache, and
+    loaded (`casadi.external`). A library of this
     very graph and edit built before is loaded as it is; numbers that are inputs of
     `function` are not in its key, so every design of one structure shares an entry. Not
     CasADi's own JIT: that compiles the source it generated, unedited, and a library built
@@ -216,15 +243,20 @@ def compiled(
     deserialize type 'ShellCompiler'"). Raises RuntimeError without gcc."""
     if not compiler_available():
         raise RuntimeError(f"no C compiler (gcc) on the PATH to compile {function.name()}")
-    path = library_path(function, edit_name)
+    path = library_path(function, edit_name, sources)
     if not path.exists():
-        _build_library(function, edit, path)
+        _build_library(function, edit, path, sources)
     return ca.external(function.name(), str(path))
 
 
-def _build_library(function: ca.Function, edit: Callable[[str], str] | None, path: Path) -> None:
-    """Generate, edit and compile `function` into the shared library `path` (atomically: a
-    concurrent reader sees no library or the whole one)."""
+def _build_library(
+    function: ca.Function,
+    edit: Callable[[str], str] | None,
+    path: Path,
+    sources: Sequence[ExtraSource] = (),
+) -> None:
+    """Generate, edit and compile `function`, with `sources`, into the shared library `path`
+    (atomically: a concurrent reader sees no library or the whole one)."""
     work = _build_directory()
     with _clean_build():
         name = f"{_jit_name()}_{function.name()}"
@@ -234,16 +266,33 @@ def _build_library(function: ca.Function, edit: Callable[[str], str] | None, pat
         source = work / f"{name}.c"
         if edit is not None:
             source.write_text(edit(source.read_text()))
+        files = [source]
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".so.tmp", delete=False) as tmp:
             tmp_path = Path(tmp.name)
         try:
-            command = ["gcc", *JIT_FLAGS, "-fPIC", "-shared", str(source), "-o", str(tmp_path)]
-            subprocess.run([*command, "-lm"], check=True, capture_output=True)
+            objects = [work / f"{name}.o"]
+            files += objects
+            _compile(source, objects[0], JIT_FLAGS)
+            for i, extra in enumerate(sources):
+                text_file = work / f"{name}_{i}_{extra.file_name}"
+                text_file.write_text(extra.text)
+                files += [text_file, text_file.with_suffix(".o")]
+                objects.append(text_file.with_suffix(".o"))
+                _compile(text_file, objects[-1], extra.flags)
+            command = ["gcc", "-shared", *map(str, objects), "-o", str(tmp_path), "-lm"]
+            subprocess.run(command, check=True, capture_output=True)
             tmp_path.replace(path)
         finally:
             tmp_path.unlink(missing_ok=True)
-            source.unlink(missing_ok=True)
+            for file in files:
+                file.unlink(missing_ok=True)
+
+
+def _compile(source: Path, target: Path, flags: Sequence[str]) -> None:
+    """One translation unit of a compiled library into an object (position-independent)."""
+    command = ["gcc", *flags, "-fPIC", "-c", str(source), "-o", str(target)]
+    subprocess.run(command, check=True, capture_output=True)
 
 
 def _save(function: ca.Function, path: Path) -> None:
