@@ -844,7 +844,9 @@ class DirectCollocation:
 
     def _build_shift(self, sources: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """The receding-horizon shift of primal and dual vectors as an index map (it only
-        moves and repeats entries), applied in the solver's order by one CasADi Function.
+        moves and repeats entries), applied in the solver's order by one CasADi Function, in
+        MX: its generated C is a gather loop over an index table, not one assignment per entry
+        (110 KB of machine code that way, out of the cache at every compiled step).
         `sources`: (node, interval) maps of `shift_sources`; None: one interval ahead."""
         self._sources = sources
         idx_x = self.shift_primal(np.arange(self.n_var, dtype=float)).astype(int)
@@ -852,8 +854,8 @@ class DirectCollocation:
         if self.stagewise:  # conjugate with the permutations: solver order in and out
             idx_x = self._vinv[idx_x[self._vperm]]
             idx_g = np.argsort(self._gperm)[idx_g[self._gperm]]
-        w, lx = ca.SX.sym("w", self.n_var), ca.SX.sym("lam_x", self.n_var)
-        lg = ca.SX.sym("lam_g", self._n_g)
+        w, lx = ca.MX.sym("w", self.n_var), ca.MX.sym("lam_x", self.n_var)
+        lg = ca.MX.sym("lam_g", self._n_g)
         self._shift_fn = ca.Function(
             "shift", [w, lx, lg], [w[idx_x.tolist()], lx[idx_x.tolist()], lg[idx_g.tolist()]]
         )

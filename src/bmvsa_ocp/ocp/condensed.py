@@ -59,6 +59,19 @@ def check_layout(dc: DirectCollocation, what: str) -> None:
         )
 
 
+def _with_cse(function: ca.Function) -> ca.Function:
+    """The SX Function `function` rebuilt with CasADi's common-subexpression elimination."""
+    args = function.sx_in()
+    return ca.Function(
+        function.name(),
+        args,
+        function(*args) if function.n_out() > 1 else [function(*args)],
+        function.name_in(),
+        function.name_out(),
+        {"cse": True},
+    )
+
+
 class NlpBlocks:
     """The blocks of `dc`'s NLP that a condensing reads, interval by interval: index helpers
     (`X(k)`, `C(k)`, `U(k)`, `S(k)`: the primal entries of node k's state, interval k's
@@ -77,11 +90,14 @@ class NlpBlocks:
         self.S = lambda k: list(range(o["SL"][0] + k * ns, o["SL"][0] + (k + 1) * ns))
         W, P, f, g, R = dc.nlp["x"], dc.nlp["p"], dc.nlp["f"], dc.nlp["g"], dc.residuals
         self.nres = R.numel() // dc.N
-        self._lin = ca.Function(
+        expanded = ca.Function(
             "rti_linearise",
             [W, P],
             [g, ca.jacobian(g, W), ca.gradient(f, W), ca.jacobian(R, W)],
         ).expand()
+        #: with common subexpressions merged (measured: 42 000 → 27 000 SX instructions, the
+        #: same values bit for bit; its C is the largest function of the compiled step)
+        self._lin = _with_cse(expanded)
         rd = lambda k: self.rows("defect", k, nc)  # noqa: E731
         rc = lambda k: self.rows("continuity", k, nx)  # noqa: E731
         self.residual_rows = lambda k: list(range(k * self.nres, (k + 1) * self.nres))
