@@ -54,9 +54,9 @@ int bench(int mode, const bmvsa_ocpqp_dims* d, int nprob, const double** data, i
           double* t, double* it, double* st, double* work, double* u, double* x, double* s,
           double* tc) {
   double stats[3];
-  double* out[4] = {u, x, s, stats};
+  double* out[BMVSA_OCPQP_N_OUT] = {u, x, s, stats, 0}; /* no multipliers out */
   for (int i = 0; i < nsolve; ++i) {
-    const double** di = data + 16 * (i % nprob);
+    const double** di = data + BMVSA_OCPQP_N_IN * (i % nprob);
     struct timespec a, b, ca, cb;
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ca);
     clock_gettime(CLOCK_MONOTONIC, &a);
@@ -254,7 +254,11 @@ def main(argv: list[str] | None = None) -> None:
     if a.npz:
         stored = np.load(a.npz)
         count = min(a.problems, stored["x0"].shape[0])
-        qps = [{k: stored[k][i] for k in ocpqp.INPUTS} for i in range(count)]
+        # a file of QPs without a multiplier guess: the cold start (lam0 zero)
+        lam0 = np.zeros(ocpqp.input_sizes(*SIZES)["lam0"])
+        qps = [
+            {k: stored[k][i] if k in stored else lam0 for k in ocpqp.INPUTS} for i in range(count)
+        ]
         print(f"{count} QPs from {a.npz}")
     else:
         qps = problems(a.problems)

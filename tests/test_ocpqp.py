@@ -7,6 +7,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import subprocess
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -162,15 +163,17 @@ def test_inside_a_code_generated_graph(real, tmp_path):
     sizes = ocpqp.input_sizes(*REAL)
     ins = [ca.MX.sym(k, sizes[k]) for k in ocpqp.INPUTS]
     gain = ca.MX.sym("gain")
-    u, x, s, stats = real(*ins)
+    u, *others = real(*ins)
     graph = ca.Function(
-        "qp_graph", [*ins, gain], [gain * u, x, s, stats], [*ocpqp.INPUTS, "gain"], ocpqp.OUTPUTS
+        "qp_graph", [*ins, gain], [gain * u, *others], [*ocpqp.INPUTS, "gain"], ocpqp.OUTPUTS
     )
     gen = ca.CodeGenerator("qp_graph.c")
     gen.add(graph)
     gen.generate(str(tmp_path) + "/")
     lib = tmp_path / "libqp_graph.so"
-    cmd = ["gcc", "-O2", "-fPIC", "-shared", "-std=c99", str(tmp_path / "qp_graph.c")]
+    # at the solver's own flags: the same machine code as the external's, the same numbers
+    cmd = ["gcc", *ocpqp.compile_flags(), "-fPIC", "-shared", "-std=c99"]
+    cmd += [str(tmp_path / "qp_graph.c")]
     cmd += [str(ocpqp.SOURCES[2]), str(ocpqp.SOURCES[1]), "-lm", "-o", str(lib)]
     subprocess.run(cmd, check=True, capture_output=True)
     compiled = ca.external("qp_graph", str(lib))
@@ -268,11 +271,13 @@ def test_plain_c_api_with_null_inputs(small):
     ptr = ctypes.POINTER(ctypes.c_double)
     args = [a.ctypes.data_as(ptr) for a in arrays]
     args[ocpqp.INPUTS.index("S")] = ptr()  # NULL
+    m = ocpqp.multiplier_rows(nu, ng)
     outs = [np.zeros(nu * N), np.zeros(nx * (N + 1)), np.zeros(ng * N), np.zeros(3)]
+    outs.append(np.zeros(m * N))
     status = so.bmvsa_ocpqp_solve(
         ctypes.byref(dims),
-        (ptr * 16)(*args),
-        (ptr * 4)(*[o.ctypes.data_as(ptr) for o in outs]),
+        (ptr * len(ocpqp.INPUTS))(*args),
+        (ptr * len(ocpqp.OUTPUTS))(*[o.ctypes.data_as(ptr) for o in outs]),
         work.ctypes.data_as(ptr),
     )
     direct = ocpqp.call(small, data)
@@ -280,3 +285,66 @@ def test_plain_c_api_with_null_inputs(small):
     np.testing.assert_allclose(outs[0], direct["u"], atol=1e-9)
     np.testing.assert_allclose(outs[1], direct["x"], atol=1e-9)
     assert outs[3][0] == 0
+
+
+def _recentred(data: dict, sol: dict) -> dict:
+    """The QP of `data` in the step from its solution `sol` (z = z* + δ: its solution δ = 0
+    with the same slacks and multipliers), as the NMPC's QPs are: steps from the shifted
+    last plan."""
+    N, nx, nu, ng = ocpqp.sizes_of(data)
+    out = {k: np.array(v, dtype=float) for k, v in data.items()}
+    x, u = sol["x"].reshape(N + 1, nx), sol["u"].reshape(N, nu)
+    for k in range(N):
+        blk = partial(ocpqp._blocks, data, k=k)
+        g = blk(key="C", rows=ng, cols=nx) @ x[k] + blk(key="D", rows=ng, cols=nu) @ u[k]
+        out["r"][k * nu : (k + 1) * nu] += (
+            blk(key="R", rows=nu, cols=nu) @ u[k] + blk(key="S", rows=nu, cols=nx) @ x[k]
+        )
+        if k > 0:
+            grad = blk(key="Q", rows=nx, cols=nx) @ x[k] + blk(key="S", rows=nu, cols=nx).T @ u[k]
+            out["q"][k * nx : (k + 1) * nx] += grad
+        dyn = (
+            blk(key="A", rows=nx, cols=nx) @ x[k] + blk(key="B", rows=nx, cols=nu) @ u[k] - x[k + 1]
+        )
+        out["b"][k * nx : (k + 1) * nx] += dyn
+        for key, v in (("lbu", u[k]), ("ubu", u[k])):
+            out[key][k * nu : (k + 1) * nu] -= v
+        for key in ("lg", "ug"):
+            out[key][k * ng : (k + 1) * ng] -= g
+    out["q"][N * nx :] += ocpqp._blocks(data, "Q", N, nx, nx) @ x[N]
+    out["x0"] = np.zeros(nx)
+    return out
+
+
+def test_warm_start_from_a_nearby_solution_is_the_same_solution(real):
+    """A QP in the step from a neighbouring QP's solution (as the NMPC's: the last sample's
+    plan shifted), warm-started with that solution's multipliers (lam0, as the NMPC passes
+    them): the reference's solution, to the solver's accuracy; the multipliers it returns
+    are non-negative and not all zero. (Fewer iterations are not asserted here: the floors
+    are set for the NMPC's QPs, where tests/test_riccati_rti.py measures them; on this
+    random QP, of other scales, the defaults take 24 iterations warm and 20 cold.)"""
+    data = ocpqp.random_qp(*REAL, seed=8, u_bound=0.3, g_bound=0.2)
+    first = ocpqp.call(real, data)
+    assert first["stats"][0] == 0
+    nearby = _recentred(data, first)
+    nearby["x0"] = 1e-3 * np.random.default_rng(3).standard_normal(REAL[1])
+    cold = ocpqp.call(real, nearby)
+    warm = ocpqp.call(real, {**nearby, "lam0": first["lam"]})
+    assert cold["stats"][0] == 0 and warm["stats"][0] == 0
+    assert_matches(nearby, warm, ocpqp.reference_solve(nearby))
+    assert np.all(warm["lam"] >= 0.0)
+    assert warm["lam"].max() > 0.0
+
+
+def test_zero_multiplier_guess_is_the_cold_start(real):
+    """lam0 = 0 (and lam0 left out) give the cold start bit for bit; a QP that fails returns
+    no multipliers (lam = 0), so the next one starts cold."""
+    data = ocpqp.random_qp(*REAL, seed=9, u_bound=0.3, g_bound=0.2)
+    without = ocpqp.call(real, {k: v for k, v in data.items() if k != "lam0"})
+    zeros = ocpqp.call(real, data)
+    for key in ocpqp.OUTPUTS:
+        np.testing.assert_array_equal(without[key], zeros[key])
+    broken = {**data, "A": np.full_like(data["A"], np.nan), "lam0": zeros["lam"]}
+    failed = ocpqp.call(real, broken)
+    assert failed["stats"][0] == 2
+    assert not failed["lam"].any()

@@ -41,7 +41,7 @@ def test_stage_qp_step_is_the_condensed_step(reference_controller):
     start = c.dc.shift(c._start)
     b, p = c._bounds, c.dc.parameters(c._data)
     args = (start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg)
-    w_stage, stats = c._rti.step(*args)
+    w_stage, stats, _ = c._rti.step(*args)  # the cold start (no multipliers)
     cond = CondensedRti(c.dc, "qpoases", "point", jit_compile=False, slack_regularisation=0.0)
     w_cond, cond_stats = cond.step(*args, warm=False)
     assert stats["success"] and cond_stats["success"]
@@ -52,6 +52,62 @@ def test_stage_qp_step_is_the_condensed_step(reference_controller):
             scale = max(np.abs(d_cond[a:z]).max(), 1e-3)
             assert np.abs(d_stage[a:z] - d_cond[a:z]).max() <= 1e-7 * scale, key
     assert np.abs(d_cond).max() > 1e-3  # the step moved the plan
+
+
+@NEEDS_CC
+def test_warm_started_qps_take_fewer_iterations_in_closed_loop():
+    """The closed loop with the QP warm-started from the shifted plan's multipliers (the
+    default) and without (`warm_duals: false`, every QP from the cold start): the warm
+    loop's QPs take fewer interior-point iterations on average and track as well."""
+    runs, iterations = {}, {}
+    for warm in (True, False):
+        c = nmpc(PAPER, solver="rti_riccati", compiled_step=False, warm_duals=warm)
+        counts, step = [], c._rti.step
+
+        def counted(*args, step=step, counts=counts):
+            out = step(*args)
+            counts.append(out[1]["iter_count"])
+            return out
+
+        c._rti.step = counted
+        run = closed_loop(c, PAPER, 0.3)
+        assert run.failures == 0
+        runs[warm], iterations[warm] = run, float(np.mean(counts))
+    assert iterations[True] < 0.8 * iterations[False], iterations
+    errors = {w: np.abs(r.table["theta"] - r.table["theta_ref"]).max() for w, r in runs.items()}
+    assert errors[True] <= 1.05 * errors[False] + 1e-6, errors
+
+
+def test_qp_multipliers_are_the_nlp_multipliers(reference_controller):
+    """The QP's multipliers (per stage: flow lower, flow upper, soft lower, soft upper, slack
+    sign) and the NLP's signed ones map onto each other: lam -> (lam_x, lam_g) -> lam is the
+    identity for multipliers of which at most one side of a pair is positive, and the entries
+    of other blocks pass unchanged."""
+    from bmvsa_ocp.codegen import ocpqp
+
+    rti = reference_controller._rti
+    N, _, nu, ns = rti.dims
+    rng = np.random.default_rng(4)
+    stage = rng.random((ocpqp.multiplier_rows(nu, ns), N))
+    for lo, hi, n in ((0, nu, nu), (2 * nu, 2 * nu + ns, ns)):  # one side of each pair
+        side = rng.random((n, N)) < 0.5
+        stage[lo : lo + n][side] = 0.0
+        stage[hi : hi + n][~side] = 0.0
+    lam = stage.ravel(order="F")
+    lx0 = rng.standard_normal(rti.dc.n_var)
+    lg0 = rng.standard_normal(rti.dc._n_g)
+    lam_sym = ca.MX.sym("lam", lam.size)
+    lx_sym, lg_sym = ca.MX.sym("lx", lx0.size), ca.MX.sym("lg", lg0.size)
+    lx, lg = rti.nlp_multipliers(lam_sym, lx_sym, lg_sym)
+    back = ca.Function("back", [lam_sym, lx_sym, lg_sym], [rti.qp_multipliers(lx, lg), lx, lg])
+    lam_back, lx1, lg1 = (np.array(v).ravel() for v in back(lam, lx0, lg0))
+    np.testing.assert_array_equal(lam_back, lam)
+    o = rti.dc._offsets
+    for key in ("X", "XC"):
+        np.testing.assert_array_equal(lx1[slice(*o[key])], lx0[slice(*o[key])])
+    for block in ("initial", "defect", "continuity"):
+        sl = rti.dc.block_slice(block)
+        np.testing.assert_array_equal(lg1[sl], lg0[sl])
 
 
 def test_riccati_iteration_refuses_a_transcription_it_does_not_take():
@@ -103,8 +159,8 @@ def test_a_failed_stage_qp_falls_back_to_the_plan(monkeypatch, mode):
         if calls["n"] % 10 == 0:
             if mode == "raise":
                 raise RuntimeError("forced QP error")
-            w, stats = real(*args)
-            return w * np.nan, {**stats, "success": False, "status": 1}
+            w, stats, duals = real(*args)
+            return w * np.nan, {**stats, "success": False, "status": 1}, duals
         return real(*args)
 
     monkeypatch.setattr(ctrl._rti, "step", flaky)

@@ -48,8 +48,13 @@ SOURCES = (
     C_DIR / "ocpqp_impl.h",
 )
 #: the external's inputs and outputs, in order
-INPUTS = ("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "lg", "ug", "rho", "lbu", "ubu", "x0")
-OUTPUTS = ("u", "x", "s", "stats")
+#: (lam0, lam: the inequalities' multipliers, per stage u >= lbu, u <= ubu, the soft rows'
+#: lower and upper sides, s >= 0 — `multiplier_rows`; a zero lam0 is the cold start)
+INPUTS = (
+    *("A", "B", "b", "Q", "S", "R", "q", "r", "C", "D"),
+    *("lg", "ug", "rho", "lbu", "ubu", "x0", "lam0"),
+)
+OUTPUTS = ("u", "x", "s", "stats", "lam")
 #: how the solver is compiled wherever it is (its external, the compiled step, the default of
 #: the codegen folder's Makefile): -O2 with the loop vectoriser, for the machine it runs on
 #: (`arch_flags`). Measured on the paper log's C replay: 195 µs median against 255 µs at
@@ -79,7 +84,14 @@ def input_sizes(N: int, nx: int, nu: int, ng: int) -> dict[str, int]:
         "lbu": nu * N,
         "ubu": nu * N,
         "x0": nx,
+        "lam0": multiplier_rows(nu, ng) * N,
     }
+
+
+def multiplier_rows(nu: int, ng: int) -> int:
+    """The solver's inequalities per stage: both bounds of each flow, both sides of each soft
+    row and its slack's sign."""
+    return 2 * nu + 3 * ng
 
 
 def _defines(N: int, nx: int, nu: int, ng: int, name: str, options: dict) -> list[str]:
@@ -160,7 +172,7 @@ def build_external(
     N: int, nx: int, nu: int, ng: int, name: str = "bmvsa_ocpqp", **options
 ) -> ca.Function:
     """The solver as a CasADi Function (``casadi.external`` of `build_library`'s library):
-    inputs `INPUTS`, outputs u, x, s, stats = [status, iterations, residual]."""
+    inputs `INPUTS`, outputs u, x, s, stats = [status, iterations, residual], lam."""
     return ca.external(name, str(build_library(N, nx, nu, ng, name, **options)))
 
 
@@ -322,7 +334,8 @@ def reference_solve(data: dict, eps: float = 0.0, solver: str = "proxqp") -> dic
 
 def call(f: ca.Function, data: dict) -> dict:
     """Evaluate the external (or any Function with its inputs) on a data dict; numpy out."""
-    res = f(**{k: ca.DM(np.asarray(data[k], dtype=float)) for k in INPUTS})
+    # an input the dict lacks is zero (CasADi's default): a lam0 left out is the cold start
+    res = f(**{k: ca.DM(np.asarray(data[k], dtype=float)) for k in INPUTS if k in data})
     return {k: np.asarray(res[k]).ravel() for k in OUTPUTS}
 
 
@@ -380,6 +393,7 @@ def random_qp(
         "lbu": np.full(nu * N, -ub),
         "ubu": np.full(nu * N, ub),
         "x0": 2.0 * rng.standard_normal(nx),
+        "lam0": np.zeros(multiplier_rows(nu, ng) * N),  # the cold start
     }
 
 

@@ -540,9 +540,9 @@ def step_function(
 
     # the warm start shifted one interval, one SQP iteration
     w0, lx0, lg0 = dc._shift_fn(m["x"], m["lam_x"], m["lam_g"])
-    if c.s.solver == "rti_riccati":  # the stage QP (ocp/riccati_rti.py): no multipliers
-        W, qp_stats = c._rti.graph(w0, params, num["lbx"], num["ubx"], lbg, ubg)
-        res = {"x": W, "lam_x": lx0, "lam_g": lg0}
+    if c.s.solver == "rti_riccati":  # the stage QP (ocp/riccati_rti.py), warm-started
+        W, qp_stats, lx, lg = c._rti.graph(w0, params, num["lbx"], num["ubx"], lbg, ubg, lx0, lg0)
+        res = {"x": W, "lam_x": lx, "lam_g": lg}
         solved = qp_stats[0] == 0
     else:
         res = dc.solver(

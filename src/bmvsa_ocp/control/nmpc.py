@@ -186,7 +186,8 @@ class NmpcSettings:
     #: `rti_condensed`: pass the last QP's multipliers to the dense QP solver as its start
     condensed_warm: bool = True
     #: pass the shifted multipliers on (measured: without them, SQP-RTI steps on the paper
-    #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set)
+    #: scenario take ~100 ms instead of ~2 ms — qrqp needs its warm active set; rti_riccati's
+    #: interior point starts from them: 4 iterations a sample instead of 8 on the paper log)
     warm_duals: bool = True
     #: path rows (gas volumes, stroke, tension) at "all" state points or the "boundaries" only
     path_points: str = "boundaries"
@@ -943,16 +944,19 @@ class NmpcController:
         p = self.dc.parameters(self._data)
         t0 = time.perf_counter()
         args = (start.x0, p, b.lbx, b.ubx, b.lbg, b.ubg)
+        duals = (start.lam_x0, start.lam_g0)  # passed on by the condensed iteration
+        if duals[0] is None or duals[1] is None:  # none (warm_duals: false): zeros
+            duals = (ca.DM.zeros(self.dc.n_var), ca.DM.zeros(self.dc._n_g))
         try:
             if isinstance(self._rti, CondensedRti):
                 w, stats = self._rti.step(*args, self.s.condensed_warm)
-            else:
-                w, stats = self._rti.step(*args)
+            else:  # the Riccati iteration's QP starts from them and gives its own
+                w, stats, duals = self._rti.step(*args, *duals)
         except RuntimeError as exc:  # a solver that raises: a failed step like any other
             log.warning("%s: QP solver raised at t = %.4g s: %s", self.name, self._prev_t, exc)
             return None
         ok = bool(stats.get("success", False))
-        raw = {"x": w, "lam_x": start.lam_x0, "lam_g": start.lam_g0}
+        raw = {"x": w, "lam_x": duals[0], "lam_g": duals[1]}
         return CollocationSolution(
             success=ok,
             status="Solve_Succeeded" if ok else "QP_Failed",

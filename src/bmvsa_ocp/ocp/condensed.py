@@ -90,6 +90,9 @@ class NlpBlocks:
         self.S = lambda k: list(range(o["SL"][0] + k * ns, o["SL"][0] + (k + 1) * ns))
         W, P, f, g, R = dc.nlp["x"], dc.nlp["p"], dc.nlp["f"], dc.nlp["g"], dc.residuals
         self.nres = R.numel() // dc.N
+        # the rows the condensings read: all but the soft rows' upper copies (the last block,
+        # `check_layout`; their Jacobian is the lower copies', only their bounds are read)
+        g = g[: dc.block_slice("soft_upper").start]
         expanded = ca.Function(
             "rti_linearise",
             [W, P],
@@ -120,7 +123,7 @@ class NlpBlocks:
         return list(range(start + k * n, start + (k + 1) * n))
 
     def linearise(self, w, p) -> tuple:
-        """(g, ∂g/∂w, ∇f, ∂R/∂w) at (w, p)."""
+        """(g, ∂g/∂w, ∇f, ∂R/∂w) at (w, p), g without the soft_upper rows."""
         return self._lin(w, p)
 
     def gather(self, J, JR, pairs) -> tuple[list[ca.Sparsity], list]:

@@ -121,18 +121,23 @@ class RiccatiRti:
         lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
         lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
         self._blocks = NlpBlocks(dc)
-        w_new, stats = self.graph(w, p, lbx, ubx, lbg, ubg)
+        lam_x, lam_g = ca.MX.sym("lam_x", dc.n_var), ca.MX.sym("lam_g", dc._n_g)
+        outputs = self.graph(w, p, lbx, ubx, lbg, ubg, lam_x, lam_g)
         self.function = ca.Function(
             "rti_riccati",
-            [w, p, lbx, ubx, lbg, ubg],
-            [w_new, stats],
-            ["w", "p", "lbx", "ubx", "lbg", "ubg"],
-            ["w_new", "stats"],
+            [w, p, lbx, ubx, lbg, ubg, lam_x, lam_g],
+            list(outputs),
+            ["w", "p", "lbx", "ubx", "lbg", "ubg", "lam_x", "lam_g"],
+            ["w_new", "stats", "lam_x_new", "lam_g_new"],
         )
 
-    def graph(self, w, p, lbx, ubx, lbg, ubg) -> tuple:
-        """The new primal and the QP's stats [status, iterations, residual] from the plan `w`
-        under these bounds, as MX expressions (to be part of a larger graph)."""
+    def graph(self, w, p, lbx, ubx, lbg, ubg, lam_x, lam_g) -> tuple:
+        """The new primal, the QP's stats [status, iterations, residual] and the new bound and
+        constraint multipliers from the plan `w` with its multipliers `lam_x`, `lam_g` (the
+        shifted plan's: the QP's warm start, `qp_multipliers`) under these bounds, as MX
+        expressions (to be part of a larger graph). The multipliers of the flows' bounds, the
+        slacks' and the soft rows are the QP's (zero after a QP that failed: the next one
+        starts cold); the others are passed on."""
         dc, nb = self.dc, self._blocks
         N, nx, nu, ns = self.dims
         nc, o = nb.nc, dc._offsets
@@ -193,8 +198,9 @@ class RiccatiRti:
             - wu,
             "ubu": ubx[o["U"][0] : o["U"][1]] - wu,
             "x0": x0,
+            "lam0": self.qp_multipliers(lam_x, lam_g),
         }
-        du, dx, _, stats = self.qp(*[ca.vec(ca.densify(data[n])) for n in QP_INPUTS])
+        du, dx, _, stats, lam = self.qp(*[ca.vec(ca.densify(data[n])) for n in QP_INPUTS])
         dX = ca.reshape(dx, nx, N + 1)
         dU = ca.reshape(du, nu, N)
         expand = _expansion_function(nx, nu, nc, ns).map(N)
@@ -205,24 +211,70 @@ class RiccatiRti:
             wu + du,
             ca.vec(slacks),
         )
-        return w_new, stats
+        return (w_new, stats, *self.nlp_multipliers(lam, lam_x, lam_g))
 
-    def step(self, w, p, lbx, ubx, lbg, ubg) -> tuple[ca.DM, dict]:
-        """One real-time iteration from `w` (the shifted plan): the new primal and {success,
-        iter_count, status} of the QP (status 0: converged)."""
+    def _multiplier_slices(self) -> tuple[slice, slice, slice, slice]:
+        """Where the QP's multipliers sit in the NLP's: the flows' and the slacks' in lam_x,
+        the soft rows' lower and upper copies in lam_g."""
+        o, dc = self.dc._offsets, self.dc
+        return (
+            slice(*o["U"]),
+            slice(*o["SL"]),
+            dc.block_slice("soft_lower"),
+            dc.block_slice("soft_upper"),
+        )
+
+    def qp_multipliers(self, lam_x, lam_g):
+        """The QP's multiplier guess (`ocpqp.INPUTS`' lam0: per stage u ≥ lbu, u ≤ ubu, the
+        soft rows' lower sides, upper sides, s ≥ 0) from the NLP's signed multipliers (CasADi:
+        negative at a lower bound, positive at an upper one): the soft_lower rows are the
+        soft rows' lower sides (G + s ≥ lb), soft_upper their upper sides (G − s ≤ ub)."""
+        N, _, nu, ns = self.dims
+        su, ss, sl, sh = self._multiplier_slices()
+        flows = ca.reshape(lam_x[su], nu, N)
+        stage = ca.vertcat(
+            ca.fmax(-flows, 0),
+            ca.fmax(flows, 0),
+            ca.fmax(-ca.reshape(lam_g[sl], ns, N), 0),
+            ca.fmax(ca.reshape(lam_g[sh], ns, N), 0),
+            ca.fmax(-ca.reshape(lam_x[ss], ns, N), 0),
+        )
+        return ca.vec(stage)
+
+    def nlp_multipliers(self, lam, lam_x, lam_g) -> tuple:
+        """`lam_x`, `lam_g` with the entries of the QP's multipliers `lam` (the inverse of
+        `qp_multipliers`)."""
+        N, _, nu, ns = self.dims
+        su, ss, sl, sh = self._multiplier_slices()
+        stage = ca.reshape(lam, ocpqp.multiplier_rows(nu, ns), N)
+        edges = [0, nu, 2 * nu, 2 * nu + ns, 2 * nu + 2 * ns, 2 * nu + 3 * ns]
+        lo, hi, soft_lo, soft_hi, slack = ca.vertsplit(stage, edges)
+        lam_x_new, lam_g_new = ca.MX(lam_x), ca.MX(lam_g)
+        lam_x_new[su] = ca.vec(hi - lo)
+        lam_x_new[ss] = -ca.vec(slack)
+        lam_g_new[sl] = -ca.vec(soft_lo)
+        lam_g_new[sh] = ca.vec(soft_hi)
+        return lam_x_new, lam_g_new
+
+    def step(self, w, p, lbx, ubx, lbg, ubg, lam_x=0, lam_g=0) -> tuple[ca.DM, dict, tuple]:
+        """One real-time iteration from `w` (the shifted plan) with its multipliers (the QP's
+        warm start; zeros: a cold start): the new primal, {success, iter_count, status} of
+        the QP (status 0: converged) and the new multipliers (lam_x, lam_g)."""
         try:
-            w_new, stats = self.function(w, p, lbx, ubx, lbg, ubg)
+            w_new, stats, lx, lg = self.function(w, p, lbx, ubx, lbg, ubg, lam_x, lam_g)
         except RuntimeError:  # a QP Function that raises on failure (`reference_qp`)
-            return w, {"success": False, "iter_count": -1, "status": -1}
+            return w, {"success": False, "iter_count": -1, "status": -1}, (lam_x, lam_g)
         status = int(stats[0])
-        return w_new, {"success": status == 0, "iter_count": int(stats[1]), "status": status}
+        info = {"success": status == 0, "iter_count": int(stats[1]), "status": status}
+        return w_new, info, (lx, lg)
 
 
 def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.Function:
     """The stage-wise QP of the module docstring as a CasADi Function of `QP_INPUTS` →
     `QP_OUTPUTS`, solved by a CasADi conic (`qpsol`) on its sparse form: the reference the
     compiled solver is tested against. Its stats are zeros: a solve the conic fails raises
-    (in a compiled graph: a non-zero return code)."""
+    (in a compiled graph: a non-zero return code). It takes no multiplier guess (lam0 is not
+    read) and gives none (lam is zero: the next QP of a chain starts cold)."""
     d = {n: ca.MX.sym(n, size) for n, size in ocpqp.input_sizes(N, nx, nu, ns).items()}
 
     def blk(name, k, rows, cols):
@@ -276,7 +328,7 @@ def reference_qp(N: int, nx: int, nu: int, ns: int, qpsol: str = "qrqp") -> ca.F
     return ca.Function(
         "reference_ocpqp",
         [d[n] for n in QP_INPUTS],
-        [zs[nX : nX + nU], zs[:nX], zs[nX + nU :], stats],
+        [zs[nX : nX + nU], zs[:nX], zs[nX + nU :], stats, ca.MX(d["lam0"].numel(), 1)],
         list(QP_INPUTS),
         list(QP_OUTPUTS),
     )

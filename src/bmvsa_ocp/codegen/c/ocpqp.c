@@ -60,6 +60,12 @@
  * Measured on the NMPC's real QPs (rho = 50 >> the cost's other terms): median 7 / 10
  * iterations (paper / stress cases) against 18 / 24 with t = max(Gz + c, 1), lam = 1.
  *
+ * Warm start (lam0 has a positive entry for a present row, e.g. the last sample's multipliers
+ * shifted one stage): lam = max(lam0, WARM_LAM sd) and t = max(G z + c, WARM_T sp) on the
+ * present rows, the primal start as above.  Measured on the paper log's QPs: 4.0 iterations
+ * on average instead of 7.7, the step 0.7x; the floors matter (WARM_LAM 5e-6 took 9 on
+ * average: a guess too close to the last solution's complementarity stalls the centring).
+ *
  * Termination: ||r_d||_inf <= tol * sd, max(||r_e||_inf, ||r_p||_inf) <= tol * sp and
  * the complementarity gap t'lam = m mu <= tol * sd (it bounds the objective's error), with
  * sd = max(|q|, |r|, |Q|, |R|, |S|, 1e-6 |rho|) (the cost's scale, 1 if that is 0; rho left
@@ -91,13 +97,13 @@ size_t bmvsa_ocpqp_work_size(const bmvsa_ocpqp_dims* dims) { return layout(dims,
 
 void bmvsa_ocpqp_default_opts(bmvsa_ocpqp_opts* o) { qp_default_opts(o); }
 
-int bmvsa_ocpqp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
-                      double* const out[4], double* work) {
+int bmvsa_ocpqp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                      double* const out[5], double* work) {
   return qp_solve(dims, data, out, work, 0, 0);
 }
 
-int bmvsa_ocpqp_solve_opts(const bmvsa_ocpqp_dims* dims, const double* const data[16],
-                           double* const out[4], double* work, const bmvsa_ocpqp_opts* opts,
+int bmvsa_ocpqp_solve_opts(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                           double* const out[5], double* work, const bmvsa_ocpqp_opts* opts,
                            double* stats4) {
   return qp_solve(dims, data, out, work, opts, stats4);
 }

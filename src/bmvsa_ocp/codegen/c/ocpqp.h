@@ -38,6 +38,14 @@ extern "C" {
 #ifndef BMVSA_OCPQP_EPS
 #define BMVSA_OCPQP_EPS 0.0 /* quadratic weight on the slacks */
 #endif
+/* Warm start (lam0 given): the least multiplier, relative to the cost's scale, and the least
+ * inequality slack, relative to the constraints' scale (see ocpqp.c) */
+#ifndef BMVSA_OCPQP_WARM_LAM
+#define BMVSA_OCPQP_WARM_LAM 5e-4
+#endif
+#ifndef BMVSA_OCPQP_WARM_T
+#define BMVSA_OCPQP_WARM_T 2.5e-3
+#endif
 
 /* Return codes of bmvsa_ocpqp_solve (also stats[0]). */
 #define BMVSA_OCPQP_CONVERGED 0
@@ -62,8 +70,10 @@ typedef struct {
 enum {
   BMVSA_OCPQP_A, BMVSA_OCPQP_B, BMVSA_OCPQP_b, BMVSA_OCPQP_Q, BMVSA_OCPQP_S, BMVSA_OCPQP_R,
   BMVSA_OCPQP_q, BMVSA_OCPQP_r, BMVSA_OCPQP_C, BMVSA_OCPQP_D, BMVSA_OCPQP_lg, BMVSA_OCPQP_ug,
-  BMVSA_OCPQP_rho, BMVSA_OCPQP_lbu, BMVSA_OCPQP_ubu, BMVSA_OCPQP_x0, BMVSA_OCPQP_N_IN
+  BMVSA_OCPQP_rho, BMVSA_OCPQP_lbu, BMVSA_OCPQP_ubu, BMVSA_OCPQP_x0, BMVSA_OCPQP_lam0,
+  BMVSA_OCPQP_N_IN
 };
+#define BMVSA_OCPQP_N_OUT 5
 
 /* Number of doubles of workspace bmvsa_ocpqp_solve needs for these sizes. */
 size_t bmvsa_ocpqp_work_size(const bmvsa_ocpqp_dims* dims);
@@ -72,23 +82,28 @@ size_t bmvsa_ocpqp_work_size(const bmvsa_ocpqp_dims* dims);
 void bmvsa_ocpqp_default_opts(bmvsa_ocpqp_opts* opts);
 
 /* Solve the QP.
- *   data[16]: A (nx*nx*N), B (nx*nu*N), b (nx*N), Q (nx*nx*(N+1)), S (nu*nx*N), R (nu*nu*N),
+ *   data[17]: A (nx*nx*N), B (nx*nu*N), b (nx*N), Q (nx*nx*(N+1)), S (nu*nx*N), R (nu*nu*N),
  *             q (nx*(N+1)), r (nu*N), C (ng*nx*N), D (ng*nu*N), lg (ng*N), ug (ng*N),
- *             rho (ng*N), lbu (nu*N), ubu (nu*N), x0 (nx).  A NULL pointer means all zeros
- *             (CasADi's convention).
- *   out[4]:   u (nu*N), x (nx*(N+1)), s (ng*N), stats (3: status, iterations, final scaled
- *             residual); any may be NULL.  The last iterate is written whatever the status.
+ *             rho (ng*N), lbu (nu*N), ubu (nu*N), x0 (nx), lam0 (m*N, m = 2 nu + 3 ng: a
+ *             guess of the inequalities' multipliers, per stage in the order u >= lbu,
+ *             u <= ubu, the soft rows' lower sides, their upper sides, s >= 0; all zero:
+ *             no guess, the cold start).  A NULL pointer means all zeros (CasADi's
+ *             convention).
+ *   out[5]:   u (nu*N), x (nx*(N+1)), s (ng*N), stats (3: status, iterations, final scaled
+ *             residual), lam (m*N, the inequalities' multipliers as lam0; zeros unless
+ *             converged); any may be NULL.  The last iterate is written whatever the
+ *             status.
  *   work:     bmvsa_ocpqp_work_size(dims) doubles, owned by the caller (no other state).
  * Returns 0 converged, 1 iteration cap reached, 2 numerical failure (non-finite values, or
  * a Cholesky factorisation failed even with the fallback regularisation). */
-int bmvsa_ocpqp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
-                      double* const out[4], double* work);
+int bmvsa_ocpqp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                      double* const out[5], double* work);
 
 /* As bmvsa_ocpqp_solve with run-time options (NULL: the defaults).  `stats4`, if not NULL,
  * receives 4 values: status, iterations, final scaled residual, number of Newton systems
  * factored with the fallback regularisation. */
-int bmvsa_ocpqp_solve_opts(const bmvsa_ocpqp_dims* dims, const double* const data[16],
-                           double* const out[4], double* work, const bmvsa_ocpqp_opts* opts,
+int bmvsa_ocpqp_solve_opts(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                           double* const out[5], double* work, const bmvsa_ocpqp_opts* opts,
                            double* stats4);
 
 #ifdef __cplusplus

@@ -14,8 +14,9 @@
  *   NAME_work, NAME_work_bytes, NAME_default_in, NAME_checkout, NAME_release, NAME_incref,
  *   NAME_decref, NAME_casadi_int_size, NAME_casadi_real_size (no-ops /
  *   constants; no memory objects: everything the solve needs is in w, sz_w doubles).
- * Inputs (dense columns): A B b Q S R q r C D lg ug rho lbu ubu x0; outputs: u x s stats,
- * stats = [status (0 converged, 1 iteration cap, 2 numerical failure), iterations, residual].
+ * Inputs (dense columns): A B b Q S R q r C D lg ug rho lbu ubu x0 lam0; outputs: u x s stats
+ * lam, stats = [status (0 converged, 1 iteration cap, 2 numerical failure), iterations,
+ * residual] (lam0, lam: ocpqp.h).
  * The return value is 0 even if the QP solve failed (read stats[0]): a non-zero value would
  * make CasADi raise; define BMVSA_QP_FAIL_RETURN to return the status instead.
  */
@@ -71,14 +72,16 @@
 enum { QP_N = BMVSA_QP_N, QP_NX = BMVSA_QP_NX, QP_NU = BMVSA_QP_NU, QP_NG = BMVSA_QP_NG };
 
 
-static const char* const qp_in_names[16] = {"A", "B", "b",  "Q",  "S",   "R",   "q",   "r",
-                                             "C", "D", "lg", "ug", "rho", "lbu", "ubu", "x0"};
-static const char* const qp_out_names[4] = {"u", "x", "s", "stats"};
+static const char* const qp_in_names[17] = {"A",  "B",  "b",   "Q",   "S",   "R",
+                                             "q",  "r",  "C",   "D",   "lg",  "ug",
+                                             "rho", "lbu", "ubu", "x0", "lam0"};
+static const char* const qp_out_names[5] = {"u", "x", "s", "stats", "lam"};
 
 /* Dense n-by-1 patterns in CasADi's compressed-column form {n, 1, 0, n, 0, 1, ..., n-1};
  * CasADi's convention for a dense pattern is also {n, 1, 1} (flag "dense"): used here. */
 #define QP_SP_DENSE(n) {(n), 1, 1}
-static const casadi_int qp_sp_in[16][3] = {
+enum { QP_M = 2 * QP_NU + 3 * QP_NG }; /* inequalities per stage */
+static const casadi_int qp_sp_in[17][3] = {
     QP_SP_DENSE(QP_NX * QP_NX * QP_N), QP_SP_DENSE(QP_NX * QP_NU * QP_N),
     QP_SP_DENSE(QP_NX * QP_N),         QP_SP_DENSE(QP_NX * QP_NX * (QP_N + 1)),
     QP_SP_DENSE(QP_NU * QP_NX * QP_N), QP_SP_DENSE(QP_NU * QP_NU * QP_N),
@@ -86,10 +89,11 @@ static const casadi_int qp_sp_in[16][3] = {
     QP_SP_DENSE(QP_NG * QP_NX * QP_N), QP_SP_DENSE(QP_NG * QP_NU * QP_N),
     QP_SP_DENSE(QP_NG * QP_N),         QP_SP_DENSE(QP_NG * QP_N),
     QP_SP_DENSE(QP_NG * QP_N),         QP_SP_DENSE(QP_NU * QP_N),
-    QP_SP_DENSE(QP_NU * QP_N),         QP_SP_DENSE(QP_NX)};
-static const casadi_int qp_sp_out[4][3] = {QP_SP_DENSE(QP_NU * QP_N),
-                                           QP_SP_DENSE(QP_NX * (QP_N + 1)),
-                                           QP_SP_DENSE(QP_NG * QP_N), QP_SP_DENSE(3)};
+    QP_SP_DENSE(QP_NU * QP_N),         QP_SP_DENSE(QP_NX),
+    QP_SP_DENSE(QP_M * QP_N)};
+static const casadi_int qp_sp_out[5][3] = {
+    QP_SP_DENSE(QP_NU * QP_N), QP_SP_DENSE(QP_NX * (QP_N + 1)), QP_SP_DENSE(QP_NG * QP_N),
+    QP_SP_DENSE(3), QP_SP_DENSE(QP_M * QP_N)};
 
 static const bmvsa_ocpqp_dims qp_dims = {QP_N, QP_NX, QP_NU, QP_NG};
 
@@ -97,7 +101,7 @@ CASADI_SYMBOL_EXPORT int QP_FN()(const casadi_real** arg, casadi_real** res, cas
                                   casadi_real* w, int mem) {
   (void)iw;
   (void)mem;
-  double* const out[4] = {res[0], res[1], res[2], res[3]};
+  double* const out[5] = {res[0], res[1], res[2], res[3], res[4]};
   const int status = qp_solve(&qp_dims, (const double* const*)arg, out, w, 0, 0);
 #ifdef BMVSA_QP_FAIL_RETURN
   return status;
@@ -107,36 +111,36 @@ CASADI_SYMBOL_EXPORT int QP_FN()(const casadi_real** arg, casadi_real** res, cas
 #endif
 }
 
-CASADI_SYMBOL_EXPORT casadi_int QP_FN(_n_in)(void) { return 16; }
-CASADI_SYMBOL_EXPORT casadi_int QP_FN(_n_out)(void) { return 4; }
+CASADI_SYMBOL_EXPORT casadi_int QP_FN(_n_in)(void) { return 17; }
+CASADI_SYMBOL_EXPORT casadi_int QP_FN(_n_out)(void) { return 5; }
 CASADI_SYMBOL_EXPORT casadi_real QP_FN(_default_in)(casadi_int i) {
   (void)i;
   return 0.0;
 }
 CASADI_SYMBOL_EXPORT const char* QP_FN(_name_in)(casadi_int i) {
-  return (i >= 0 && i < 16) ? qp_in_names[i] : 0;
+  return (i >= 0 && i < 17) ? qp_in_names[i] : 0;
 }
 CASADI_SYMBOL_EXPORT const char* QP_FN(_name_out)(casadi_int i) {
-  return (i >= 0 && i < 4) ? qp_out_names[i] : 0;
+  return (i >= 0 && i < 5) ? qp_out_names[i] : 0;
 }
 CASADI_SYMBOL_EXPORT const casadi_int* QP_FN(_sparsity_in)(casadi_int i) {
-  return (i >= 0 && i < 16) ? qp_sp_in[i] : 0;
+  return (i >= 0 && i < 17) ? qp_sp_in[i] : 0;
 }
 CASADI_SYMBOL_EXPORT const casadi_int* QP_FN(_sparsity_out)(casadi_int i) {
-  return (i >= 0 && i < 4) ? qp_sp_out[i] : 0;
+  return (i >= 0 && i < 5) ? qp_sp_out[i] : 0;
 }
 CASADI_SYMBOL_EXPORT int QP_FN(_work)(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw,
                                        casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 16;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 17;
+  if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = (casadi_int)layout(&qp_dims, 0, 0);
   return 0;
 }
 CASADI_SYMBOL_EXPORT int QP_FN(_work_bytes)(casadi_int* sz_arg, casadi_int* sz_res,
                                              casadi_int* sz_iw, casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 16 * sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4 * sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 17 * sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5 * sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = (casadi_int)(layout(&qp_dims, 0, 0) * sizeof(casadi_real));
   return 0;

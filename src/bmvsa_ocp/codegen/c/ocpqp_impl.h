@@ -632,8 +632,24 @@ QP_INLINE static double max_step(size_t n, const double* restrict dv,
 
 QP_INLINE static const double* in_or_zero(const double* p, const double* zero) { return p ? p : zero; }
 
-static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
-                    double* const out[4], double* work, const bmvsa_ocpqp_opts* opts,
+/* The warm start of ocpqp.c from lam0 (if any present row's entry is positive): on the
+ * present rows lam = max(lam0, lam_min), t = max(G z + c, t_min), with rp = G z + c - 1
+ * (the cold start's residuals, computed before). */
+static void warm_start(ws_t* ws, const double* lam0, size_t nI, double lam_min, double t_min) {
+  int warm = 0;
+  if (lam0 == 0) return;
+  for (size_t i = 0; i < nI && !warm; ++i) warm = ws->act[i] != 0.0 && lam0[i] > 0.0;
+  if (!warm) return;
+  for (size_t i = 0; i < nI; ++i) {
+    if (ws->act[i] == 0.0) continue;
+    const double l = lam0[i], v = ws->rp[i] + 1.0;
+    ws->lam[i] = l > lam_min && l < INFINITY ? l : lam_min;
+    ws->t[i] = v > t_min ? v : t_min;
+  }
+}
+
+static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                    double* const out[5], double* work, const bmvsa_ocpqp_opts* opts,
                     double* stats4) {
   bmvsa_ocpqp_opts o;
   if (opts)
@@ -771,6 +787,8 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
         ws.lam[o + 2 * ng] = l0;
       }
     }
+    warm_start(&ws, data[BMVSA_OCPQP_lam0], nI, BMVSA_OCPQP_WARM_LAM * sd,
+               BMVSA_OCPQP_WARM_T * sp);
   }
 
   /* the smallest centring target: a tenth of the tolerance on the gap, spread over the rows */
@@ -885,6 +903,9 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[16],
       out[3][1] = iter;
       out[3][2] = resid;
     }
+    if (out[4])
+      for (size_t i = 0; i < nI; ++i)
+        out[4][i] = status == BMVSA_OCPQP_CONVERGED ? ws.lam[i] * ws.act[i] : 0.0;
   }
   if (stats4) {
     stats4[0] = status;
