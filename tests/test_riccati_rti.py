@@ -170,3 +170,17 @@ def test_a_failed_stage_qp_falls_back_to_the_plan(monkeypatch, mode):
     assert res.failures == len(failed) == 6 and np.all(np.diff(failed) == 10)
     assert not np.any(t["nmpc_safe_hold"] > 0)
     assert np.sqrt(np.mean((t["theta"] - t["theta_ref"]) ** 2)) < 0.01
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_the_linearisation_is_one_interval_mapped(degree):
+    """The stage QP's blocks come from one interval's linearisation mapped over the horizon
+    (`IntervalLinearisation`), not the whole NLP's: it is found for every Radau degree, and
+    agrees with the whole NLP's at a random point (what `build` checks; a block read from the
+    wrong rows or columns breaks it)."""
+    c = nmpc(PAPER, solver="rti_riccati", degree=degree, jit=False, compiled_step=False)
+    lin = c._rti._interval_lin
+    assert lin is not None and lin._agrees()
+    assert lin.function.n_instructions() * c.dc.N < 1.5 * c._rti._blocks._lin.n_instructions()
+    lin._params = lin._params[::-1]  # the parameters of another order: no longer the same
+    assert not lin._agrees()

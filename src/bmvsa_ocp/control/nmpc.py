@@ -113,9 +113,10 @@ class NmpcSettings:
       with degree 1 the constraint-stressing scenario is lost (θ RMS 0.24 rad), degree 2 holds.
     * limits at the interval boundaries (every 5 ms), not between: half the QP rows.
     * one Gauss-Newton SQP iteration per sample from the shifted plan, its stage-wise QP
-      solved by a Riccati interior point in C (`rti_riccati`): the exact-Hessian qrqp
-      iteration's closed loop (`sqp_rti`) at 0.4 of its step time, and a bounded worst step
-      (no active-set changes; benchmarks/README.md).
+      solved by a Riccati interior point in C (`rti_riccati`), warm-started from the shifted
+      plan's multipliers (about 4 interior-point iterations a sample): the exact-Hessian
+      qrqp iteration's closed loop (`sqp_rti`) at a fifth of its step time, and a bounded
+      worst step (no active-set changes; benchmarks/README.md).
     * the references governed into what the design can hold under its load
       (`control.governor`): beyond it the plan sits on a limit, where the real-time
       iteration's linearisation is poorest and a cable or a gas volume leaves its range.
@@ -123,7 +124,7 @@ class NmpcSettings:
       floor raised by the tension a moment within ±`moment_bound` could still take away
       (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
     * a steady sample as one call of the compiled step (`compiled_step`: the whole numeric
-      step of `codegen.step` compiled once per structure, docs/codegen.md): 0.32× the Python
+      step of `codegen.step` compiled once per structure, docs/codegen.md): 0.16× the Python
       step's median with rti_riccati (0.57× with sqp_rti), the same commands to rounding
       (tests/test_compiled_step.py). A compiled evaluation that returns an error is redone by
       the Python step.

@@ -104,6 +104,170 @@ def _expansion_function(nx: int, nu: int, nc: int, ns: int) -> ca.Function:
     )
 
 
+#: the Jacobian blocks of the stage QP's linearisation, by name (`IntervalLinearisation`)
+BLOCK_NAMES = ("Dx", "Dc", "Du", "Ex", "Ec", "JRc", "JRu", "Jsx", "Jsu")
+
+
+def gathered_linearisation(nb: NlpBlocks, w, p) -> tuple[list[ca.Sparsity], dict]:
+    """What `IntervalLinearisation` gives, gathered from the whole NLP's linearisation
+    (`NlpBlocks.linearise`): the nine blocks' sparsity and the blocks and values by name."""
+    dc = nb.dc
+    N, nx, nu, ns = dc.N, dc.nx, dc.nu, dc.n_soft
+    o = dc._offsets
+    gv, J, gf, JR = nb.linearise(w, p)
+    rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
+    pairs = [*nb.interval_pairs, ("J", rs, lambda k: nb.X(k + 1)), ("J", rs, nb.U)]
+    patterns, stacked = nb.gather(J, JR, pairs)
+    cols = lambda key, n: ca.reshape(gf[o[key][0] : o[key][1]], n, -1)  # noqa: E731
+    sl = slice(*o["SL"])
+    r0 = nb.rows("initial", 0, dc.n_init)
+    lin = dict(zip(BLOCK_NAMES, stacked, strict=True))
+    lin.update(
+        defect=ca.reshape(gv[dc.block_slice("defect")], nb.nc, N),
+        continuity=ca.reshape(gv[dc.block_slice("continuity")], nx, N),
+        soft=ca.reshape(gv[dc.block_slice("soft_lower")] - w[sl], ns, N),
+        fc=cols("XC", nb.nc),
+        fu=cols("U", nu),
+        fx=cols("X", nx)[:, :N],
+        g0=gv[r0],
+        J0=J[r0, nb.X(0)],
+        qN=gf[nb.X(N)],
+        rho=gf[sl],
+    )
+    return patterns, lin
+
+
+def _depends_on(expr: ca.SX, symbols: ca.SX) -> np.ndarray:
+    """The entries of `symbols` that `expr` depends on (its Jacobian's columns with an entry)."""
+    return np.unique(ca.jacobian(expr, symbols).sparsity().get_col())
+
+
+class IntervalLinearisation:
+    """The linearisation the iteration reads, as one SX Function of one interval's variables
+    (X_k, XC_k, U_k, X_{k+1}, SL_k) and of the parameters its rows depend on, mapped over the
+    intervals: the defects', continuity's and soft rows' values and Jacobian blocks, the
+    residuals' Jacobian blocks and the cost's gradient 2 J_Rᵀ R (f = ‖R‖² + the slacks'
+    linear penalty), plus the few rows of no interval (the initial state's, the slacks'
+    weights, X_N's gradient) in a second small Function. The same numbers as the whole NLP's
+    expanded linearisation (`NlpBlocks.linearise`, checked at build on a random point), with
+    machine code of one interval instead of twenty (measured: 397 of the compiled step's
+    610 KB of code were the whole one, out of the cache at every step of a closed loop).
+    `build` returns None for an NLP whose intervals are not alike in this sense."""
+
+    def __init__(self, nb: NlpBlocks, function: ca.Function, variables, params, aux) -> None:
+        self.nb, self.function, self.aux = nb, function, aux
+        self._variables, self._params = variables, params  # (entries × N) index tables
+
+    @classmethod
+    def build(cls, nb: NlpBlocks) -> IntervalLinearisation | None:
+        dc = nb.dc
+        N, ns = dc.N, dc.n_soft
+        W, P = ca.SX.sym("W", dc.n_var), ca.SX.sym("P", dc.n_par)
+        mx = ca.Function("nlp_rows", [dc.nlp["x"], dc.nlp["p"]], [dc.nlp["g"], dc.residuals])
+        g, R = mx.expand()(W, P)
+        rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
+        rows = lambda k: nb.rows("defect", k, nb.nc) + nb.rows("continuity", k, dc.nx) + rs(k)  # noqa: E731
+        columns = lambda k: nb.X(k) + nb.C(k) + nb.U(k) + nb.X(k + 1) + nb.S(k)  # noqa: E731
+        deps = []
+        for k in range(N):
+            expr = ca.vertcat(g[rows(k)], R[nb.residual_rows(k)])
+            if not set(_depends_on(expr, W)) <= set(columns(k)):
+                return None
+            deps.append(_depends_on(expr, P))
+        if len({d.size for d in deps}) != 1:
+            return None
+        variables = np.array([columns(k) for k in range(N)]).T
+        params = np.array(deps).T
+        wl, pl = ca.SX.sym("w", variables.shape[0]), ca.SX.sym("p", params.shape[0])
+        local = ca.vertcat(W[variables[:, 0].tolist()], P[params[:, 0].tolist()])
+        expr0 = ca.vertcat(g[rows(0)], R[nb.residual_rows(0)])
+        gl, Rl = ca.vertsplit(
+            ca.substitute(expr0, local, ca.vertcat(wl, pl)), [0, len(rows(0)), expr0.numel()]
+        )
+        function = cls._interval_function(nb, gl, Rl, wl, pl)
+        aux = cls._aux_function(nb)
+        lin = cls(nb, function, variables, params, aux)
+        return lin if lin._agrees() else None
+
+    @staticmethod
+    def _interval_function(nb: NlpBlocks, gl, Rl, wl, pl) -> ca.Function:
+        dc = nb.dc
+        nx, nc, nu, ns = dc.nx, nb.nc, dc.nu, dc.n_soft
+        cx, cc, cu = slice(0, nx), slice(nx, nx + nc), slice(nx + nc, nx + nc + nu)
+        c1 = slice(nx + nc + nu, 2 * nx + nc + nu)
+        r_d, r_c, r_s = slice(0, nc), slice(nc, nc + nx), slice(nc + nx, nc + nx + ns)
+        J, JR = ca.jacobian(gl, wl), ca.jacobian(Rl, wl)
+        sl = wl[2 * nx + nc + nu :]
+        outputs = {
+            "Dx": J[r_d, cx],
+            "Dc": J[r_d, cc],
+            "Du": J[r_d, cu],
+            "Ex": J[r_c, cx],
+            "Ec": J[r_c, cc],
+            "JRc": JR[:, cc],
+            "JRu": JR[:, cu],
+            "Jsx": J[r_s, c1],
+            "Jsu": J[r_s, cu],
+            "defect": gl[r_d],
+            "continuity": gl[r_c],
+            "soft": gl[r_s] - sl,  # the soft rows' G (the NLP's row is G + s)
+            "fc": 2 * JR[:, cc].T @ Rl,
+            "fu": 2 * JR[:, cu].T @ Rl,
+            "fx": 2 * JR[:, cx].T @ Rl,
+        }
+        return ca.Function(
+            "interval_linearise",
+            [wl, pl],
+            list(outputs.values()),
+            ["w", "p"],
+            list(outputs),
+            {"cse": True},
+        )
+
+    @staticmethod
+    def _aux_function(nb: NlpBlocks) -> ca.Function:
+        """The rows of no interval: the initial state's value and Jacobian in X_0, the cost's
+        gradient in X_N and in the slacks (their weights)."""
+        dc = nb.dc
+        W, P, g, f = dc.nlp["x"], dc.nlp["p"], dc.nlp["g"], dc.nlp["f"]
+        r0, o = nb.rows("initial", 0, dc.n_init), dc._offsets
+        gf = ca.gradient(f, W)
+        outs = [
+            g[r0],
+            ca.jacobian(g[r0], W)[:, nb.X(0)],
+            gf[nb.X(dc.N)],
+            gf[o["SL"][0] : o["SL"][1]],
+        ]
+        return ca.Function("boundary_linearise", [W, P], outs).expand()
+
+    def __call__(self, w, p) -> dict:
+        """The stacked blocks (each interval's side by side, as `NlpBlocks.gather`) and values
+        at (w, p), MX: the names of `_interval_function`'s outputs, and `g0`, `J0`, `qN`,
+        `rho`."""
+        N = self.nb.dc.N
+        wl = ca.reshape(w[self._variables.ravel(order="F").tolist()], -1, N)
+        pl = ca.reshape(p[self._params.ravel(order="F").tolist()], -1, N)
+        out = dict(zip(self.function.name_out(), self.function.map(N)(wl, pl), strict=True))
+        out.update(zip(("g0", "J0", "qN", "rho"), self.aux(w, p), strict=True))
+        return out
+
+    def _agrees(self) -> bool:
+        """Every block and value equals the whole linearisation's (`gathered_linearisation`)
+        on a random point, to 1e-9 of their scale (NaN where it has NaN)."""
+        dc = self.nb.dc
+        w, p = ca.MX.sym("w", dc.n_var), ca.MX.sym("p", dc.n_par)
+        mine, (_, ref) = self(w, p), gathered_linearisation(self.nb, w, p)
+        both = [ca.vertcat(*[ca.vec(ca.densify(d[k])) for k in ref]) for d in (ref, mine)]
+        rng = np.random.default_rng(0)
+        point = (rng.uniform(0.5, 1.5, dc.n_var), rng.uniform(0.5, 1.5, dc.n_par))
+        a, b = (np.array(v).ravel() for v in ca.Function("check", [w, p], both)(*point))
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.sum() < 0.9 * a.size or np.any(np.isnan(a) != np.isnan(b)):
+            return False
+        scale = max(np.abs(a[ok]).max(), 1e-12)
+        return bool(np.abs(a[ok] - b[ok]).max() <= 1e-9 * scale)
+
+
 class RiccatiRti:
     """One real-time iteration of `dc`'s NLP on the stage-wise QP (module docstring), the QP
     solved by `qp` (a Function of `QP_INPUTS` → `QP_OUTPUTS`; default `riccati_qp`, the
@@ -121,6 +285,9 @@ class RiccatiRti:
         lbx, ubx = ca.MX.sym("lbx", dc.n_var), ca.MX.sym("ubx", dc.n_var)
         lbg, ubg = ca.MX.sym("lbg", dc._n_g), ca.MX.sym("ubg", dc._n_g)
         self._blocks = NlpBlocks(dc)
+        self._interval_lin = IntervalLinearisation.build(self._blocks)
+        if self._interval_lin is None:
+            log.info("%s: intervals not alike: the whole NLP's linearisation", dc)
         lam_x, lam_g = ca.MX.sym("lam_x", dc.n_var), ca.MX.sym("lam_g", dc._n_g)
         outputs = self.graph(w, p, lbx, ubx, lbg, ubg, lam_x, lam_g)
         self.function = ca.Function(
@@ -130,6 +297,17 @@ class RiccatiRti:
             ["w", "p", "lbx", "ubx", "lbg", "ubg", "lam_x", "lam_g"],
             ["w_new", "stats", "lam_x_new", "lam_g_new"],
         )
+
+    def _linearised(self, w, p) -> tuple[list[ca.Sparsity], dict]:
+        """The blocks and values of the linearisation at (w, p) that the stage QP is made of,
+        by name (`IntervalLinearisation`'s), and the sparsity of the nine Jacobian blocks:
+        from the per-interval Function when there is one, else gathered from the whole
+        NLP's (`NlpBlocks.linearise`)."""
+        if self._interval_lin is not None:
+            lin = self._interval_lin(w, p)
+            f = self._interval_lin.function
+            return [f.sparsity_out(n) for n in BLOCK_NAMES], lin
+        return gathered_linearisation(self._blocks, w, p)
 
     def graph(self, w, p, lbx, ubx, lbg, ubg, lam_x, lam_g) -> tuple:
         """The new primal, the QP's stats [status, iterations, residual] and the new bound and
@@ -141,39 +319,16 @@ class RiccatiRti:
         dc, nb = self.dc, self._blocks
         N, nx, nu, ns = self.dims
         nc, o = nb.nc, dc._offsets
-        gv, J, gf, JR = nb.linearise(w, p)
-        rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
-        pairs = [
-            *nb.interval_pairs,
-            ("J", rs, lambda k: nb.X(k + 1)),
-            ("J", rs, nb.U),
-        ]
-        patterns, stacked = nb.gather(J, JR, pairs)
-        Dx, Dc, Du, Ex, Ec, Jc, Ju, Jsx, Jsu = stacked
-        cols = lambda key, n: ca.reshape(gf[o[key][0] : o[key][1]], n, -1)  # noqa: E731
+        patterns, lin = self._linearised(w, p)
         soft = dc.block_slice("soft_lower")
         stage = _interval_function(nx, nu, nc, ns, nb.nres, patterns).map(N)
         A, B, b, Pc, Qc, rc, Q, S, R, q, r, C, D, c = stage(
-            Dx,
-            Dc,
-            Du,
-            ca.reshape(gv[dc.block_slice("defect")], nc, N),
-            Ex,
-            Ec,
-            ca.reshape(gv[dc.block_slice("continuity")], nx, N),
-            Jc,
-            Ju,
-            cols("XC", nc),
-            cols("U", nu),
-            cols("X", nx)[:, :N],
-            Jsx,
-            Jsu,
-            ca.reshape(gv[soft] - w[o["SL"][0] : o["SL"][1]], ns, N),
+            *(lin[k] for k in ("Dx", "Dc", "Du", "defect", "Ex", "Ec", "continuity")),
+            *(lin[k] for k in ("JRc", "JRu", "fc", "fu", "fx", "Jsx", "Jsu", "soft")),
         )
         lb_s = ca.reshape(lbg[soft], ns, N)
         ub_s = ca.reshape(ubg[dc.block_slice("soft_upper")], ns, N)
-        r0 = nb.rows("initial", 0, dc.n_init)
-        x0 = -ca.solve(ca.densify(J[r0, nb.X(0)]), gv[r0])
+        x0 = -ca.solve(ca.densify(lin["J0"]), lin["g0"])
         wu = w[o["U"][0] : o["U"][1]]
         data = {
             "A": A,
@@ -182,13 +337,13 @@ class RiccatiRti:
             "Q": ca.horzcat(Q, ca.MX(nx, nx)),
             "S": S,
             "R": R,
-            "q": ca.horzcat(q, gf[nb.X(N)]),
+            "q": ca.horzcat(q, lin["qN"]),
             "r": r,
             "C": C,
             "D": D,
             "lg": lb_s - c,
             "ug": ub_s - c,
-            "rho": gf[o["SL"][0] : o["SL"][1]],
+            "rho": lin["rho"],
             # a flow fixed by its bounds (a stuck valve, `control.diagnosis`) keeps a box of
             # FIXED_FLOW_WIDTH: an interior point has no interior in a zero-width one
             # (measured: the iteration cap at every sample of a stuck q11 on the top design)
