@@ -348,3 +348,18 @@ def test_zero_multiplier_guess_is_the_cold_start(real):
     failed = ocpqp.call(real, broken)
     assert failed["stats"][0] == 2
     assert not failed["lam"].any()
+
+
+def test_a_warm_start_that_does_not_converge_is_redone_cold():
+    """A multiplier guess far off (1e8 on every row) under an iteration cap the cold start
+    meets: the solve falls back to the cold start and returns its result bit for bit."""
+    data = ocpqp.random_qp(*SMALL, seed=4, u_bound=0.3, g_bound=0.2)
+    free = ocpqp.build_external(*SMALL, name="bmvsa_ocpqp_small")
+    cold = ocpqp.call(free, data)
+    assert cold["stats"][0] == 0
+    cap = int(cold["stats"][1])
+    capped = ocpqp.build_external(*SMALL, name="bmvsa_ocpqp_cap_cold", max_iter=cap)
+    far = {**data, "lam0": np.full_like(data["lam0"], 1e8)}
+    redone = ocpqp.call(capped, far)
+    for key in ocpqp.OUTPUTS:
+        np.testing.assert_array_equal(redone[key], cold[key], err_msg=key)

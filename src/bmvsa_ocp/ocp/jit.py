@@ -55,6 +55,7 @@ class ExtraSource:
     machine: str = ""
 
     def key(self) -> dict:
+        """What of it goes into a compiled library's cache key (its text by a hash)."""
         digest = hashlib.sha256(self.text.encode()).hexdigest()[:16]
         return {"file": self.file_name, "text": digest, "flags": self.flags, "on": self.machine}
 

@@ -160,6 +160,11 @@ class IntervalLinearisation:
 
     @classmethod
     def build(cls, nb: NlpBlocks) -> IntervalLinearisation | None:
+        """The linearisation of `nb`'s NLP by intervals: interval 0's rows (defects,
+        continuity, soft rows at node 1, residuals) as a Function of its variables and of the
+        parameters they depend on; None if some interval's rows read variables outside its
+        own, or another number of parameters, or if the mapped Function does not give the
+        whole linearisation's numbers (`_agrees`)."""
         dc = nb.dc
         N, ns = dc.N, dc.n_soft
         W, P = ca.SX.sym("W", dc.n_var), ca.SX.sym("P", dc.n_par)

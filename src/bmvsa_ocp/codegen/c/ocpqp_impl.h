@@ -635,22 +635,25 @@ QP_INLINE static const double* in_or_zero(const double* p, const double* zero) {
 /* The warm start of ocpqp.c from lam0 (if any present row's entry is positive): on the
  * present rows lam = max(lam0, lam_min), t = max(G z + c, t_min), with rp = G z + c - 1
  * (the cold start's residuals, computed before). */
-static void warm_start(ws_t* ws, const double* lam0, size_t nI, double lam_min, double t_min) {
+static int warm_start(ws_t* ws, const double* lam0, size_t nI, double lam_min, double t_min) {
   int warm = 0;
-  if (lam0 == 0) return;
+  if (lam0 == 0) return 0;
   for (size_t i = 0; i < nI && !warm; ++i) warm = ws->act[i] != 0.0 && lam0[i] > 0.0;
-  if (!warm) return;
+  if (!warm) return 0;
   for (size_t i = 0; i < nI; ++i) {
     if (ws->act[i] == 0.0) continue;
     const double l = lam0[i], v = ws->rp[i] + 1.0;
     ws->lam[i] = l > lam_min && l < INFINITY ? l : lam_min;
     ws->t[i] = v > t_min ? v : t_min;
   }
+  return 1;
 }
 
-static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
-                    double* const out[5], double* work, const bmvsa_ocpqp_opts* opts,
-                    double* stats4) {
+/* One interior-point solve from lam0's warm start (NULL or no positive entry: the cold start);
+ * *warmed says whether the warm start was taken. */
+static int qp_solve_from(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                         const double* lam0, int* warmed, double* const out[5], double* work,
+                         const bmvsa_ocpqp_opts* opts, double* stats4) {
   bmvsa_ocpqp_opts o;
   if (opts)
     o = *opts;
@@ -787,8 +790,7 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
         ws.lam[o + 2 * ng] = l0;
       }
     }
-    warm_start(&ws, data[BMVSA_OCPQP_lam0], nI, BMVSA_OCPQP_WARM_LAM * sd,
-               BMVSA_OCPQP_WARM_T * sp);
+    *warmed = warm_start(&ws, lam0, nI, BMVSA_OCPQP_WARM_LAM * sd, BMVSA_OCPQP_WARM_T * sp);
   }
 
   /* the smallest centring target: a tenth of the tolerance on the gap, spread over the rows */
@@ -913,6 +915,20 @@ static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
     stats4[2] = resid;
     stats4[3] = n_fallback;
   }
+  return status;
+}
+
+/* The solve of ocpqp.h: from lam0's warm start if it has one, and if that does not converge
+ * once more from the cold start (measured: 3 of 1 600 warm-started QPs of the robust case's
+ * position servo hit the iteration cap that the cold start solves). */
+static int qp_solve(const bmvsa_ocpqp_dims* dims, const double* const data[17],
+                    double* const out[5], double* work, const bmvsa_ocpqp_opts* opts,
+                    double* stats4) {
+  int warmed = 0;
+  const double* lam0 = data[BMVSA_OCPQP_lam0];
+  int status = qp_solve_from(dims, data, lam0, &warmed, out, work, opts, stats4);
+  if (status != BMVSA_OCPQP_CONVERGED && warmed)
+    status = qp_solve_from(dims, data, 0, &warmed, out, work, opts, stats4);
   return status;
 }
 
