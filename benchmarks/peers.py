@@ -109,7 +109,7 @@ BASELINE = "library"
 CONTROLLERS = {
     "library": (
         "library default (nmpc_step.py `default`)",
-        "direct collocation, Radau d = 2, SQP-RTI (1 qrqp QP/sample), JIT",
+        "direct collocation, Radau d = 2, Gauss-Newton RTI (1 Riccati-IP QP/sample), compiled",
     ),
     "library_ipopt": (
         "library, IPOPT path (nmpc_step.py `ipopt_d2`)",

@@ -118,12 +118,13 @@ def _estimator_fields(c) -> dict:
 
 def _generated_flags(c) -> dict:
     """The generated file's optimisation level and why (measured on this machine, paper log):
-    rti_riccati's 1.7 MB at -O2 in 28 s, 8 % faster than at -O1 (13 s), the same commands;
-    sqp_rti's 3.7 MB at -O2 took 83 s and ran no faster."""
+    rti_riccati's 370 KB at -O2 in ~9 s, as fast as at -O1 (~8 s) within the noise (134–139
+    against 137–145 µs median), the same commands; sqp_rti's 3.7 MB at -O2 took 83 s and ran
+    no faster."""
     if c.s.solver == "rti_riccati":
         return {
             "genflags": "-O2",
-            "genflags_note": "-O2 compiles in about 30 s, 8 % faster than -O1",
+            "genflags_note": "-O2 compiles in about 9 s, -O1 in 8 s, equally fast",
         }
     return {"genflags": "-O1", "genflags_note": "at -O2 gcc takes minutes on it, at -O1 seconds"}
 

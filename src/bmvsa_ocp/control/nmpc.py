@@ -124,7 +124,7 @@ class NmpcSettings:
       floor raised by the tension a moment within ±`moment_bound` could still take away
       (`NmpcController._tighten`): margins measured on the run, not fixed numbers.
     * a steady sample as one call of the compiled step (`compiled_step`: the whole numeric
-      step of `codegen.step` compiled once per structure, docs/codegen.md): 0.16× the Python
+      step of `codegen.step` compiled once per structure, docs/codegen.md): 0.13–0.15× the Python
       step's median with rti_riccati (0.57× with sqp_rti), the same commands to rounding
       (tests/test_compiled_step.py). A compiled evaluation that returns an error is redone by
       the Python step.
