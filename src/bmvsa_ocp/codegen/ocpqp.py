@@ -108,29 +108,32 @@ def _defines(N: int, nx: int, nu: int, ng: int, name: str, options: dict) -> lis
 
 
 @functools.cache
-def arch_flags() -> tuple[str, ...]:
-    """``("-march=native",)`` if gcc takes it here (the kernels then use the machine's vector
-    units: AVX2/FMA or AVX-512 where there are), else nothing."""
+def _native_targets() -> str | None:
+    """gcc's report of the target switches ``-march=native`` turns on here (None without gcc
+    or if it does not take the flag)."""
     if shutil.which("gcc") is None:
-        return ()
+        return None
     probe = subprocess.run(
         ["gcc", "-march=native", "-Q", "--help=target"], capture_output=True, text=True
     )
-    return ("-march=native",) if probe.returncode == 0 else ()
+    return probe.stdout if probe.returncode == 0 else None
 
 
-@functools.cache
+def arch_flags() -> tuple[str, ...]:
+    """``("-march=native",)`` if gcc takes it here (the kernels then use the machine's vector
+    units: AVX2/FMA or AVX-512 where there are), else nothing."""
+    return ("-march=native",) if _native_targets() is not None else ()
+
+
 def native_arch() -> str:
     """What ``-march=native`` means on this machine (gcc's resolved -march and the target
     switches it turns on), for the cache keys of what is compiled with `arch_flags`: a cache
     shared by two kinds of processor keeps one library per kind."""
-    if not arch_flags():
+    report = _native_targets()
+    if report is None:
         return ""
-    probe = subprocess.run(
-        ["gcc", "-march=native", "-Q", "--help=target"], capture_output=True, text=True
-    )
-    enabled = [line.split()[0] for line in probe.stdout.splitlines() if "[enabled]" in line]
-    march = [line.split()[-1] for line in probe.stdout.splitlines() if "-march=" in line]
+    enabled = [line.split()[0] for line in report.splitlines() if "[enabled]" in line]
+    march = [line.split()[-1] for line in report.splitlines() if "-march=" in line]
     return hashlib.sha256(" ".join(march[:1] + enabled).encode()).hexdigest()[:16]
 
 
@@ -414,7 +417,7 @@ def qp_source(dims: tuple[int, int, int, int], name: str = "bmvsa_ocpqp") -> str
     (ocpqp_casadi.c, its local includes inlined) with its sizes and name as macros. Generated
     C that calls the solver as the external `name` (a step graph with `build_external`'s
     Function in it) is linked with it (`qp_extra_source` for `jit.compiled`, the
-    `bmvsa-ocp codegen` folder's ``bmvsa_nmpc_qp.c``), each compiled at its own flags."""
+    `bmvsa-ocp codegen` folder's ``bmvsa_ocpqp.c``), each compiled at its own flags."""
     N, nx, nu, ng = dims
     defines = [
         "/* bmvsa-ocp: the stage QP's solver (codegen/c), for the generated step */",

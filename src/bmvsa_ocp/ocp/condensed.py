@@ -122,6 +122,10 @@ class NlpBlocks:
         start = self.dc.block_slice(block).start
         return list(range(start + k * n, start + (k + 1) * n))
 
+    def soft_rows(self, k: int) -> list[int]:
+        """The soft rows (their lower copies, G + s ≥ lb) at node k + 1: interval k's."""
+        return self.rows("soft_lower", k, self.dc.n_soft)
+
     def linearise(self, w, p) -> tuple:
         """(g, ∂g/∂w, ∇f, ∂R/∂w) at (w, p), g without the soft_upper rows."""
         return self._lin(w, p)
@@ -216,7 +220,7 @@ class CondensedRti:
             Sx.append(ca.horzcat(Phi[k] @ Sx[k], Gam[k]))
             sx.append(Phi[k] @ sx[k] + phi[k])
             # the soft rows at X_{k+1} (with U_k): G(w) + dG = A_k dU + b_k + the slack
-            rs = rows("soft_lower", k, ns)
+            rs = nb.soft_rows(k)
             Gu = ca.horzcat(ca.MX(ns, k * nu), ca.densify(J[rs, U(k)]))
             Arows.append(pad(J[rs, X(k + 1)] @ Sx[k + 1] + Gu))
             brows.append(gv[rs] - w[S(k)] + J[rs, X(k + 1)] @ sx[k + 1])

@@ -115,7 +115,7 @@ def gathered_linearisation(nb: NlpBlocks, w, p) -> tuple[list[ca.Sparsity], dict
     N, nx, nu, ns = dc.N, dc.nx, dc.nu, dc.n_soft
     o = dc._offsets
     gv, J, gf, JR = nb.linearise(w, p)
-    rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
+    rs = nb.soft_rows
     pairs = [*nb.interval_pairs, ("J", rs, lambda k: nb.X(k + 1)), ("J", rs, nb.U)]
     patterns, stacked = nb.gather(J, JR, pairs)
     cols = lambda key, n: ca.reshape(gf[o[key][0] : o[key][1]], n, -1)  # noqa: E731
@@ -166,12 +166,14 @@ class IntervalLinearisation:
         own, or another number of parameters, or if the mapped Function does not give the
         whole linearisation's numbers (`_agrees`)."""
         dc = nb.dc
-        N, ns = dc.N, dc.n_soft
+        N = dc.N
         W, P = ca.SX.sym("W", dc.n_var), ca.SX.sym("P", dc.n_par)
         mx = ca.Function("nlp_rows", [dc.nlp["x"], dc.nlp["p"]], [dc.nlp["g"], dc.residuals])
         g, R = mx.expand()(W, P)
-        rs = lambda k: nb.rows("soft_lower", k, ns)  # noqa: E731
-        rows = lambda k: nb.rows("defect", k, nb.nc) + nb.rows("continuity", k, dc.nx) + rs(k)  # noqa: E731
+
+        def rows(k: int) -> list[int]:  # interval k's rows: defects, continuity, soft rows
+            return nb.rows("defect", k, nb.nc) + nb.rows("continuity", k, dc.nx) + nb.soft_rows(k)
+
         columns = lambda k: nb.X(k) + nb.C(k) + nb.U(k) + nb.X(k + 1) + nb.S(k)  # noqa: E731
         deps = []
         for k in range(N):
@@ -189,13 +191,15 @@ class IntervalLinearisation:
         gl, Rl = ca.vertsplit(
             ca.substitute(expr0, local, ca.vertcat(wl, pl)), [0, len(rows(0)), expr0.numel()]
         )
-        function = cls._interval_function(nb, gl, Rl, wl, pl)
+        function = cls._linearisation_function(nb, gl, Rl, wl, pl)
         aux = cls._aux_function(nb)
         lin = cls(nb, function, variables, params, aux)
         return lin if lin._agrees() else None
 
     @staticmethod
-    def _interval_function(nb: NlpBlocks, gl, Rl, wl, pl) -> ca.Function:
+    def _linearisation_function(nb: NlpBlocks, gl, Rl, wl, pl) -> ca.Function:
+        """Interval 0's linearisation from its rows `gl` (defects, continuity, soft rows) and
+        residuals `Rl` as expressions of its variables `wl` and parameters `pl`."""
         dc = nb.dc
         nx, nc, nu, ns = dc.nx, nb.nc, dc.nu, dc.n_soft
         cx, cc, cu = slice(0, nx), slice(nx, nx + nc), slice(nx + nc, nx + nc + nu)
@@ -247,7 +251,7 @@ class IntervalLinearisation:
 
     def __call__(self, w, p) -> dict:
         """The stacked blocks (each interval's side by side, as `NlpBlocks.gather`) and values
-        at (w, p), MX: the names of `_interval_function`'s outputs, and `g0`, `J0`, `qN`,
+        at (w, p), MX: the names of `_linearisation_function`'s outputs, and `g0`, `J0`, `qN`,
         `rho`."""
         N = self.nb.dc.N
         wl = ca.reshape(w[self._variables.ravel(order="F").tolist()], -1, N)
