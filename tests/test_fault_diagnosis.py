@@ -285,7 +285,7 @@ def _line_history(kind: str, commands: str) -> list:
     0.2 s a valve stuck at −0.4 q_max (`kind` "stuck"; once found, commanded at its estimate,
     as the NMPC's plan does) or a leak draining the implied oil at 0.6 q_max ("leak": rate
     λ = 0.6 q_max / V_gas; the implied oil falls by V_gas (e^{λ t} − 1) on top of the
-    commanded oil). Returns the events (type, target, estimate) and λ."""
+    commanded oil). Returns the events (type, target, estimate, detected_at) and λ."""
     from bmvsa_ocp.control.base import Measurement
     from bmvsa_ocp.control.diagnosis import FaultDiagnosis
     from bmvsa_ocp.params import JointParameters
@@ -300,8 +300,9 @@ def _line_history(kind: str, commands: str) -> list:
         t = k * dt
         wave = 0.5 * math.sin(2 * math.pi * 3 * t) if commands == "varying" else 0.0
         flows = np.array([(0.2 + wave) * q_max, 0.0, 0.0, 0.0])
-        if 0 in diag.stuck:
+        if 0 in diag.stuck:  # the plan's flow, and the drain of a suspected leak on top
             flows[0] = diag.stuck[0]
+        flows += diag.command_offset
         delivered = -0.4 * q_max if kind == "stuck" and t > 0.2 else flows[0]
         oil += dt * delivered
         implied = oil
@@ -312,28 +313,32 @@ def _line_history(kind: str, commands: str) -> list:
         diag.oil_residuals(
             Measurement(t, theta, 0.0, pressures), np.array([implied, 0, 0, 0]), flows
         )
-    return [(e.type, e.target, e.estimate) for e in diag.events], rate
+    return [(e.type, e.target, e.estimate, e.detected_at) for e in diag.events], rate
 
 
 @pytest.mark.parametrize("commands", ["steady", "varying"])
 def test_a_stuck_valve_is_a_stuck_valve_whatever_the_commands(commands):
-    ((kind, target, flow),), _ = _line_history("stuck", commands)
+    ((kind, target, flow, _),), _ = _line_history("stuck", commands)
     assert (kind, target) == ("valve_stuck", "q11")
     assert flow == pytest.approx(-0.4 * 3e-5, rel=0.05)
 
 
 def test_a_leak_under_varying_commands_is_declared_with_its_rate():
-    ((kind, target, estimate),), rate = _line_history("leak", "varying")
+    ((kind, target, estimate, _),), rate = _line_history("leak", "varying")
     assert (kind, target) == ("gas_leak", "11")
     assert estimate == pytest.approx(rate, rel=0.1)
 
 
-def test_a_leak_under_steady_commands_is_first_taken_for_a_stuck_valve():
-    """Steady commands: both hypotheses run straight, the data cannot tell them apart. The
-    stuck valve is taken first (a re-plan, not a hold); the fixed flow does not explain what
-    follows, and the leak is declared then."""
-    kinds = [e[0] for e in _line_history("leak", "steady")[0]]
-    assert kinds == ["valve_stuck", "gas_leak"]
+def test_a_leak_under_steady_commands_is_told_by_the_suspect_valves_command():
+    """Steady commands: both hypotheses run straight, the data at detection cannot tell them
+    apart. The valve is fixed in the model as a suspect and commanded at the flow its gauge
+    showed; the line follows that step (a working valve), so the leak is declared, within
+    `SUSPECT_TIME` of the suspicion and 0.1 s of the onset, with its rate, and nothing else
+    (before: a stuck valve first, a false alarm, and the leak 80 ms later)."""
+    ((kind, target, estimate, at),), rate = _line_history("leak", "steady")
+    assert (kind, target) == ("gas_leak", "11")
+    assert estimate == pytest.approx(rate, rel=0.1)
+    assert 0.2 < at <= 0.3 + 1e-9
 
 
 @pytest.mark.parametrize(

@@ -31,15 +31,17 @@ mark on the residuals between them:
   a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
   deliver at most q_max: an apparent flow beyond `LEAK_FLOW` q_max is no valve, it is the gas
   constant of that accumulator falling (its gauge reads less than the model's C/v), a leak.
-  Otherwise the valve is taken as stuck at the flow the gauge shows, and that flow is fixed in
-  the NMPC's model: it re-plans with the three valves left. The line's evidence then starts
-  afresh (its CUSUM at zero, its drift observer on the reading): if it again sums to
-  `CUSUM_VOLUME` of oil the fixed flow does not explain, the hypothesis was wrong (a fixed
-  flow explains a stuck valve; a leaking accumulator's valve, commanded at that flow, drains
-  the line on top of the leak): it is a leak. Where the commands varied since the change
-  point, the history tells the two apart at once (`_hypotheses`: a stuck valve's implied oil
-  runs straight in time, a leaking line's y − ∫q_cmd does; the better line must leave less
-  residual by `DECISIVE` squared noise levels).
+  Otherwise the line's history since the change point tells the two apart where the commands
+  varied (`_hypotheses`: a stuck valve's implied oil runs straight in time, a leaking line's
+  y − ∫q_cmd does; the better line must leave less residual by `DECISIVE` squared noise
+  levels; a line that rises is no leak). Where they did not, the line is a suspect: its valve
+  is commanded a step away from its last command, by what refills the drain a leak would make
+  (the right command if it leaks; if it is stuck, none matters), and the samples that follow
+  tell (a working valve's line follows the step, a stuck one's does not; `SUSPECT_TIME`).
+  A stuck valve's flow is fixed in the NMPC's model: it re-plans with the three valves left.
+  The declared stuck valve's evidence then starts afresh (its CUSUM at zero, its drift
+  observer on the reading): if it again sums to `CUSUM_VOLUME` of oil the fixed flow does not
+  explain, the hypothesis was wrong: it is a leak.
 - **slow drift** (a leak whose drain λ V_gas stays within the CUSUM's allowance, e.g. 0.05–0.1
   /s): s = y − ∫q_cmd per line over the last `DRIFT_SAMPLES` samples. Noise scatters s, a
   bias steps it, a leak makes it fall in a ramp from its onset. The best ramp from an unknown
@@ -135,6 +137,15 @@ LEAK_FLOW = 1.05
 #: 5 kPa gauges both are noise, and 0.2–0.3 /s leaks were first taken for stuck valves.)
 FIT_SAMPLES = 5
 DECISIVE = 16.0
+#: a line the history cannot yet call a stuck valve or a leak (a tie at the CUSUM's detection)
+#: is a suspect, declared only once told apart: its valve is commanded a step away from its
+#: last command, by the drain a leak would make (at least `FLOW_RESIDUAL` q_max), the step the
+#: steady commands did not make (a working valve's line follows it, a stuck one's does not).
+#: `_hypotheses` is asked every sample for `SUSPECT_TIME` [s]; still a tie then, the better of
+#: the two fits is taken. (Declared a stuck valve at once and commanded at the flow its gauge
+#: showed, noisy 0.3 /s leaks were false alarms at 50–60 ms, found as leaks 80 ms later, and a
+#: 0.5 /s one on the top design lost a cable's tension 5 ms after.)
+SUSPECT_TIME = 0.03
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
@@ -239,6 +250,9 @@ class FaultDiagnosis:
         self._cusum = np.zeros(4)  # [m³]
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
+        #: stuck valves fixed in the model, not yet told from a leak: line -> (change point,
+        #: time fixed, the drain a leak would make [m³/s]) (`SUSPECT_TIME`)
+        self._suspects: dict[int, tuple[float, float, float]] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
@@ -362,7 +376,7 @@ class FaultDiagnosis:
         for i in np.flatnonzero(ratio > 1.0):
             if GAUGES[i] in self.out or before[i] > BIAS_QUIET_BEFORE:
                 continue
-            bias = self._pressure_offset(i, m, oil[i], stepped[i])
+            bias = self._pressure_offset(i, m.theta, oil[i], stepped[i])
             self.bias[i] += bias
             self._new_bias[i] = None, float(oil[i] - stepped[i])
             oil[i] = stepped[i]
@@ -378,6 +392,7 @@ class FaultDiagnosis:
         self._drift = predicted + gain * dt * innovation
         self._residuals.append(gain * innovation)
         self._history.append((m.t, oil.copy(), self._commanded.copy()))
+        self._resolve_suspects(m.t, oil)
         if len(self._residuals) == self._residuals.maxlen:
             allowance = FLOW_RESIDUAL * self.flow_max
             self._flow_residuals(m.t, np.mean(self._residuals, axis=0), flows, allowance, oil)
@@ -394,10 +409,25 @@ class FaultDiagnosis:
         threshold = np.maximum(BIAS_JUMP * p.precharge_pressure, unexplained)
         return np.nan_to_num(step * np.abs(jump) / threshold)
 
-    def _pressure_offset(self, i: int, m: Measurement, oil_read: float, oil_true: float) -> float:
-        """The pressure offset [Pa] that makes gauge i imply `oil_read` instead of `oil_true`."""
+    def _pressure_offset(self, i: int, theta: float, oil_read: float, oil_true: float) -> float:
+        """The pressure offset [Pa] that makes gauge i imply `oil_read` instead of `oil_true`
+        at angle `theta`."""
         C = self.params.gas_constant
-        return C / self._volume(i, m.theta, oil_read) - C / self._volume(i, m.theta, oil_true)
+        return C / self._volume(i, theta, oil_read) - C / self._volume(i, theta, oil_true)
+
+    def _declare_found_bias(self, i: int, t: float, oil: np.ndarray, at: float, size: float):
+        """Gauge i's implied oil stepped by `size` [m³] at `at` (`_bias_step`): the offset
+        that makes it so is removed from its readings, from this sample's `oil` and from the
+        history since the step, and the line's evidence starts afresh."""
+        bias = self._pressure_offset(i, self._last_theta, float(oil[i]), float(oil[i] - size))
+        self.bias[i] += bias
+        oil[i] -= size
+        self._last_oil[i] -= size
+        for row in self._history:
+            if row[0] >= at - 1e-12:
+                row[1][i] -= size
+        self._restart_evidence(i, oil)
+        self._event("gauge_bias", GAUGES[i], t, "bias estimated and removed", bias)
 
     def _restart_evidence(self, i: int, oil: np.ndarray) -> None:
         """Line i's evidence from now on only: its CUSUM at zero, its drift observer on the
@@ -434,20 +464,109 @@ class FaultDiagnosis:
             apparent = self._apparent_flow(i, t, oil, flows)
             if self.drain[i] > 0:
                 continue  # an accommodated leak: its drain is tracked (`_track_leaks`)
+            step = self._bias_step(i)
+            if step is not None:  # a bias the one-sample test missed (within its noise)
+                self._declare_found_bias(i, t, oil, *step)
+                continue
             if i in self.stuck:
                 # the valve's flow is fixed in the model at what the gauge showed, and still
                 # the gauge shows oil the flows do not explain: not a valve, the gas leaks
                 if t - self._stuck_at[i] < 2 * WINDOW:
                     continue
                 self._declare_leak(i, t, oil)
-            elif abs(apparent) > LEAK_FLOW * self.flow_max or self._leak_fit(i)[1]:
+            elif abs(apparent) > LEAK_FLOW * self.flow_max:
                 self._declare_leak(i, t, oil)
             else:
-                self.stuck[i] = apparent
-                self._stuck_at[i] = t
-                self._restart_evidence(i, oil)
-                action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
-                self._event("valve_stuck", VALVES[i], t, action, apparent)
+                self._stuck_or_leak(i, t, oil, apparent, float(flows[i]))
+
+    def _stuck_or_leak(
+        self, i: int, t: float, oil: np.ndarray, apparent: float, commanded: float
+    ) -> None:
+        """Line i's CUSUM found oil the commands do not explain, at the `apparent` flow a
+        valve could deliver: a leak or a stuck valve if the history since the change point
+        says so (a rising line is no leak), else a suspect (`SUSPECT_TIME`), declared once
+        `_resolve_suspects` tells. Meanwhile its valve is commanded a step away (`_probe`):
+        the step the test needs."""
+        onset = float(self._onset[0][i])
+        _, drain, verdict = self._hypotheses(i, onset)
+        if verdict == "leak":
+            self._declare_leak(i, t, oil, drain=drain)
+        elif verdict == "stuck" or drain <= 0.0:
+            self._declare_stuck(i, t, oil, apparent)
+        else:  # its evidence kept: `_resolve_suspects` fits it on
+            self._suspect(i, t, onset, commanded, drain)
+
+    def _suspect(self, i: int, t: float, onset: float, commanded: float, drain: float) -> None:
+        """Line i a suspect from `t`, its change point `onset`: its valve commanded at the
+        probe (`_probe`), the plan's flow of it fixed at what the line would get if it leaks,
+        the probe less the drain (`command_offset`; if the valve is stuck, nothing the plan
+        does with it matters)."""
+        self.stuck[i] = self._probe(commanded, drain) - drain
+        self._stuck_at[i] = t
+        self._suspects[i] = (onset, t, drain)
+
+    @property
+    def command_offset(self) -> np.ndarray:
+        """Per valve, the flow [m³/s] commanded on top of the plan's: the drain of a leak
+        accommodated or suspected. The plan's flows are what the lines get; the valve
+        delivers the drain more."""
+        offset = self.drain.copy()
+        for i, (_, _, drain) in self._suspects.items():
+            offset[i] += drain
+        return offset
+
+    def _probe(self, commanded: float, drain: float) -> float:
+        """The flow [m³/s] a suspect valve is commanded at: a step from its last command by
+        the drain a leak would make, at least `FLOW_RESIDUAL` q_max (a step the line's
+        history can see), up (refilling: the right command if the line leaks; if the valve
+        is stuck, no command matters), or down where q_max leaves no room for it, or as far
+        as the valve goes."""
+        q_max = self.flow_max
+        step = max(drain, FLOW_RESIDUAL * q_max)
+        if commanded + step <= q_max:
+            return float(commanded + step)
+        if commanded - step >= -q_max:
+            return float(commanded - step)
+        return float(q_max if q_max - commanded >= commanded + q_max else -q_max)
+
+    def _resolve_suspects(self, t: float, oil: np.ndarray) -> None:
+        """Every sample, each suspect stuck valve told from a leak by its line's history
+        since the change point (`_hypotheses`); at `SUSPECT_TIME`, the better fit."""
+        for i, (onset, fixed, _) in list(self._suspects.items()):
+            if GAUGES[i] in self.out:
+                continue
+            step = self._bias_step(i)
+            if step is not None:  # a step the gauge's bias makes, not a valve, not a leak
+                del self._suspects[i]
+                self.stuck.pop(i)
+                self._declare_found_bias(i, t, oil, *step)
+                continue
+            late = t - fixed >= SUSPECT_TIME * (1 - 1e-9)
+            flow, drain, verdict = self._hypotheses(i, onset, DECISIVE if not late else 0.0)
+            if verdict is None and not late:
+                continue
+            del self._suspects[i]
+            if verdict == "leak":
+                self._declare_leak(i, t, oil, since=onset, drain=drain)
+            else:
+                self._declare_stuck(i, t, oil, flow, fixed_at=fixed)
+
+    def _fix_valve(self, i: int, t: float, oil: np.ndarray, flow: float) -> None:
+        """Valve i taken as delivering `flow` in the model (the NMPC re-plans with the three
+        left), the line's evidence started afresh."""
+        self.stuck[i] = flow
+        self._stuck_at[i] = t
+        self._restart_evidence(i, oil)
+
+    def _declare_stuck(
+        self, i: int, t: float, oil: np.ndarray, flow: float, fixed_at: float | None = None
+    ) -> None:
+        """Valve i is stuck at `flow`: fixed in the model, and said so (a suspect since
+        `fixed_at`, if given)."""
+        self._fix_valve(i, t, oil, flow)
+        since = "" if fixed_at is None else f" (a suspect since {fixed_at:.3f} s)"
+        action = f"valve {VALVES[i]} fixed at its measured flow in the model{since}; re-planned"
+        self._event("valve_stuck", VALVES[i], t, action, flow)
 
     def _drift_noise(self, i: int) -> float:
         """The measured noise σ [m³] of line i's s = y − ∫q_cmd (at least the floor)."""
@@ -512,8 +631,11 @@ class FaultDiagnosis:
                 if self.hold:
                     return
 
-    def _ramp(self, i: int) -> tuple[float, float] | None:
-        """(onset [s], slope [m³/s]) of line i's ramp if the slow drift test finds one."""
+    def _change_fits(self, i: int) -> tuple | None:
+        """Line i's s = y − ∫q_cmd over its drift rows, fitted by the best ramp from a change
+        point (a hinge (t − t_c)+) and by the best step (1[t ≥ t_c]), least squares over every
+        change point: ((rss, slope, Σ(x − x̄)², t_c) of the ramp, the same of the step (its
+        size for the slope)), or None over fewer than `FIT_SAMPLES` + 1 rows."""
         rows = self._drift_rows[i]
         n = len(rows)
         if n < FIT_SAMPLES + 1:
@@ -522,22 +644,44 @@ class FaultDiagnosis:
         s = np.array([r[1] for r in rows])
         sc = s - s.mean()
         rss0 = float(sc @ sc)
-        # hinges (t − t_c)+ and steps 1[t ≥ t_c] for every change point c
         hinge = np.maximum(t[None, :] - t[: n - DRIFT_RAMP_MIN, None], 0.0)
         steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
         best = []
-        for basis in (hinge, steps):
+        for basis, starts in ((hinge, t), (steps, t[1:])):
             bc = basis - basis.mean(axis=1, keepdims=True)
             sxx = np.einsum("ij,ij->i", bc, bc)
             sxy = bc @ sc
             gain = sxy**2 / sxx
             k = int(np.argmax(gain))
-            best.append((rss0 - gain[k], sxy[k] / sxx[k], sxx[k], k))
-        (rss_ramp, slope, sxx, k), (rss_step, *_) = best
+            best.append((rss0 - gain[k], sxy[k] / sxx[k], sxx[k], float(starts[k])))
+        return tuple(best)
+
+    def _ramp(self, i: int) -> tuple[float, float] | None:
+        """(onset [s], slope [m³/s]) of line i's ramp if the slow drift test finds one."""
+        fits = self._change_fits(i)
+        if fits is None:
+            return None
+        (rss_ramp, slope, sxx, onset), (rss_step, *_) = fits
         se = self._drift_noise(i) / np.sqrt(sxx)
         if (abs(slope) - self.drift_allowance(i)) / se < DRIFT_Z or rss_ramp >= rss_step:
             return None
-        return float(t[k]), float(slope)
+        return onset, float(slope)
+
+    def _bias_step(self, i: int) -> tuple[float, float] | None:
+        """(time [s], size [m³]) of a step in line i's s that a bias explains better than a
+        ramp does (by `DECISIVE` squared noise levels), `DRIFT_Z` standard errors from nil and
+        over at least `FIT_SAMPLES` − 1 samples after it; else None."""
+        fits = self._change_fits(i)
+        if fits is None:
+            return None
+        (rss_ramp, *_), (rss_step, size, sxx, at) = fits
+        sigma = self._drift_noise(i)
+        after = sum(r[0] >= at for r in self._drift_rows[i])
+        if after < FIT_SAMPLES - 1 or abs(size) * np.sqrt(sxx) < DRIFT_Z * sigma:
+            return None
+        if rss_ramp - rss_step <= DECISIVE * sigma**2:
+            return None
+        return at, float(size)
 
     def _declare_drift(self, i: int, t: float, oil: np.ndarray, onset: float, slope: float):
         """Line i's s ramps from `onset` at `slope`: a leak if it falls and the history since
@@ -552,9 +696,10 @@ class FaultDiagnosis:
         stuck_flow, _, verdict = self._hypotheses(i, after)
         if verdict is None:
             # a tie (steady commands): a drift within the CUSUM's allowance, falling, is taken
-            # for a leak once `DRIFT_CLASSIFY` samples follow its onset (a valve stuck that
-            # close to its command barely matters); beyond it the CUSUM decides (a stuck
-            # valve first, re-tested)
+            # for a leak once `DRIFT_CLASSIFY` samples follow its onset (a probe of a drain
+            # this small, ≥ 0.25 q_max for `SUSPECT_TIME`, does not tell them apart through
+            # 5 kPa gauge noise: it took 0.1 /s leaks for stuck valves); beyond it the CUSUM
+            # decides
             small = abs(slope) <= DRIFT_TIE_FLOW * self.flow_max
             if not small or slope > 0 or since_onset < DRIFT_CLASSIFY:
                 return
@@ -562,19 +707,17 @@ class FaultDiagnosis:
         if verdict == "leak":
             self._declare_leak(i, t, oil, since=onset, drain=-slope)
             return
-        self.stuck[i] = stuck_flow
-        self._stuck_at[i] = t
-        self._restart_evidence(i, oil)
-        action = f"valve {VALVES[i]} fixed at its measured flow in the model; re-planned"
-        self._event("valve_stuck", VALVES[i], t, action, stuck_flow)
+        self._declare_stuck(i, t, oil, stuck_flow)
 
-    def _hypotheses(self, i: int, since: float) -> tuple[float, float, str | None]:
+    def _hypotheses(
+        self, i: int, since: float, decisive: float = DECISIVE
+    ) -> tuple[float, float, str | None]:
         """(stuck flow [m³/s], drain [m³/s], verdict) of line i from its history since
         `since` (at least `FIT_SAMPLES` samples, the latest if fewer follow it). Both
         hypotheses are straight lines fitted by least squares: stuck, the implied oil
         y = a + q t (q the valve's flow); leak, y − ∫q_cmd = a − d t (d the drain: a leak
         only lowers the pressure, so the implied oil falls). The verdict is the hypothesis
-        whose line leaves less residual by `DECISIVE` squared noise levels (the larger of the
+        whose line leaves less residual by `decisive` squared noise levels (the larger of the
         measured noise of s and the better fit's own residual per degree of freedom), a leak
         only with a positive drain; None when the data cannot tell (steady commands, or noise
         larger than what the commands did)."""
@@ -594,9 +737,9 @@ class FaultDiagnosis:
         drain = -float(leak[1])
         level = max(self._drift_noise(i) ** 2, min(rss_stuck, rss_leak) / (len(t) - 2))
         verdict = None
-        if rss_stuck - rss_leak > DECISIVE * level and drain > 0.0:
+        if rss_stuck - rss_leak > decisive * level and drain > 0.0:
             verdict = "leak"
-        elif rss_leak - rss_stuck > DECISIVE * level:
+        elif rss_leak - rss_stuck > decisive * level:
             verdict = "stuck"
         return float(stuck[1]), drain, verdict
 
@@ -625,14 +768,16 @@ class FaultDiagnosis:
             drain, _ = self._leak_fit(i, since)
         drain = max(drain, 0.0)
         rate = drain / self._volume(i, self._last_theta, float(oil[i]))
+        self._suspects.pop(i, None)
+        onset = float(self._onset[0][i] if since is None else since)
+        # its drain known, held or not: the bias test and the oil estimate expect its ramp
+        self.drain[i] = drain
+        self._leak_onset[i] = onset
         if drain > LEAK_HOLD_FLOW * self.flow_max:
             self.hold = f"accumulator {ACCUMULATORS[i]} leaking"
             self._event("gas_leak", ACCUMULATORS[i], t, "safe hold: valves closed", rate)
             return
         self.stuck.pop(i, None)
-        self.drain[i] = drain
-        onset = float(self._onset[0][i] if since is None else since)
-        self._leak_onset[i] = onset
         self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
         self._restart_evidence(i, oil)
         action = (

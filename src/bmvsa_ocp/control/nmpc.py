@@ -704,7 +704,8 @@ class NmpcController:
         data = self._data
         m, x = self._screened(m)
         # the oil the lines gained over the sample: the commands, less a known leak's drain
-        inflow = self._last_flows - (self.diagnosis.drain if self.diagnosis is not None else 0.0)
+        diag = self.diagnosis
+        inflow = self._last_flows - (diag.command_offset if diag is not None else 0.0)
         if self.ekf is not None:
             if self.ekf.z is None:  # the first sample: at rest where the gauges say
                 self.ekf.reset(np.concatenate([[m.theta, 0.0], x[2:]]))
@@ -918,6 +919,8 @@ class NmpcController:
             "tension_reserve": float(self._reserve.max()),
         }
         q = np.clip(q, self._input_lb, self._input_ub)
+        if self.diagnosis is not None:  # a leak's drain on top of what the plan gives its line
+            q = np.clip(q + self.diagnosis.command_offset, *self._nominal_inputs)
         self._last_flows = q
         return ControlOutput(q, signals, failed=not ok)
 
