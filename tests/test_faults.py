@@ -129,10 +129,10 @@ def test_a_dropped_out_gauge_reads_nan_inside_its_window_only(tmp_path):
 
 
 def test_a_controller_fed_nan_closes_its_valves_instead_of_crashing(tmp_path):
-    """The paper's controller turns the NaN into NaN commands: the run goes on with those
-    valves closed (the log keeps the NaN command) and verifies."""
+    """The paper's controller without its fault screen turns the NaN into NaN commands: the
+    run goes on with those valves closed (the log keeps the NaN command) and verifies."""
     fault = {"type": "gauge_dropout", "gauge": "P11", "time": 0.1, "duration": 0.02}
-    _, case = _run(tmp_path, [fault], PAPER)
+    _, case = _run(tmp_path, [fault], {**PAPER, "fault_diagnosis": False})
     tab = case.result.table
     nan = np.isnan(tab["q11_cmd"])
     assert nan.any() and np.all(tab["q11"][nan] == 0.0)

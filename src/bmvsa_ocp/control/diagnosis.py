@@ -141,11 +141,16 @@ DECISIVE = 16.0
 #: is a suspect, declared only once told apart: its valve is commanded a step away from its
 #: last command, by the drain a leak would make (at least `FLOW_RESIDUAL` q_max), the step the
 #: steady commands did not make (a working valve's line follows it, a stuck one's does not).
-#: `_hypotheses` is asked every sample for `SUSPECT_TIME` [s]; still a tie then, the better of
-#: the two fits is taken. (Declared a stuck valve at once and commanded at the flow its gauge
-#: showed, noisy 0.3 /s leaks were false alarms at 50–60 ms, found as leaks 80 ms later, and a
-#: 0.5 /s one on the top design lost a cable's tension 5 ms after.)
+#: `_hypotheses` is asked every sample for `SUSPECT_TIME` [s]; still a tie then, a leak if its
+#: line fits better by `SUSPECT_LEAK_MARGIN` squared noise levels, else a stuck valve: a stuck
+#: valve that was a leak is corrected (its fixed flow does not explain what follows, the CUSUM
+#: sums again), a leak that was a stuck valve is not. (Declared a stuck valve at once and
+#: commanded at the flow its gauge showed, noisy 0.3 /s leaks were false alarms at 50–60 ms,
+#: found as leaks 80 ms later, and a 0.5 /s one on the top design lost a cable's tension 5 ms
+#: after. With the better fit alone at the end, a valve stuck closed under the paper's law,
+#: probed by 0.66 q_max, was taken for a leak: the probe moved the fits by ~1 noise level.)
 SUSPECT_TIME = 0.03
+SUSPECT_LEAK_MARGIN = 4.0
 #: samples of the history kept for that fit (the change point lies within them or the fit
 #: takes the latest ones)
 HISTORY = 24
@@ -223,6 +228,9 @@ class FaultDiagnosis:
     moment_bound: float = 0.0
     #: v_min / v_max of the gas (the least gas a leak may leave, C / C0)
     volume_range: float = 0.25
+    #: the controller re-plans with a model (the NMPC): a stuck valve's flow is fixed in it.
+    #: False (the paper's law): the stuck valve is reported, its commands left as they are
+    replans: bool = True
     events: list[FaultEvent] = field(default_factory=list)
     #: accommodation state: the encoder's offset, the gauges' biases [Pa], the gauges out,
     #: the valves stuck (index -> flow), a declared safe hold (its reason)
@@ -531,7 +539,8 @@ class FaultDiagnosis:
 
     def _resolve_suspects(self, t: float, oil: np.ndarray) -> None:
         """Every sample, each suspect stuck valve told from a leak by its line's history
-        since the change point (`_hypotheses`); at `SUSPECT_TIME`, the better fit."""
+        since the change point (`_hypotheses`); at `SUSPECT_TIME`, a leak only by
+        `SUSPECT_LEAK_MARGIN`."""
         for i, (onset, fixed, _) in list(self._suspects.items()):
             if GAUGES[i] in self.out:
                 continue
@@ -542,7 +551,8 @@ class FaultDiagnosis:
                 self._declare_found_bias(i, t, oil, *step)
                 continue
             late = t - fixed >= SUSPECT_TIME * (1 - 1e-9)
-            flow, drain, verdict = self._hypotheses(i, onset, DECISIVE if not late else 0.0)
+            margin = SUSPECT_LEAK_MARGIN if late else DECISIVE
+            flow, drain, verdict = self._hypotheses(i, onset, margin)
             if verdict is None and not late:
                 continue
             del self._suspects[i]
@@ -565,7 +575,9 @@ class FaultDiagnosis:
         `fixed_at`, if given)."""
         self._fix_valve(i, t, oil, flow)
         since = "" if fixed_at is None else f" (a suspect since {fixed_at:.3f} s)"
-        action = f"valve {VALVES[i]} fixed at its measured flow in the model{since}; re-planned"
+        done = "fixed at its measured flow in the model" if self.replans else "stuck, reported"
+        then = "re-planned" if self.replans else "not re-planned (no model)"
+        action = f"valve {VALVES[i]} {done}{since}; {then}"
         self._event("valve_stuck", VALVES[i], t, action, flow)
 
     def _drift_noise(self, i: int) -> float:
@@ -780,9 +792,10 @@ class FaultDiagnosis:
         self.stuck.pop(i, None)
         self.gas_left[i] = np.exp(-rate * (t - onset))  # lost since the change point
         self._restart_evidence(i, oil)
+        kept = "its gas volume bound kept; re-planned" if self.replans else "no bound to keep"
         action = (
             f"leak of accumulator {ACCUMULATORS[i]} accommodated: its drain refilled by "
-            f"valve {VALVES[i]}, its gas volume bound kept; re-planned"
+            f"valve {VALVES[i]}, {kept}"
         )
         self._event("gas_leak", ACCUMULATORS[i], t, action, rate)
 

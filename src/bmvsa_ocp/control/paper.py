@@ -49,6 +49,7 @@ import casadi as ca
 import numpy as np
 
 from bmvsa_ocp.control.base import ControlOutput, Measurement
+from bmvsa_ocp.control.screening import FaultScreen
 from bmvsa_ocp.models.actuator import actuator_state
 from bmvsa_ocp.models.gas import gas_volume
 from bmvsa_ocp.models.kinematics import added_oil, piston_positions, piston_velocities
@@ -124,6 +125,7 @@ class PaperController:
         preload_force: float = 0.0,
         name: str | None = None,
         objective: str = "position",
+        screen: FaultScreen | None = None,
     ) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
@@ -139,9 +141,18 @@ class PaperController:
         self.name = name or variant
         self._p = self.params.vector()
         self._law = _exact_flow_law() if variant == "exact" else None
+        #: fault diagnosis between the sensors, the law and the valves (`control.screening`)
+        self.screen = screen
 
     def reset(self, measurement: Measurement) -> None:
-        """Stateless: nothing to reset."""
+        """The law is stateless; a fault screen starts afresh."""
+        if self.screen is not None:
+            self.screen.reset()
+
+    @property
+    def fault_events(self) -> list:
+        """The faults detected in this run (`control.diagnosis.FaultEvent`)."""
+        return self.screen.events if self.screen is not None else []
 
     # ------------------------------------------------------------------- RJC
     def _rjc(self, m: Measurement):
@@ -206,7 +217,10 @@ class PaperController:
 
     def step(self, m: Measurement) -> ControlOutput:
         """One sample of the paper's controller: the RJC's piston and stiffness references, then the
-        position and mean-pressure loops (eq. 5–15) give the four flows."""
+        position and mean-pressure loops (eq. 5–15) give the four flows (with a fault screen,
+        from the screened measurement, and as `FaultScreen.command` passes them on)."""
+        if self.screen is not None:
+            m = self.screen.screen(m)
         S = self.params.piston_area
         x_ref, _, k_ref, kd_ref, f_ref, fd_ref = self._rjc(m)
         pos = piston_positions(m.theta, self._p)  # eq. 17
@@ -258,4 +272,7 @@ class PaperController:
                     f"ep{n}": ep,
                 }
             )
-        return ControlOutput(np.array(flows), sig)
+        flows = np.array(flows)
+        if self.screen is not None:
+            flows = self.screen.command(flows)
+        return ControlOutput(flows, sig)

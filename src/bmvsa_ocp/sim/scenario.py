@@ -27,6 +27,7 @@ from pydantic import (
 from bmvsa_ocp.control.nmpc import DEFAULT_WEIGHTS, NmpcController, NmpcSettings
 from bmvsa_ocp.control.paper import JointReference, PaperController
 from bmvsa_ocp.control.passive import PassiveController
+from bmvsa_ocp.control.screening import FaultScreen
 from bmvsa_ocp.models.components import COMPONENT_PARAMETERS, ModelComponents
 from bmvsa_ocp.models.joint import equilibrium_state, joint_model, least_preload
 from bmvsa_ocp.models.leak import with_clock
@@ -337,7 +338,20 @@ class ControllerSpec(BaseModel):
     )
     gains: GainsSpec = GainsSpec()
     preload_force: float = Field(0.0, ge=0, description="RJC co-contraction F_pre [N]")
+    fault_diagnosis: bool | None = Field(
+        None,
+        description="paper and exact: detect faults from the residuals and screen the "
+        "measurement (control/screening.py); null: on when scenario.faults injects any "
+        "(an NMPC's is nmpc.fault_diagnosis)",
+    )
     nmpc: NmpcSpec = NmpcSpec()
+
+    @model_validator(mode="after")
+    def _diagnosis_is_the_laws(self):
+        if self.fault_diagnosis is not None and self.type not in ("paper", "exact"):
+            where = "nmpc.fault_diagnosis" if self.type == "nmpc" else "not for a passive joint"
+            raise ValueError(f"fault_diagnosis is the paper-type controllers' ({where})")
+        return self
 
     @model_validator(mode="after")
     def _passive_rests(self):
@@ -488,6 +502,19 @@ class Simulation:
                 self.model_components,
             )
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
+        diagnoses = bool(self.faults) if c.fault_diagnosis is None else c.fault_diagnosis
+        limits = self.limits.resolved(self.model_params, self.model_components)
+        screen = (
+            FaultScreen(
+                self.model_params,
+                c.dt,
+                limits.flow_max,
+                self.moment_bound(),
+                limits.gas_volume_min / limits.gas_volume_max,
+            )
+            if diagnoses
+            else None
+        )
         return PaperController(
             ref,
             self.model_params,
@@ -497,6 +524,7 @@ class Simulation:
             preload_force=c.preload_force,
             name=c.name,
             objective=c.resolved_objective,
+            screen=screen,
         )
 
 
