@@ -2,8 +2,9 @@
 # set on: the top-of-range HPA of problems/robustness_matrix.yaml (v0 0.2 L, C 400 J, r 45 mm).
 # A paper-type task (θ ± 0.5 rad at 0.3 Hz, K_d 60 ± 30 N m/rad, a 0.4 N m square moment at
 # 0.5 Hz), 2.5 s, the fault at 1 s (the `two` case: a gauge out at 0.8 s, then a valve stuck at
-# 1.5 s). The NMPC diagnoses because faults are injected (nmpc.fault_diagnosis defaults on
-# then); `none` asks for it explicitly, to show no false alarm without a fault. metadata.json
+# 1.5 s). The NMPC and the exact law (5 N of co-contraction, its fault screen) diagnose because
+# faults are injected (nmpc.fault_diagnosis and fault_diagnosis default on then); `none` asks
+# for it explicitly, to show no false alarm without a fault. metadata.json
 # of each run lists every injected fault with its detection time and the action, and the
 # detections that match no fault as false_alarms (docs/physics.md#fault-detection-and-accommodation).
 name: fault_scenarios
@@ -19,10 +20,13 @@ scenario:
   tau_ext: {type: square, baseline: 0.0, amplitude: 0.4, frequency: 0.5, phase: 0.5}
 controllers:
   - {name: nmpc, type: nmpc, sample_time: 0.005}
+  - {name: exact, type: exact, sample_time: 0.001, preload_force: 5.0}
 cases:
   - name: none
     set:
-      controllers: [{name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {fault_diagnosis: true}}]
+      controllers:
+        - {name: nmpc, type: nmpc, sample_time: 0.005, nmpc: {fault_diagnosis: true}}
+        - {name: exact, type: exact, sample_time: 0.001, preload_force: 5.0, fault_diagnosis: true}
   - {name: valve_stuck_closed, set: {scenario.faults: [{type: valve_stuck, valve: q21, time: 1.0, flow: 0.0}]}}
   - {name: valve_stuck_open, set: {scenario.faults: [{type: valve_stuck, valve: q11, time: 1.0, flow: -1.5e-5}]}}
   - {name: gauge_dropout, set: {scenario.faults: [{type: gauge_dropout, gauge: P12, time: 1.0, duration: 0.5}]}}

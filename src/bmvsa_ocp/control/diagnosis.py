@@ -28,20 +28,21 @@ mark on the residuals between them:
   and the bias is revoked.
 - **valve stuck / gas leak**: over a window of `WINDOW` seconds the oil a gauge implies moves
   at a rate the commanded flow does not explain, by more than an allowance for noise and for
-  a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. A valve can
-  deliver at most q_max: an apparent flow beyond `LEAK_FLOW` q_max is no valve, it is the gas
-  constant of that accumulator falling (its gauge reads less than the model's C/v), a leak.
-  Otherwise the line's history since the change point tells the two apart where the commands
-  varied (`_hypotheses`: a stuck valve's implied oil runs straight in time, a leaking line's
+  a gas that is not isothermal, for long enough to make `CUSUM_VOLUME` of v0. The line's
+  history since the change point tells the two apart where the commands varied
+  (`_hypotheses`: a stuck valve's implied oil runs straight in time, a leaking line's
   y − ∫q_cmd does; the better line must leave less residual by `DECISIVE` squared noise
-  levels; a line that rises is no leak). Where they did not, the line is a suspect: its valve
+  levels; a line that rises is no leak). Where it cannot, an outflow beyond `LEAK_FLOW` q_max
+  is no valve's (a valve delivers at most q_max): the gas constant of that accumulator falls
+  (its gauge reads less than the model's C/v), a leak. Otherwise the line is a suspect: its valve
   is commanded a step away from its last command, by what refills the drain a leak would make
   (the right command if it leaks; if it is stuck, none matters), and the samples that follow
   tell (a working valve's line follows the step, a stuck one's does not; `SUSPECT_TIME`).
   A stuck valve's flow is fixed in the NMPC's model: it re-plans with the three valves left.
   The declared stuck valve's evidence then starts afresh (its CUSUM at zero, its drift
   observer on the reading): if it again sums to `CUSUM_VOLUME` of oil the fixed flow does not
-  explain, the hypothesis was wrong: it is a leak.
+  explain, the history since then tells a leak from a misjudged stuck flow (fixed anew), a
+  tie being a suspect again (`_recheck_stuck`).
 - **slow drift** (a leak whose drain λ V_gas stays within the CUSUM's allowance, e.g. 0.05–0.1
   /s): s = y − ∫q_cmd per line over the last `DRIFT_SAMPLES` samples. Noise scatters s, a
   bias steps it, a leak makes it fall in a ramp from its onset. The best ramp from an unknown
@@ -124,7 +125,9 @@ CUSUM_VOLUME = 1e-3
 #: whatever the commands did meanwhile, while the drift observer's residual still lags)
 RECENT = 2
 ONSET_SAMPLES = 2
-#: an apparent flow beyond this multiple of q_max is not a valve's: the gas constant falls
+#: an outflow beyond this multiple of q_max is not a valve's: the gas constant falls (taken
+#: where the history does not decide: a valve stuck at −0.9 q_max showed −1.05 q_max through
+#: 5 kPa gauge noise, and an inflow is never a leak)
 LEAK_FLOW = 1.05
 #: below it, the line's history since the change point tells the two apart where the commands
 #: varied: a stuck valve delivers one flow whatever is commanded (the implied oil y is a line
@@ -259,8 +262,9 @@ class FaultDiagnosis:
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
         #: stuck valves fixed in the model, not yet told from a leak: line -> (change point,
-        #: time fixed, the drain a leak would make [m³/s]) (`SUSPECT_TIME`)
-        self._suspects: dict[int, tuple[float, float, float]] = {}
+        #: time fixed, the drain a leak would make [m³/s], the leak's margin at the end)
+        #: (`SUSPECT_TIME`)
+        self._suspects: dict[int, tuple[float, float, float, float]] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
@@ -477,15 +481,26 @@ class FaultDiagnosis:
                 self._declare_found_bias(i, t, oil, *step)
                 continue
             if i in self.stuck:
-                # the valve's flow is fixed in the model at what the gauge showed, and still
-                # the gauge shows oil the flows do not explain: not a valve, the gas leaks
-                if t - self._stuck_at[i] < 2 * WINDOW:
+                if i in self._suspects or t - self._stuck_at[i] < 2 * WINDOW:
                     continue
-                self._declare_leak(i, t, oil)
-            elif abs(apparent) > LEAK_FLOW * self.flow_max:
-                self._declare_leak(i, t, oil)
+                self._recheck_stuck(i, t, oil, float(flows[i]))
             else:
                 self._stuck_or_leak(i, t, oil, apparent, float(flows[i]))
+
+    def _recheck_stuck(self, i: int, t: float, oil: np.ndarray, commanded: float) -> None:
+        """Valve i's flow is fixed in the model, and still its gauge shows oil the flows do
+        not explain: the gas leaks, or the stuck flow was misjudged (noisy gauges, a short
+        history). The history since the new change point tells (`_hypotheses`: a leak; a
+        line that runs straight, or rises, is the valve at another flow, fixed anew); a tie
+        is a suspect (`_suspect`)."""
+        onset = float(self._onset[0][i])
+        flow, drain, verdict = self._hypotheses(i, onset)
+        if verdict == "leak":
+            self._declare_leak(i, t, oil, drain=drain)
+        elif verdict == "stuck" or drain <= 0.0:
+            self._fix_valve(i, t, oil, flow)
+        else:  # the stuck flow failed once: at the end the better fit decides
+            self._suspect(i, t, onset, commanded, drain, margin=0.0)
 
     def _stuck_or_leak(
         self, i: int, t: float, oil: np.ndarray, apparent: float, commanded: float
@@ -497,21 +512,30 @@ class FaultDiagnosis:
         the step the test needs."""
         onset = float(self._onset[0][i])
         _, drain, verdict = self._hypotheses(i, onset)
-        if verdict == "leak":
+        if verdict == "leak" or (verdict is None and apparent < -LEAK_FLOW * self.flow_max):
             self._declare_leak(i, t, oil, drain=drain)
         elif verdict == "stuck" or drain <= 0.0:
             self._declare_stuck(i, t, oil, apparent)
         else:  # its evidence kept: `_resolve_suspects` fits it on
             self._suspect(i, t, onset, commanded, drain)
 
-    def _suspect(self, i: int, t: float, onset: float, commanded: float, drain: float) -> None:
+    def _suspect(
+        self,
+        i: int,
+        t: float,
+        onset: float,
+        commanded: float,
+        drain: float,
+        margin: float = SUSPECT_LEAK_MARGIN,
+    ) -> None:
         """Line i a suspect from `t`, its change point `onset`: its valve commanded at the
         probe (`_probe`), the plan's flow of it fixed at what the line would get if it leaks,
         the probe less the drain (`command_offset`; if the valve is stuck, nothing the plan
-        does with it matters)."""
+        does with it matters). Still a tie after `SUSPECT_TIME`, a leak if its line fits
+        better by `margin` squared noise levels."""
         self.stuck[i] = self._probe(commanded, drain) - drain
         self._stuck_at[i] = t
-        self._suspects[i] = (onset, t, drain)
+        self._suspects[i] = (onset, t, drain, margin)
 
     @property
     def command_offset(self) -> np.ndarray:
@@ -519,7 +543,7 @@ class FaultDiagnosis:
         accommodated or suspected. The plan's flows are what the lines get; the valve
         delivers the drain more."""
         offset = self.drain.copy()
-        for i, (_, _, drain) in self._suspects.items():
+        for i, (_, _, drain, _) in self._suspects.items():
             offset[i] += drain
         return offset
 
@@ -539,9 +563,9 @@ class FaultDiagnosis:
 
     def _resolve_suspects(self, t: float, oil: np.ndarray) -> None:
         """Every sample, each suspect stuck valve told from a leak by its line's history
-        since the change point (`_hypotheses`); at `SUSPECT_TIME`, a leak only by
-        `SUSPECT_LEAK_MARGIN`."""
-        for i, (onset, fixed, _) in list(self._suspects.items()):
+        since the change point (`_hypotheses`); at `SUSPECT_TIME`, a leak only by the
+        suspect's margin (`_suspect`)."""
+        for i, (onset, fixed, _, leak_margin) in list(self._suspects.items()):
             if GAUGES[i] in self.out:
                 continue
             step = self._bias_step(i)
@@ -551,7 +575,7 @@ class FaultDiagnosis:
                 self._declare_found_bias(i, t, oil, *step)
                 continue
             late = t - fixed >= SUSPECT_TIME * (1 - 1e-9)
-            margin = SUSPECT_LEAK_MARGIN if late else DECISIVE
+            margin = leak_margin if late else DECISIVE
             flow, drain, verdict = self._hypotheses(i, onset, margin)
             if verdict is None and not late:
                 continue
