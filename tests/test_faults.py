@@ -62,11 +62,12 @@ def _from(t, time):
 # ----------------------------------------------------------------- valve_stuck
 def test_a_stuck_valve_delivers_its_flow_whatever_is_commanded_and_the_log_verifies(tmp_path):
     """Stuck at 0.1005 s (between samples): from the next sample, 0.101 s, the applied q11 is
-    the stuck flow while the paper's controller commands something else; the log re-simulates
+    the stuck flow while the paper's controller (without its fault screen, which would
+    detect it: tests/test_fault_screen.py) commands something else; the log re-simulates
     interval by interval."""
     flow = 1e-6
     fault = {"type": "valve_stuck", "valve": "q11", "time": 0.1005, "flow": flow}
-    _, case = _run(tmp_path, [fault], PAPER)
+    _, case = _run(tmp_path, [fault], {**PAPER, "fault_diagnosis": False})
     tab = case.result.table
     after = _from(tab["t"], 0.101)
     assert np.all(tab["q11"][after] == flow)
