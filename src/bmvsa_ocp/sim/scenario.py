@@ -341,8 +341,8 @@ class ControllerSpec(BaseModel):
     fault_diagnosis: bool | None = Field(
         None,
         description="paper and exact: detect faults from the residuals and screen the "
-        "measurement (control/screening.py); null: on when scenario.faults injects any "
-        "(an NMPC's is nmpc.fault_diagnosis)",
+        "measurement (control/screening.py); null: on when scenario.faults injects any and "
+        "the model is the ideal one (an NMPC's is nmpc.fault_diagnosis)",
     )
     nmpc: NmpcSpec = NmpcSpec()
 
@@ -502,7 +502,10 @@ class Simulation:
                 self.model_components,
             )
         gains = PaperGains(c.gains.spring_gain, c.gains.gamma, c.gains.lam)
-        diagnoses = bool(self.faults) if c.fault_diagnosis is None else c.fault_diagnosis
+        # on by default where faults are injected and the file's model is the ideal one the
+        # law and the diagnosis assume (as the NMPC's)
+        default = bool(self.faults) and self.model_components.ideal
+        diagnoses = default if c.fault_diagnosis is None else c.fault_diagnosis
         limits = self.limits.resolved(self.model_params, self.model_components)
         screen = (
             FaultScreen(
