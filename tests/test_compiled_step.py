@@ -171,14 +171,13 @@ def test_the_compiled_step_says_when_its_result_is_not_finite():
     "settings",
     [
         {"compiled_step": False},
-        {"fault_diagnosis": True},
         {"solver": "sqp_rti", "sqp_iterations": 2},
         {"jit": False},
     ],
 )
 def test_controllers_the_compiled_step_does_not_cover_take_the_python_path(settings):
-    """compiled_step false, fault diagnosis (its screening is Python's), more than one SQP
-    iteration or jit false: the Python path, silently."""
+    """compiled_step false, more than one SQP iteration or jit false: the Python path,
+    silently (a diagnosing controller is covered: tests/test_fault_diagnosis.py)."""
     sim, c = _controller("paper", **{"compiled_step": True, **settings})
     rec = _run(sim, c, 0.02)
     assert c._compiled is None and c.compiled_steps == 0

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
+from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.sim.faults import false_alarms
 from bmvsa_ocp.sim.runner import run_controller
 from bmvsa_ocp.sim.scenario import load_simulations
@@ -49,10 +50,13 @@ NOISY = {
 }
 
 
-def _paper_type_run(name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None):
+def _paper_type_run(
+    name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None, controller=False
+):
     """One closed loop of an NMPC (its `nmpc` block, if given) at Table I on the paper-type
     scenario (θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m square moment at 1 Hz) with
-    these `faults`, the gauges and encoder `NOISY` if `noisy`."""
+    these `faults`, the gauges and encoder `NOISY` if `noisy`: (simulation, case), and the
+    controller after the run if `controller`."""
     controller = {"name": "nmpc", "type": "nmpc", "sample_time": 0.005}
     doc = {
         "name": name,
@@ -83,7 +87,8 @@ def _paper_type_run(name: str, faults: list, duration: float, noisy: bool, nmpc:
     path.write_text(yaml.safe_dump(doc), encoding="utf-8")
     (sim,) = load_simulations(path)
     (ctrl,) = sim.controllers()
-    return sim, run_controller(sim, ctrl)
+    case = run_controller(sim, ctrl)
+    return (sim, case, ctrl) if controller else (sim, case)
 
 
 @cache
@@ -518,3 +523,30 @@ def test_a_leak_fast_enough_to_pass_for_a_bias_is_not_one():
     assert (first["type"], first["target"]) == ("gas_leak", "21")
     assert first["detected_at"] - 1.0 <= 0.03 + 1e-9
     assert first["action"].startswith("safe hold")
+
+
+@pytest.mark.skipif(not jit.compiler_available(), reason="needs gcc")
+@pytest.mark.parametrize("name", ["gauge_bias", "valve_stuck"])
+def test_a_diagnosing_nmpc_runs_compiled_until_its_model_changes(name):
+    """The diagnosis screens each measurement once, before either path: the compiled step
+    takes the screened measurement while no fault is accommodated in the model (a bias is
+    removed from the reading), the Python path once one is (a stuck valve's fixed flow). The
+    commands and detections are the Python step's (≤ 1e-8 of q_max)."""
+    fault = [{**FAULTS[name], "time": FAULT_TIME}]
+    runs = {}
+    for compiled in (False, True):
+        nmpc = {"fault_diagnosis": True, "compiled_step": compiled}
+        runs[compiled] = _paper_type_run(name, fault, 0.6, True, nmpc, controller=True)
+    (_, python, _), (_, fast, ctrl) = runs[False], runs[True]
+    for ours, theirs in zip(fast.result.detections, python.result.detections, strict=True):
+        assert {**ours, "estimate": 0} == {**theirs, "estimate": 0}
+        assert ours["estimate"] == pytest.approx(theirs["estimate"], rel=1e-8)
+    for column in ("q11_cmd", "q12_cmd", "q21_cmd", "q22_cmd"):
+        gap = np.abs(fast.result.table[column] - python.result.table[column])
+        assert np.nanmax(gap) <= 1e-8 * 3.34e-5
+    samples = len(fast.result.table["t"])
+    if name == "gauge_bias":  # screened, nothing in the model: every steady sample compiled
+        assert ctrl.compiled_steps == samples - 1
+    else:  # compiled until the valve is fixed in the model, 0.3 s and its detection on
+        found = fast.result.detections[0]["detected_at"]
+        assert FAULT_TIME / 0.005 <= ctrl.compiled_steps <= found / 0.005

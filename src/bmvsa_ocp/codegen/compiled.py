@@ -62,7 +62,7 @@ def unsupported_reason(controller) -> str | None:
     than one SQP iteration a sample (the compiled step does not report sqpmethod's iteration
     count) or no C compiler."""
     try:
-        check_supported(controller)
+        check_supported(controller, exported=False)
     except ValueError as exc:
         return str(exc)
     if not controller.s.jit:

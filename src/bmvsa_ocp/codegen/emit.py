@@ -21,7 +21,12 @@ import numpy as np
 from bmvsa_ocp import __version__
 from bmvsa_ocp.codegen import c_sources, patch
 from bmvsa_ocp.codegen.log import MeasurementLog, record_log, replay_python
-from bmvsa_ocp.codegen.step import MEASUREMENT_NAMES, memory_layout, step_function
+from bmvsa_ocp.codegen.step import (
+    MEASUREMENT_NAMES,
+    check_supported,
+    memory_layout,
+    step_function,
+)
 from bmvsa_ocp.export import atomic_directory
 
 #: the generated CasADi function (its C symbol); the public API is `bmvsa_nmpc_step`
@@ -78,6 +83,7 @@ def generate(
     sims = load_simulations(file)
     sim, spec = _find(sims, case, controller)
     c = sim.controller(spec)
+    check_supported(c)  # as exported: no fault diagnosis
     t0 = time.perf_counter()
     step = step_function(c, name=CASADI_NAME)
     build = time.perf_counter() - t0

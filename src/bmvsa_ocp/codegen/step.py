@@ -154,8 +154,12 @@ def memory_layout(c: NmpcController) -> MemoryLayout:
     )
 
 
-def check_supported(c: NmpcController) -> None:
-    """Raise ValueError for a controller whose step the generated code does not cover."""
+def check_supported(c: NmpcController, exported: bool = True) -> None:
+    """Raise ValueError for a controller whose step the generated code does not cover.
+    In process (`exported` false) a diagnosing controller is covered: its diagnosis screens
+    the measurement in Python before the compiled step, which runs while no fault is
+    accommodated in the model (`NmpcController.step`); generated C on its own has no
+    diagnosis."""
     s = c.s
     problems = []
     if not c.components.ideal:
@@ -172,7 +176,7 @@ def check_supported(c: NmpcController) -> None:
         problems.append("warm_duals: false")
     if c.dc.stagewise:
         problems.append("the stage-wise layout")
-    if s.fault_diagnosis:
+    if s.fault_diagnosis and exported:
         problems.append("fault diagnosis (its screening of the measurement is Python's)")
     if c.dc.variable_mesh and s.solver != "rti_riccati":
         problems.append("a horizon of growing intervals with sqp_rti (rti_riccati takes it)")
@@ -449,7 +453,7 @@ def step_function(
     `slack_max` (the largest soft slack, scaled), `reserve` (the cables' derived reserve
     [N]) and `iterations` (the SQP iterations taken: 0 if the primal did not move, else 1;
     `sqp_iterations` 1)."""
-    check_supported(c)
+    check_supported(c, exported=False)
     dc = dc or codegen_collocation(c)
     num = StepConstants(design_numbers(c), constants)
     pv = num["params"]

@@ -698,11 +698,12 @@ class NmpcController:
         u, d = sol.inputs[:, 0], self._data.disturbance(np.zeros(1))[:, 0]
         self._prediction = (sol.states[:, 1], u, d)
 
-    def _prepare(self, m: Measurement) -> float:
+    def _prepare(self, m: Measurement, diagnosed: tuple | None = None) -> float:
         """State estimate, disturbance and references of this sample into the OCP data (the
-        measurement first screened and the faults accommodated, `control.diagnosis`)."""
+        measurement first screened and the faults accommodated, `control.diagnosis`; given
+        as `diagnosed`, (measurement, state), if `step` did it)."""
         data = self._data
-        m, x = self._screened(m)
+        m, x = diagnosed if diagnosed is not None else self._screened(m)
         # the oil the lines gained over the sample: the commands, less a known leak's drain
         diag = self.diagnosis
         inflow = self._last_flows - (diag.command_offset if diag is not None else 0.0)
@@ -728,7 +729,10 @@ class NmpcController:
         diag = self.diagnosis
         if diag is None:
             return m, estimate_state(self.params, m, self.components, predicted)
-        ahead = self._prediction[0] if self._prediction is not None else None
+        if self._memory_ahead:  # the compiled steps' prediction of this sample
+            ahead = self._memory[self._compiled.slices["pred_x"]].copy()
+        else:
+            ahead = self._prediction[0] if self._prediction is not None else None
         bias, stuck = diag.bias.copy(), dict(diag.stuck)
         screened = diag.screen(m, ahead)
         x = estimate_state(self.params, screened, self.components, predicted)
@@ -774,13 +778,26 @@ class NmpcController:
         one (`NmpcSettings.compiled_step`); a compiled step that fails (a non-finite primal
         or multiplier) is done again by the Python path from the state before it, so that its
         failure is decided and handled there (fallback, safe hold)."""
-        if self._compiled is not None and self._steady(m):
-            out = self._compiled_step(m)
+        diagnosed = None
+        if self.diagnosis is not None and (m.t > 0 or self._start is None):
+            diagnosed = self._screened(m)  # once a sample, whichever path takes it
+        if self._compiled is not None and self._steady(m) and not self._accommodating():
+            out = self._compiled_step(m if diagnosed is None else diagnosed[0])
             if out is not None:
                 return out
         self._unpack_memory()
         self._memory = None  # the attributes are the state now
-        return self._python_step(m)
+        return self._python_step(m, diagnosed)
+
+    def _accommodating(self) -> bool:
+        """The diagnosis changed the model (a valve's flow fixed, a leak's drain and gas
+        bound) or declared a hold: the Python path's. A screened measurement alone (a dead
+        gauge, a bias, a glitch) the compiled step takes as it is."""
+        d = self.diagnosis
+        if d is None:
+            return False
+        changed = bool(d.stuck) or bool(np.any(d.drain > 0)) or bool(np.any(d.gas_left < 1))
+        return changed or d.hold is not None
 
     def _steady(self, m: Measurement) -> bool:
         """A sample the compiled step covers: one sample time after a successful step that
@@ -865,9 +882,10 @@ class NmpcController:
         self._governor_state = tuple(float(v) for v in parts["governor"])
         self._memory_ahead = False
 
-    def _python_step(self, m: Measurement) -> ControlOutput:
-        """One sample in Python (`step`)."""
-        tau_hat = self._prepare(m) if m.t > 0 or self._start is None else self.observer.estimate
+    def _python_step(self, m: Measurement, diagnosed: tuple | None = None) -> ControlOutput:
+        """One sample in Python (`step`; `diagnosed` as `_prepare` takes it)."""
+        fresh = m.t > 0 or self._start is None
+        tau_hat = self._prepare(m, diagnosed) if fresh else self.observer.estimate
         if self.diagnosis is not None and self.diagnosis.hold is not None:
             return self._declared_hold(tau_hat)
         if self._start is None:
