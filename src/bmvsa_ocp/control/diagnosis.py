@@ -71,6 +71,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -204,6 +205,27 @@ DRIFT_DELAY = 0.12
 DRIFT_MEMORY = 10.0
 DRIFT_MIN = 0.02
 DRIFT_NOISE_Z = 3.0
+
+
+def _change_bases_at(t: np.ndarray) -> tuple:
+    """For samples at times `t`, the centred hinges (t − t_c)+ (change points c up to
+    `DRIFT_RAMP_MIN` samples before the end) and steps 1[t ≥ t_c] (c from the second sample),
+    each with its Σ(x − x̄)²: ((hinges, sums), (steps, sums))."""
+    n = len(t)
+    hinge = np.maximum(t[None, :] - t[: n - DRIFT_RAMP_MIN, None], 0.0)
+    steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
+    out = []
+    for basis in (hinge, steps):
+        bc = basis - basis.mean(axis=1, keepdims=True)
+        out.append((bc, np.einsum("ij,ij->i", bc, bc)))
+    return tuple(out)
+
+
+@lru_cache(maxsize=64)
+def _change_bases(n: int, dt: float) -> tuple:
+    """`_change_bases_at` for n samples `dt` apart (the bases depend on the spacing only:
+    made once, measured 4 × 80 µs a sample before)."""
+    return _change_bases_at(dt * np.arange(n))
 
 
 @dataclass
@@ -680,12 +702,11 @@ class FaultDiagnosis:
         s = np.array([r[1] for r in rows])
         sc = s - s.mean()
         rss0 = float(sc @ sc)
-        hinge = np.maximum(t[None, :] - t[: n - DRIFT_RAMP_MIN, None], 0.0)
-        steps = (np.arange(n)[None, :] >= np.arange(1, n)[:, None]).astype(float)
+        dt = self.sample_time
+        uniform = abs(t[-1] - t[0] - (n - 1) * dt) <= 1e-9 * max(1.0, abs(t[-1]))
+        bases = _change_bases(n, dt) if uniform else _change_bases_at(t)
         best = []
-        for basis, starts in ((hinge, t), (steps, t[1:])):
-            bc = basis - basis.mean(axis=1, keepdims=True)
-            sxx = np.einsum("ij,ij->i", bc, bc)
+        for (bc, sxx), starts in zip(bases, (t, t[1:]), strict=True):
             sxy = bc @ sc
             gain = sxy**2 / sxx
             k = int(np.argmax(gain))
