@@ -51,12 +51,12 @@ NOISY = {
 
 
 def _paper_type_run(
-    name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None, controller=False
+    name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None, with_ctrl=False
 ):
     """One closed loop of an NMPC (its `nmpc` block, if given) at Table I on the paper-type
     scenario (θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m square moment at 1 Hz) with
     these `faults`, the gauges and encoder `NOISY` if `noisy`: (simulation, case), and the
-    controller after the run if `controller`."""
+    controller after the run if `with_ctrl`."""
     controller = {"name": "nmpc", "type": "nmpc", "sample_time": 0.005}
     doc = {
         "name": name,
@@ -88,7 +88,7 @@ def _paper_type_run(
     (sim,) = load_simulations(path)
     (ctrl,) = sim.controllers()
     case = run_controller(sim, ctrl)
-    return (sim, case, ctrl) if controller else (sim, case)
+    return (sim, case, ctrl) if with_ctrl else (sim, case)
 
 
 @cache
@@ -536,7 +536,7 @@ def test_a_diagnosing_nmpc_runs_compiled_until_its_model_changes(name):
     runs = {}
     for compiled in (False, True):
         nmpc = {"fault_diagnosis": True, "compiled_step": compiled}
-        runs[compiled] = _paper_type_run(name, fault, 0.6, True, nmpc, controller=True)
+        runs[compiled] = _paper_type_run(name, fault, 0.6, True, nmpc, with_ctrl=True)
     (_, python, _), (_, fast, ctrl) = runs[False], runs[True]
     for ours, theirs in zip(fast.result.detections, python.result.detections, strict=True):
         assert {**ours, "estimate": 0} == {**theirs, "estimate": 0}
