@@ -22,6 +22,7 @@ from bmvsa_ocp.ocp import jit
 from bmvsa_ocp.sim.faults import false_alarms
 from bmvsa_ocp.sim.runner import run_controller
 from bmvsa_ocp.sim.scenario import load_simulations
+from paper_task import paper_task, run_task
 
 FAULT_TIME = 0.3
 FAULTS = {
@@ -42,52 +43,15 @@ EXPECTED = {
 }
 
 
-#: the robust scenario's sensors: a 16-bit encoder, the rate differenced from it, 5 kPa gauges
-NOISY = {
-    "encoder_resolution": 2 * math.pi / 65536,
-    "pressure_noise": 5000.0,
-    "velocity": "difference",
-}
-
-
 def _paper_type_run(
     name: str, faults: list, duration: float, noisy: bool, nmpc: dict | None, with_ctrl=False
 ):
-    """One closed loop of an NMPC (its `nmpc` block, if given) at Table I on the paper-type
-    scenario (θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m square moment at 1 Hz) with
-    these `faults`, the gauges and encoder `NOISY` if `noisy`: (simulation, case), and the
-    controller after the run if `with_ctrl`."""
+    """One closed loop of an NMPC (its `nmpc` block, if given) on the paper-type task
+    (tests/paper_task.py) with these `faults`, the gauges and encoder `NOISY` if `noisy`:
+    (simulation, case), and the controller after the run if `with_ctrl`."""
     controller = {"name": "nmpc", "type": "nmpc", "sample_time": 0.005}
-    doc = {
-        "name": name,
-        "model": {"parameters": "lugo2019"},
-        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
-        "scenario": {
-            "duration": duration,
-            "theta_ref": {
-                "type": "sine",
-                "offset": math.pi / 2,
-                "amplitude": math.pi / 4,
-                "frequency": 0.5,
-            },
-            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
-            "tau_ext": {
-                "type": "square",
-                "baseline": 0.0,
-                "amplitude": 0.5,
-                "frequency": 1.0,
-                "phase": 0.5,
-            },
-            "faults": faults,
-        },
-        "controllers": [{**controller, **({"nmpc": nmpc} if nmpc else {})}],
-        **({"sensors": NOISY} if noisy else {}),
-    }
-    path = Path(tempfile.mkdtemp(prefix="bmvsa_faults_")) / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
-    (sim,) = load_simulations(path)
-    (ctrl,) = sim.controllers()
-    case = run_controller(sim, ctrl)
+    controller = {**controller, **({"nmpc": nmpc} if nmpc else {})}
+    sim, case, ctrl = run_task(paper_task(name, faults, duration, controller, noisy))
     return (sim, case, ctrl) if with_ctrl else (sim, case)
 
 

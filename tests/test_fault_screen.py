@@ -1,27 +1,24 @@
 """Fault diagnosis under the paper-type controllers (issue 14, item 2; `control.screening`).
 
-The exact law with 5 N of co-contraction, sampled at 1 ms, on the paper-type scenario of
-tests/test_fault_diagnosis.py (Table I, θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m
-square moment at 1 Hz), one fault at 0.3 s. The screen runs the NMPC's tests on the law's
+The exact law with 5 N of co-contraction, sampled at 1 ms, on the paper-type task of
+tests/paper_task.py (Table I, θ ± π/4 and K 50 ± 25 N m/rad at 0.5 Hz, a 0.5 N m square
+moment at 1 Hz), one fault at 0.3 s. The screen runs the NMPC's tests on the law's
 sensors and commands: each fault is found within 0.1 s as what it is, nothing else is flagged,
 and without a fault the screen changes nothing.
 """
 
 from __future__ import annotations
 
-import math
-import tempfile
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
 from bmvsa_ocp.sim.faults import false_alarms
-from bmvsa_ocp.sim.runner import run_controller
 from bmvsa_ocp.sim.scenario import load_simulations
 from bmvsa_ocp.spec import SpecError
+from paper_task import paper_task, run_task
 
 FAULT_TIME = 0.3
 FAULTS = {
@@ -31,54 +28,21 @@ FAULTS = {
     "gas_leak": ({"type": "gas_leak", "accumulator": "22", "rate": 0.5}, "22"),
     "encoder_glitch": ({"type": "encoder_glitch", "offset": 0.02}, "encoder"),
 }
-NOISY = {
-    "encoder_resolution": 2 * math.pi / 65536,
-    "pressure_noise": 5000.0,
-    "velocity": "difference",
-}
 
 
 def _document(faults: list, duration: float, diagnosis: bool | None, noisy: bool) -> dict:
     controller = {"name": "exact", "type": "exact", "sample_time": 0.001, "preload_force": 5.0}
     if diagnosis is not None:
         controller["fault_diagnosis"] = diagnosis
-    return {
-        "name": "screen",
-        "model": {"parameters": "lugo2019"},
-        "plant": {"integrator": "cvodes", "tolerance": 1e-9},
-        "scenario": {
-            "duration": duration,
-            "theta_ref": {
-                "type": "sine",
-                "offset": math.pi / 2,
-                "amplitude": math.pi / 4,
-                "frequency": 0.5,
-            },
-            "stiffness_ref": {"type": "sine", "offset": 50.0, "amplitude": 25.0, "frequency": 0.5},
-            "tau_ext": {
-                "type": "square",
-                "baseline": 0.0,
-                "amplitude": 0.5,
-                "frequency": 1.0,
-                "phase": 0.5,
-            },
-            "faults": faults,
-        },
-        "controllers": [controller],
-        **({"sensors": NOISY} if noisy else {}),
-    }
+    return paper_task("screen", faults, duration, controller, noisy)
 
 
 @cache
 def run(name: str | None, diagnosis: bool | None = None, noisy: bool = False, duration=0.6):
     """One closed loop of the exact law with fault `name` (None: none) at 0.3 s."""
     faults = [] if name is None else [{**FAULTS[name][0], "time": FAULT_TIME}]
-    path = Path(tempfile.mkdtemp(prefix="bmvsa_screen_")) / "screen.yaml"
-    doc = _document(faults, duration, diagnosis, noisy)
-    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
-    (sim,) = load_simulations(path)
-    (ctrl,) = sim.controllers()
-    return sim, run_controller(sim, ctrl)
+    sim, case, _ = run_task(_document(faults, duration, diagnosis, noisy))
+    return sim, case
 
 
 def test_without_a_fault_the_screen_changes_nothing():
