@@ -284,9 +284,9 @@ class FaultDiagnosis:
         self._onset: tuple[np.ndarray, np.ndarray] | None = None  # (t, oil) at CUSUM = 0
         self._stuck_at: dict[int, float] = {}
         #: stuck valves fixed in the model, not yet told from a leak: line -> (change point,
-        #: time fixed, the drain a leak would make [m³/s], the leak's margin at the end)
-        #: (`SUSPECT_TIME`)
-        self._suspects: dict[int, tuple[float, float, float, float]] = {}
+        #: time fixed, the drain a leak would make [m³/s], the leak's margin at the end, the
+        #: valve's stuck flow before, if it had been declared stuck) (`SUSPECT_TIME`)
+        self._suspects: dict[int, tuple] = {}
         self._commanded = np.zeros(4)  # ∫ q_cmd dt per line since the first sample [m³]
         self._last_jump = np.zeros(4)  # the last sample's jump over the bias threshold
         self._new_bias: dict = {}  # gauge -> (its bias event, the oil jump) found last sample
@@ -522,7 +522,7 @@ class FaultDiagnosis:
         elif verdict == "stuck" or drain <= 0.0:
             self._fix_valve(i, t, oil, flow)
         else:  # the stuck flow failed once: at the end the better fit decides
-            self._suspect(i, t, onset, commanded, drain, margin=0.0)
+            self._suspect(i, t, onset, commanded, drain, margin=0.0, before=self.stuck[i])
 
     def _stuck_or_leak(
         self, i: int, t: float, oil: np.ndarray, apparent: float, commanded: float
@@ -549,15 +549,17 @@ class FaultDiagnosis:
         commanded: float,
         drain: float,
         margin: float = SUSPECT_LEAK_MARGIN,
+        before: float | None = None,
     ) -> None:
         """Line i a suspect from `t`, its change point `onset`: its valve commanded at the
         probe (`_probe`), the plan's flow of it fixed at what the line would get if it leaks,
         the probe less the drain (`command_offset`; if the valve is stuck, nothing the plan
         does with it matters). Still a tie after `SUSPECT_TIME`, a leak if its line fits
-        better by `margin` squared noise levels."""
+        better by `margin` squared noise levels. `before`: the flow it had been declared
+        stuck at (a re-test), kept if its gauge turns out biased."""
         self.stuck[i] = self._probe(commanded, drain) - drain
         self._stuck_at[i] = t
-        self._suspects[i] = (onset, t, drain, margin)
+        self._suspects[i] = (onset, t, drain, margin, before)
 
     @property
     def command_offset(self) -> np.ndarray:
@@ -565,7 +567,7 @@ class FaultDiagnosis:
         accommodated or suspected. The plan's flows are what the lines get; the valve
         delivers the drain more."""
         offset = self.drain.copy()
-        for i, (_, _, drain, _) in self._suspects.items():
+        for i, (_, _, drain, *_) in self._suspects.items():
             offset[i] += drain
         return offset
 
@@ -587,13 +589,16 @@ class FaultDiagnosis:
         """Every sample, each suspect stuck valve told from a leak by its line's history
         since the change point (`_hypotheses`); at `SUSPECT_TIME`, a leak only by the
         suspect's margin (`_suspect`)."""
-        for i, (onset, fixed, _, leak_margin) in list(self._suspects.items()):
+        for i, (onset, fixed, _, leak_margin, before) in list(self._suspects.items()):
             if GAUGES[i] in self.out:
                 continue
             step = self._bias_step(i)
             if step is not None:  # a step the gauge's bias makes, not a valve, not a leak
                 del self._suspects[i]
-                self.stuck.pop(i)
+                if before is None:
+                    self.stuck.pop(i)
+                else:  # the valve stays as it had been declared
+                    self.stuck[i] = before
                 self._declare_found_bias(i, t, oil, *step)
                 continue
             late = t - fixed >= SUSPECT_TIME * (1 - 1e-9)
