@@ -514,3 +514,37 @@ def test_a_diagnosing_nmpc_runs_compiled_until_its_model_changes(name):
     else:  # compiled until the valve is fixed in the model, 0.3 s and its detection on
         found = fast.result.detections[0]["detected_at"]
         assert FAULT_TIME / 0.005 <= ctrl.compiled_steps <= found / 0.005
+
+
+@pytest.mark.parametrize(
+    ("fault", "kind", "target"),
+    [
+        # 60 kPa at ~3.4 MPa: its one-sample jump (−40 kPa with the noise) is within the
+        # one-sample test's threshold; the step of y − ∫q_cmd is found when the CUSUM fires
+        ({"type": "gauge_bias", "gauge": "P21", "bias": -6e4}, "gauge_bias", "P21"),
+        # its apparent flow beyond 1.05 q_max through the noise: an inflow, never a leak
+        ({"type": "valve_stuck", "valve": "q11", "flow": 3.33e-5}, "valve_stuck", "q11"),
+    ],
+)
+def test_noisy_faults_near_a_threshold_are_found_as_what_they_are(fault, kind, target):
+    """5 kPa gauges at Table I: a bias below the one-sample test's threshold (before: a stuck
+    valve) and a valve stuck fully open (before: a leak)."""
+    sim, case = _paper_type_run(
+        kind, [{**fault, "time": FAULT_TIME}], 0.6, True, {"fault_diagnosis": True}
+    )
+    (record,) = case.result.faults
+    assert record["detected_at"] - record["active_from"] <= 0.1 + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []
+    first = case.result.detections[0]
+    assert (first["type"], first["target"]) == (kind, target)
+
+
+def test_a_valve_stuck_from_the_first_sample_is_not_taken_for_a_leak_later():
+    """5 kPa gauges: q11 stuck closed from t = 0 is found on a short history, its first flow
+    estimate off; when the fixed flow fails to explain the line it is re-tested and fixed
+    anew (before: declared a leak at 0.13 s)."""
+    fault = {"type": "valve_stuck", "valve": "q11", "flow": 0.0, "time": 0.0}
+    sim, case = _paper_type_run("from_start", [fault], 0.9, True, {"fault_diagnosis": True})
+    (record,) = case.result.faults
+    assert record["detected_at"] <= 0.1 + 1e-9
+    assert false_alarms(sim.faults, case.result.detections) == []

@@ -78,7 +78,7 @@ import numpy as np
 from bmvsa_ocp.control.base import Measurement
 from bmvsa_ocp.models.description import CHAMBERS, GAUGES, VALVES
 from bmvsa_ocp.models.kinematics import gas_volumes, piston_positions
-from bmvsa_ocp.params import JointParameters
+from bmvsa_ocp.params import JointParameters, Limits
 
 ACCUMULATORS = CHAMBERS
 #: smallest one-sample θ prediction error taken for a glitch [rad]: a plan's one-sample
@@ -217,7 +217,9 @@ def _change_bases_at(t: np.ndarray) -> tuple:
     out = []
     for basis in (hinge, steps):
         bc = basis - basis.mean(axis=1, keepdims=True)
-        out.append((bc, np.einsum("ij,ij->i", bc, bc)))
+        sums = np.einsum("ij,ij->i", bc, bc)
+        bc.flags.writeable = sums.flags.writeable = False  # shared by `_change_bases`
+        out.append((bc, sums))
     return tuple(out)
 
 
@@ -268,6 +270,28 @@ class FaultDiagnosis:
     #: gas law reads as oil leaving) and C_now / C, the gas left (`leak_state`)
     drain: np.ndarray = field(default_factory=lambda: np.zeros(4))
     gas_left: np.ndarray = field(default_factory=lambda: np.ones(4))
+
+    @classmethod
+    def for_limits(
+        cls,
+        params: JointParameters,
+        sample_time: float,
+        limits: Limits,
+        moment_bound: float,
+        replans: bool = True,
+    ) -> FaultDiagnosis:
+        """The diagnosis of a controller with these resolved `limits` (q_max, and the gas
+        range v_min / v_max a leak may leave)."""
+        volume_range = limits.gas_volume_min / limits.gas_volume_max
+        return cls(params, sample_time, limits.flow_max, moment_bound, volume_range, replans)
+
+    @property
+    def accommodating(self) -> bool:
+        """The model is changed (a valve's flow fixed, a suspect probed, a leak's drain or
+        gas bound in) or a hold declared. A screened measurement alone (a dead gauge, a bias,
+        a glitch) changes nothing of the model."""
+        changed = bool(self.stuck) or bool(np.any(self.drain > 0))
+        return changed or bool(np.any(self.gas_left < 1)) or self.hold is not None
 
     def __post_init__(self) -> None:
         p = self.params

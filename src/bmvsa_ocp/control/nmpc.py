@@ -523,13 +523,7 @@ class NmpcController:
         self._governor_state = None
         self._restore_inputs()
         self.diagnosis = (
-            FaultDiagnosis(
-                self.params,
-                self.sample_time,
-                self.limits.flow_max,
-                self.moment_bound,
-                volume_range=self.limits.gas_volume_min / self.limits.gas_volume_max,
-            )
+            FaultDiagnosis.for_limits(self.params, self.sample_time, self.limits, self.moment_bound)
             if self.s.fault_diagnosis and self.components.ideal
             else None
         )
@@ -781,23 +775,14 @@ class NmpcController:
         diagnosed = None
         if self.diagnosis is not None and (m.t > 0 or self._start is None):
             diagnosed = self._screened(m)  # once a sample, whichever path takes it
-        if self._compiled is not None and self._steady(m) and not self._accommodating():
+        accommodating = self.diagnosis is not None and self.diagnosis.accommodating
+        if self._compiled is not None and self._steady(m) and not accommodating:
             out = self._compiled_step(m if diagnosed is None else diagnosed[0])
             if out is not None:
                 return out
         self._unpack_memory()
         self._memory = None  # the attributes are the state now
         return self._python_step(m, diagnosed)
-
-    def _accommodating(self) -> bool:
-        """The diagnosis changed the model (a valve's flow fixed, a leak's drain and gas
-        bound) or declared a hold: the Python path's. A screened measurement alone (a dead
-        gauge, a bias, a glitch) the compiled step takes as it is."""
-        d = self.diagnosis
-        if d is None:
-            return False
-        changed = bool(d.stuck) or bool(np.any(d.drain > 0)) or bool(np.any(d.gas_left < 1))
-        return changed or d.hold is not None
 
     def _steady(self, m: Measurement) -> bool:
         """A sample the compiled step covers: one sample time after a successful step that

@@ -23,7 +23,7 @@ from bmvsa_ocp.control.base import Measurement
 from bmvsa_ocp.control.diagnosis import FaultDiagnosis, FaultEvent
 from bmvsa_ocp.control.observer import estimate_state
 from bmvsa_ocp.models.joint import OIL
-from bmvsa_ocp.params import JointParameters
+from bmvsa_ocp.params import JointParameters, Limits
 
 #: the sample time [s] the diagnosis's thresholds were set at (the NMPC's default)
 DIAGNOSIS_SAMPLE = 0.005
@@ -33,23 +33,25 @@ class FaultScreen:
     """`control.diagnosis` between the sensors, a law without a plan, and the valves."""
 
     def __init__(
-        self,
-        params: JointParameters,
-        sample_time: float,
-        flow_max: float,
-        moment_bound: float,
-        volume_range: float,
+        self, params: JointParameters, sample_time: float, limits: Limits, moment_bound: float
     ) -> None:
         self.params = params
         self.sample_time = sample_time
-        self.flow_max = flow_max
+        self.limits = limits  # resolved
+        self.flow_max = limits.flow_max
+        self.moment_bound = moment_bound
         self.every = max(1, round(DIAGNOSIS_SAMPLE / sample_time))
-        self._settings = (params, self.every * sample_time, flow_max, moment_bound, volume_range)
         self.reset()
 
     def reset(self) -> None:
         """A new run: no fault known, nothing measured yet."""
-        self.diagnosis = FaultDiagnosis(*self._settings[:4], self._settings[4], replans=False)
+        self.diagnosis = FaultDiagnosis.for_limits(
+            self.params,
+            self.every * self.sample_time,
+            self.limits,
+            self.moment_bound,
+            replans=False,
+        )
         self._samples = 0
         self._delivered: list[np.ndarray] = []  # the flows since the last oil residual
         self._last: tuple[Measurement, np.ndarray] | None = None  # screened, its oil

@@ -508,15 +508,7 @@ class Simulation:
         diagnoses = default if c.fault_diagnosis is None else c.fault_diagnosis
         limits = self.limits.resolved(self.model_params, self.model_components)
         screen = (
-            FaultScreen(
-                self.model_params,
-                c.dt,
-                limits.flow_max,
-                self.moment_bound(),
-                limits.gas_volume_min / limits.gas_volume_max,
-            )
-            if diagnoses
-            else None
+            FaultScreen(self.model_params, c.dt, limits, self.moment_bound()) if diagnoses else None
         )
         return PaperController(
             ref,
